@@ -56,6 +56,11 @@ def robots_command():
     console.print(table)
 
 
+# Commands of other modules register here: each module exposes ``register(app)`` that adds
+# its commands, with its heavy imports inside the command functions (keep startup fast).
+# (one line per module, e.g. ``from ciplan.verify import register as _r; _r(app)``)
+
+
 def main(argv: Optional[list[str]] = None) -> None:
     """Entry point: run the app, turning the project's errors into one-line messages.
 
