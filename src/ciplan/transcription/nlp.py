@@ -1,0 +1,231 @@
+"""A small NLP builder over CasADi: variables, constraints and costs by name.
+
+Every decision variable block, constraint group and cost term has a name; after a solve the
+values are read back by name and the worst violation of each constraint group is reported
+with its location (e.g. ``kinematic_box[LF, k=17]``). The builder is transcription-agnostic:
+Hermite-Simpson and forward-Euler transcriptions both fill one.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+
+@dataclass
+class _Block:
+    name: str
+    shape: tuple[int, int]
+    offset: int
+    lb: np.ndarray
+    ub: np.ndarray
+    init: np.ndarray
+
+
+@dataclass
+class _ConstraintGroup:
+    name: str
+    offset: int
+    size: int
+    shape: tuple[int, int]
+    labels: tuple[str, ...] | None  # row labels (e.g. foot and axis names)
+    grid: str  # "knot", "midpoint", "interval", "initial", "terminal", ...
+
+
+@dataclass
+class SolveStats:
+    """Statistics of one NLP solve (times in s)."""
+
+    name: str
+    status: str
+    success: bool
+    iterations: int
+    objective: float
+    build_time: float
+    solve_time: float
+    function_time: float
+    costs: dict = field(default_factory=dict)
+    violations: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {
+            "name": self.name, "status": self.status, "success": self.success,
+            "iterations": self.iterations, "objective": self.objective,
+            "build_time": self.build_time, "solve_time": self.solve_time,
+            "function_time": self.function_time, "costs": self.costs,
+            "violations": self.violations,
+            "max_violation": max((v["value"] for v in self.violations.values()), default=0.0),
+        }
+
+
+class NLPBuilder:
+    """Collects named variables, parameters, constraints g(w) ∈ [lb, ub] and weighted costs."""
+
+    def __init__(self):
+        self._blocks: dict[str, _Block] = {}
+        self._symbols: list[ca.MX] = []
+        self._offset = 0
+        self._params: dict[str, tuple[ca.MX, np.ndarray]] = {}
+        self._groups: list[_ConstraintGroup] = []
+        self._g: list[ca.MX] = []
+        self._glb: list[np.ndarray] = []
+        self._gub: list[np.ndarray] = []
+        self._g_size = 0
+        self._costs: dict[str, ca.MX] = {}
+        self._solver = None
+
+    # ---- declaration -------------------------------------------------------------------
+    def variable(self, name: str, rows: int, cols: int = 1, lb=-np.inf, ub=np.inf) -> ca.MX:
+        symbol = ca.MX.sym(name, rows, cols)
+        size = rows * cols
+        full = lambda v: np.broadcast_to(np.asarray(v, dtype=float), (rows, cols)).copy()  # noqa: E731
+        self._blocks[name] = _Block(name, (rows, cols), self._offset, full(lb), full(ub),
+                                    np.zeros((rows, cols)))
+        self._symbols.append(symbol)
+        self._offset += size
+        return symbol
+
+    def set_bounds(self, name: str, lb=None, ub=None, rows=slice(None), cols=slice(None)):
+        """Set bounds on a part of a variable block (values broadcast or reshaped to fit)."""
+        block = self._blocks[name]
+        for array, value in ((block.lb, lb), (block.ub, ub)):
+            if value is None:
+                continue
+            target_shape = array[rows, cols].shape
+            value = np.asarray(value, dtype=float)
+            if value.size == int(np.prod(target_shape)) and value.shape != target_shape:
+                value = value.reshape(target_shape)
+            array[rows, cols] = value
+
+    def bounds(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        block = self._blocks[name]
+        return block.lb, block.ub
+
+    def parameter(self, name: str, rows: int = 1, cols: int = 1, value=0.0) -> ca.MX:
+        symbol = ca.MX.sym(name, rows, cols)
+        self._params[name] = (symbol, np.broadcast_to(np.asarray(value, float), (rows, cols)).copy())
+        return symbol
+
+    def set_parameter(self, name: str, value) -> None:
+        symbol, old = self._params[name]
+        self._params[name] = (symbol, np.broadcast_to(np.asarray(value, float), old.shape).copy())
+
+    def constraint(self, name: str, expr: ca.MX, lb=0.0, ub=0.0, grid: str = "",
+                   labels: tuple[str, ...] | None = None) -> None:
+        """Add g = expr (matrix: rows are components, columns grid points) with lb ≤ g ≤ ub."""
+        shape = (expr.size1(), expr.size2())
+        size = shape[0] * shape[1]
+        self._groups.append(_ConstraintGroup(name, self._g_size, size, shape, labels, grid))
+        self._g.append(ca.vec(expr))
+        self._glb.append(np.broadcast_to(np.asarray(lb, float), shape).ravel(order="F"))
+        self._gub.append(np.broadcast_to(np.asarray(ub, float), shape).ravel(order="F"))
+        self._g_size += size
+
+    def cost(self, name: str, expr: ca.MX) -> None:
+        """Add a named cost term (already weighted); values are reported after each solve."""
+        self._costs[name] = self._costs[name] + expr if name in self._costs else expr
+
+    # ---- building and solving ------------------------------------------------------------
+    def build(self, options: dict | None = None, expand: bool = True) -> float:
+        """Create the IPOPT solver; returns the build time in s."""
+        start = time.perf_counter()
+        w = ca.vertcat(*[ca.vec(s) for s in self._symbols])
+        p = ca.vertcat(*[ca.vec(s) for s, _ in self._params.values()]) if self._params else ca.MX()
+        objective = sum(self._costs.values()) if self._costs else ca.MX(0)
+        g = ca.vertcat(*self._g) if self._g else ca.MX()
+        opts = {"expand": expand, "print_time": False, "ipopt": {"print_level": 0, "sb": "yes"}}
+        for key, value in (options or {}).items():
+            if key == "ipopt":
+                opts["ipopt"].update(value)
+            else:
+                opts[key] = value
+        self._solver = ca.nlpsol("nlp", "ipopt", {"x": w, "p": p, "f": objective, "g": g}, opts)
+        self._cost_function = ca.Function("costs", [w, p], [ca.vertcat(*self._costs.values())])
+        self._g_function = ca.Function("g", [w, p], [g])
+        self._lbg = np.concatenate(self._glb) if self._glb else np.zeros(0)
+        self._ubg = np.concatenate(self._gub) if self._gub else np.zeros(0)
+        return time.perf_counter() - start
+
+    @property
+    def n_variables(self) -> int:
+        return self._offset
+
+    @property
+    def n_constraints(self) -> int:
+        return self._g_size
+
+    def _pack(self, values: dict[str, np.ndarray], attr: str) -> np.ndarray:
+        out = np.zeros(self._offset)
+        for name, block in self._blocks.items():
+            source = values.get(name, getattr(block, attr)) if values is not None else getattr(block, attr)
+            array = np.broadcast_to(np.asarray(source, float), block.shape)
+            out[block.offset:block.offset + array.size] = array.ravel(order="F")
+        return out
+
+    def unpack(self, w: np.ndarray) -> dict[str, np.ndarray]:
+        w = np.asarray(w).ravel()
+        return {name: w[b.offset:b.offset + b.shape[0] * b.shape[1]].reshape(b.shape, order="F")
+                for name, b in self._blocks.items()}
+
+    def solve(self, name: str, initial: dict[str, np.ndarray], multipliers: dict | None = None,
+              ipopt_overrides: dict | None = None) -> tuple[dict, SolveStats, dict]:
+        """Solve from ``initial`` (values by variable name); returns (values, stats, multipliers)."""
+        if self._solver is None:
+            raise RuntimeError("build() first")
+        p = (np.concatenate([v.ravel(order="F") for _, v in self._params.values()])
+             if self._params else np.zeros(0))
+        args = {"x0": self._pack(initial, "init"), "p": p,
+                "lbx": self._pack(None, "lb"), "ubx": self._pack(None, "ub"),
+                "lbg": self._lbg, "ubg": self._ubg}
+        args["x0"] = np.clip(args["x0"], args["lbx"], args["ubx"])
+        if multipliers:
+            args["lam_x0"], args["lam_g0"] = multipliers["lam_x"], multipliers["lam_g"]
+        solver = self._solver
+        start = time.perf_counter()
+        result = solver(**args)
+        solve_time = time.perf_counter() - start
+        stats = solver.stats()
+        w = np.asarray(result["x"]).ravel()
+        values = self.unpack(w)
+        cost_values = np.asarray(self._cost_function(w, p)).ravel()
+        costs = {key: float(v) for key, v in zip(self._costs, cost_values)}
+        function_time = sum(v for k, v in stats.items() if k.startswith("t_wall_nlp_"))
+        solve_stats = SolveStats(
+            name=name, status=str(stats.get("return_status", "unknown")),
+            success=bool(stats.get("success", False)),
+            iterations=int(stats.get("iter_count", 0)), objective=float(result["f"]),
+            build_time=0.0, solve_time=solve_time, function_time=float(function_time),
+            costs=costs, violations=self.violations(w, p, args["lbx"], args["ubx"]))
+        lam = {"lam_x": np.asarray(result["lam_x"]).ravel(),
+               "lam_g": np.asarray(result["lam_g"]).ravel()}
+        return values, solve_stats, lam
+
+    def violations(self, w, p, lbx, ubx) -> dict:
+        """Worst violation of each constraint group and of the variable bounds, with where."""
+        g = np.asarray(self._g_function(w, p)).ravel()
+        report = {}
+        for group in self._groups:
+            values = g[group.offset:group.offset + group.size]
+            excess = np.maximum(self._lbg[group.offset:group.offset + group.size] - values,
+                                values - self._ubg[group.offset:group.offset + group.size])
+            excess = np.maximum(excess, 0.0)
+            index = int(np.argmax(excess)) if excess.size else 0
+            row, col = index % group.shape[0], index // group.shape[0]
+            label = group.labels[row] if group.labels else f"row {row}"
+            report[group.name] = {"value": float(excess.max(initial=0.0)),
+                                  "where": f"{label}, {group.grid} {col}"}
+        bound_excess = np.maximum(np.maximum(lbx - w, w - ubx), 0.0)
+        report["variable_bounds"] = {"value": float(bound_excess.max(initial=0.0)),
+                                     "where": self._locate(int(np.argmax(bound_excess)))}
+        return report
+
+    def _locate(self, index: int) -> str:
+        for name, block in self._blocks.items():
+            size = block.shape[0] * block.shape[1]
+            if block.offset <= index < block.offset + size:
+                local = index - block.offset
+                return f"{name}[row {local % block.shape[0]}, col {local // block.shape[0]}]"
+        return "?"
