@@ -59,6 +59,7 @@ def robots_command():
 # Commands of other modules register here: each module exposes ``register(app)`` that adds
 # its commands, with its heavy imports inside the command functions (keep startup fast).
 # (one line per module, e.g. ``from ciplan.verify import register as _r; _r(app)``)
+from ciplan.verify import register as _r; _r(app)  # noqa: E402, E702
 
 
 def main(argv: Optional[list[str]] = None) -> None:
