@@ -29,7 +29,8 @@ def _schedule(t: np.ndarray, period: float, settle: float) -> np.ndarray:
     """Contact (1 stance, 0 swing) per sample, (len(t), 4); feet LH, RH, LF, RF."""
     contact = np.ones((len(t), 4))
     phase = ((t - settle) / period) % 1.0
-    moving = (t >= settle) & (t < t[-1] - settle)
+    cycles = np.floor((t[-1] - 2 * settle) / period)  # whole gait cycles only
+    moving = (t >= settle) & (t < settle + cycles * period)
     pair_a = moving & (phase < 0.5)   # LH + RF swing
     pair_b = moving & (phase >= 0.5)  # RH + LF swing
     contact[pair_a, 0] = contact[pair_a, 3] = 0.0
@@ -55,7 +56,7 @@ def _feet(t, base_xy, yaw, robot, contact, swing_height):
             holds.append((start, end, hold))
         for (_, end_a, hold_a), (start_b, _, hold_b) in zip(holds, holds[1:]):
             k = np.arange(end_a, start_b)
-            s = (k - end_a + 1) / (start_b - end_a + 1)
+            s = (k - end_a + 1) / (start_b - end_a)  # lands on the last swing sample
             blend = 3 * s**2 - 2 * s**3
             feet[k, foot, :2] = hold_a + blend[:, None] * (hold_b - hold_a)
             feet[k, foot, 2] = swing_height * np.sin(np.pi * s)
@@ -80,11 +81,13 @@ def trot_plan(n: int = 60, dt: float = 0.025, speed: float = 0.3, yaw_rate: floa
     omega[:, 2] = yaw_rate
     omega[:, 1] = 0.03 * 2 * np.pi / period * np.cos(2 * np.pi * t / period)
 
-    contact_samples = _schedule(t, period, settle)
-    feet = _feet(t, position[:, :2], yaw, robot, contact_samples, swing_height=0.08)
-    foot_velocity = np.gradient(feet, dt, axis=0)
+    # contact and force k act on [t_k, t_k+1); the foot is on the ground at the end of it
+    contact = _schedule(t[:-1], period, settle)
+    grounded = np.vstack([contact[:1], contact])
+    feet = _feet(t, position[:, :2], yaw, robot, grounded, swing_height=0.08)
+    foot_velocity = np.zeros_like(feet)
+    foot_velocity[1:] = np.diff(feet, axis=0) / dt  # backward differences (implicit steps)
     foot_acceleration = np.diff(foot_velocity, axis=0) / dt
-    contact = contact_samples[:-1]
 
     weight = robot.mass * robot.gravity
     n_stance = np.maximum(contact.sum(axis=1, keepdims=True), 1.0)

@@ -93,12 +93,12 @@ def gait_figure(plan) -> Figure:
 
 
 def _products(arrays, plan) -> tuple[np.ndarray, np.ndarray]:
+    """(f_N·φ, f_N·‖v_T‖), each (N, 4), computed by the verifier."""
     from ciplan.verify import complementarity_products
 
-    from ciplan.viz._common import terrain_of
-
-    gap, slip = complementarity_products(arrays, plan.robot, terrain_of(plan))
-    return np.asarray(gap, dtype=float), np.asarray(slip, dtype=float)
+    products = complementarity_products(arrays, plan.robot, plan.terrain)
+    return (np.asarray(products["force_gap"], dtype=float),
+            np.asarray(products["force_slip"], dtype=float))
 
 
 def _discovery_arrays(plan) -> dict | None:
@@ -151,9 +151,10 @@ def complementarity_figure(plan, floor: float = LOG_FLOOR) -> Figure:
                 axes.set_xlabel("time [s]")
     handles, labels = grid[0, 0].get_legend_handles_labels()
     figure.legend(handles, labels, loc="outside lower center", ncols=4, fontsize=8)
-    title = "Complementarity feasibility (0 = satisfied)"
+    title = ("Complementarity feasibility (0 = satisfied; force on [t_k, t_k+1) "
+             "times the foot state at t_k+1)")
     if discovery is None:
-        title += " — plan has no discovery-stage arrays: refined plan only"
+        title += "\nplan has no discovery-stage arrays: refined plan only"
     figure.suptitle(title, fontsize=11)
     return figure
 
