@@ -1,0 +1,483 @@
+"""The independent verifier on hand-made plans: the standing plan passes, and each broken
+variant fails with the check that names its defect (and, where the defect was built to be
+the only one, with no other check failing)."""
+
+from __future__ import annotations
+
+import copy
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ciplan.errors import InputError, PlanFileError
+from ciplan.plan import load_plan
+from ciplan.robots import FOOT_NAMES
+from ciplan.testing import standing_plan
+from ciplan.verify import (CheckResult, Tolerances, VerificationReport, complementarity_products,
+                           gait_ascii, gait_statistics, verify)
+
+LH, RH, LF, RF = range(4)
+CIPLAN = [sys.executable, "-m", "ciplan.cli"]
+
+
+@pytest.fixture(scope="module")
+def standing():
+    return standing_plan("anymal_c", horizon=1.0, dt=0.02)
+
+
+def variant(plan):
+    return copy.deepcopy(plan)
+
+
+def failed_names(report: VerificationReport) -> set[str]:
+    return {check.name for check in report.failed()}
+
+
+def check(report: VerificationReport, name: str) -> CheckResult:
+    return next(c for c in report.checks if c.name == name)
+
+
+def set_foot_path(plan, foot: int, path: np.ndarray):
+    """Give one foot the positions ``path`` (N+1, 3) with velocities and accelerations that
+    make the plan's forward-Euler dynamics hold exactly (velocity 0 at the last sample)."""
+    dt = plan.dt[:, None]
+    velocity = np.zeros_like(path)
+    velocity[:-1] = np.diff(path, axis=0) / dt
+    plan.foot_position[:, foot] = path
+    plan.foot_velocity[:, foot] = velocity
+    plan.foot_acceleration[:, foot] = np.diff(velocity, axis=0) / dt
+    return plan
+
+
+def reintegrate(plan):
+    """Recompute all states from the initial state and the inputs with forward Euler, so that
+    the dynamics hold exactly whatever was changed in the inputs (uses only the model)."""
+    from ciplan.model.srb import SRBModel, unpack_state
+    from ciplan.robots import robot_from_dict
+
+    model = SRBModel(robot_from_dict(plan.robot))
+    x, u = plan.states(), plan.inputs()
+    for k in range(plan.n_intervals):
+        x[k + 1] = np.asarray(model.f_dt(x[k], u[k], plan.dt[k])).ravel()
+    for name, value in unpack_state(x).items():
+        setattr(plan, name, value.copy())
+    return plan
+
+
+# --- the reference plan --------------------------------------------------------------------
+
+def test_standing_plan_passes(standing):
+    report = verify(standing)
+    assert report.passed, report.summary_line()
+    assert report.failed() == []
+    assert {c.name for c in report.checks} >= {
+        "dynamics", "contact_gap", "contact_slip", "friction_pyramid", "unilateral_force",
+        "normal_force_limit", "penetration", "foot_velocity_limit", "kinematic_box",
+        "goal_position", "goal_yaw", "modes_binary"}
+    assert report.summary_line().startswith("PASS")
+    assert check(report, "dynamics").value < 1e-12
+    assert report.info["rk4_defect_max"] < 1e-12
+    assert report.gait["from_forces"]["fewest_feet_in_contact"] == 4
+    assert report.gait["modes_disagree_steps"] == 0
+
+
+def test_standing_plan_passes_after_save_and_load(standing, tmp_path):
+    loaded = load_plan(standing.save(tmp_path / "standing.npz"))
+    assert verify(loaded).passed
+
+
+def test_standing_plan_elsewhere_and_turned():
+    assert verify(standing_plan(horizon=0.5, dt=0.01, position_xy=(2.0, -1.0), yaw=1.2)).passed
+
+
+# --- broken variants -----------------------------------------------------------------------
+
+def test_force_on_a_foot_in_the_air(standing):
+    plan = variant(standing)
+    plan.foot_position[:, LF, 2] += 0.05
+    report = verify(plan)
+    assert failed_names(report) == {"contact_gap"}
+    worst = check(report, "contact_gap")
+    assert worst.value == pytest.approx(0.05)
+    assert worst.where.startswith("LF")
+    products = complementarity_products(plan)
+    assert products["force_gap"].shape == (plan.n_intervals, 4)
+    assert products["force_gap"][:, LF].min() > 0.05 * 100
+    assert report.info["max_force_gap"] == pytest.approx(products["force_gap"].max())
+
+
+def test_contact_gap_names_foot_and_step(standing):
+    """A 2 mm bump of the loaded RF foot at sample 18 (dynamics kept consistent) is reported
+    at interval k = 17: the force of interval 17 meets the gap at its end."""
+    plan = variant(standing)
+    path = plan.foot_position[:, RF].copy()
+    path[18, 2] += 0.002
+    report = verify(set_foot_path(plan, RF, path))
+    assert failed_names(report) == {"contact_gap"}
+    assert check(report, "contact_gap").where == "RF, k=17"
+    assert check(report, "contact_gap").value == pytest.approx(0.002)
+
+
+def test_loaded_foot_that_slides(standing):
+    plan = variant(standing)
+    t = plan.t
+    path = plan.foot_position[:, LF].copy()
+    path[:, 0] += 0.01 * (np.clip(t, t[10], t[30]) - t[10])  # 1 cm/s along x for 0.4 s
+    # the moving lever arm of the loaded foot tilts the base a little: re-integrate
+    report = verify(reintegrate(set_foot_path(plan, LF, path)))
+    assert failed_names(report) == {"contact_slip"}
+    worst = check(report, "contact_slip")
+    assert worst.value == pytest.approx(0.01)
+    assert worst.where.startswith("LF, k=")
+    assert report.info["max_force_slip"] > 0.5
+
+
+def test_foot_below_ground(standing):
+    plan = variant(standing)
+    plan.foot_position[:, RH, 2] -= 0.005
+    report = verify(plan)
+    assert failed_names(report) == {"penetration"}
+    assert check(report, "penetration").value == pytest.approx(0.005)
+    assert check(report, "penetration").where.startswith("RH")
+
+
+def test_broken_dynamics_step(standing):
+    plan = variant(standing)
+    plan.base_position[23, 2] += 1e-3
+    report = verify(plan)
+    assert failed_names(report) == {"dynamics"}
+    worst = check(report, "dynamics")
+    assert worst.value == pytest.approx(1e-3)
+    assert worst.where == "k=22, base_position z"
+
+
+def test_small_dynamics_defect_within_tolerance(standing):
+    plan = variant(standing)
+    plan.base_linear_velocity[23, 0] += 1e-7
+    assert verify(plan).passed
+
+
+def test_friction_violation(standing):
+    """Opposite tangential forces on the two left feet (no net force or moment), each 10 %
+    beyond the friction pyramid."""
+    plan = variant(standing)
+    push = 1.1 * plan.robot["mu"] * plan.foot_force[:, LF, 2]
+    plan.foot_force[:, LF, 0] += push
+    plan.foot_force[:, LH, 0] -= push
+    report = verify(plan)
+    assert failed_names(report) == {"friction_pyramid"}
+    worst = check(report, "friction_pyramid")
+    assert worst.value == pytest.approx(0.1 * plan.robot["mu"] * plan.foot_force[0, LF, 2])
+    assert worst.where.split(",")[0] in ("LH", "LF")
+
+
+def test_friction_at_the_pyramid_edge_passes(standing):
+    plan = variant(standing)
+    push = plan.robot["mu"] * plan.foot_force[:, LF, 2]
+    plan.foot_force[:, LF, 1] += 0.999 * push
+    plan.foot_force[:, LF, 0] += 0.999 * push  # pyramid, not cone: both axes at the edge
+    plan.foot_force[:, LH, 0] -= 0.999 * push
+    plan.foot_force[:, LH, 1] -= 0.999 * push
+    # the y pushes on LF and LH add a roll moment: only ask that friction itself passes
+    assert check(verify(plan), "friction_pyramid").passed
+
+
+def test_goal_miss(standing):
+    plan = variant(standing)
+    plan.goal = dict(plan.goal, x=0.2)
+    report = verify(plan)
+    assert failed_names(report) == {"goal_position"}
+    assert check(report, "goal_position").value == pytest.approx(0.2)
+    assert check(report, "goal_position").where == f"k={plan.n_intervals}"
+
+
+def test_goal_yaw_miss_and_yaw_not_commanded(standing):
+    plan = variant(standing)
+    plan.goal = dict(plan.goal, yaw=0.3)
+    assert failed_names(verify(plan)) == {"goal_yaw"}
+    plan.goal = dict(plan.goal, yaw=None)
+    report = verify(plan)
+    assert report.passed and "goal_yaw" not in {c.name for c in report.checks}
+    assert report.info["goal_yaw"] == "not commanded"
+
+
+def test_goal_default_tolerances(standing):
+    plan = variant(standing)
+    plan.goal = {"x": 0.04, "y": 0.0, "yaw": 0.04, "horizon": 1.0}  # no tolerance fields
+    report = verify(plan)
+    assert report.passed
+    assert check(report, "goal_position").tolerance == 0.05
+    assert check(report, "goal_yaw").tolerance == 0.05
+    plan.goal = {"x": 0.06, "y": 0.0, "yaw": 0.06}
+    assert failed_names(verify(plan)) == {"goal_position", "goal_yaw"}
+
+
+def test_goal_yaw_wraps_around():
+    plan = standing_plan(yaw=np.pi - 0.01)
+    plan.goal = dict(plan.goal, yaw=-np.pi + 0.01)
+    report = verify(plan)
+    assert report.passed
+    assert check(report, "goal_yaw").value == pytest.approx(0.02)
+
+
+def test_modes_not_binary_and_disagreeing_with_forces(standing):
+    plan = variant(standing)
+    plan.contact[5, RF] = 0.4
+    plan.contact[30:40, LH] = 0.0
+    report = verify(plan)
+    assert failed_names(report) == {"modes_binary"}
+    assert check(report, "modes_binary").where == "RF, k=5"
+    assert check(report, "modes_binary").value == pytest.approx(0.4)
+    assert report.gait["modes_disagree_steps"] == 11
+    assert report.gait["from_modes"]["feet"]["LH"]["switches"] == 2
+    assert "diagram_from_modes" in report.gait
+
+
+def test_kinematic_box(standing):
+    plan = variant(standing)
+    plan.base_position[:, 2] += 0.15  # feet 0.67 m below the CoM, box ends at 0.62 m
+    report = verify(plan)
+    assert failed_names(report) == {"kinematic_box"}
+    assert check(report, "kinematic_box").value == pytest.approx(0.05)
+
+
+def test_normal_force_limit_from_the_plans_robot(standing):
+    plan = variant(standing)
+    plan.robot = dict(plan.robot, max_normal_force=100.0)
+    report = verify(plan)
+    assert failed_names(report) == {"normal_force_limit"}
+    assert check(report, "normal_force_limit").tolerance == pytest.approx(100.0 + 1e-6)
+
+
+def test_foot_velocity_limit(standing):
+    plan = variant(standing)
+    path = plan.foot_position[:, LF].copy()
+    path[20:, 2] += 0.06 * np.minimum(plan.t[20:] - plan.t[20], 0.5)  # lifts at 6 cm/s
+    plan.foot_force[:, LF] = 0.0  # an unloaded foot may move ...
+    plan.robot = dict(plan.robot, max_foot_velocity=0.05)  # ... but not faster than this
+    report = verify(set_foot_path(plan, LF, path))
+    assert "foot_velocity_limit" in failed_names(report)
+    assert check(report, "foot_velocity_limit").where.startswith("LF, k=")
+    assert check(report, "foot_velocity_limit").where.endswith("axis z")
+    assert {"contact_gap", "contact_slip", "penetration"}.isdisjoint(failed_names(report))
+
+
+def test_pulling_force(standing):
+    plan = variant(standing)
+    plan.foot_force[:, RF, 2] = -5.0
+    report = verify(plan)
+    assert "unilateral_force" in failed_names(report)
+    assert check(report, "unilateral_force").value == pytest.approx(5.0)
+    assert check(report, "unilateral_force").where.startswith("RF")
+
+
+def test_rk4_defect_is_informative_only():
+    """A spinning free body integrated with forward Euler: the plan's own dynamics hold, the
+    RK4 figure shows the discretization error, and it does not fail the plan."""
+    from ciplan.model.srb import SRBModel
+
+    plan = standing_plan()
+    model = SRBModel(load_robot_of(plan))
+    plan.foot_force[:] = 0.0
+    plan.base_angular_velocity[0] = [0.0, 0.0, 2.0]
+    x = plan.states()
+    u = plan.inputs()
+    for k in range(plan.n_intervals):
+        x[k + 1] = np.asarray(model.f_dt(x[k], u[k], plan.dt[k])).ravel()
+    from ciplan.plan import plan_from_trajectories
+
+    flying = plan_from_trajectories(plan.t, x, u, plan.contact, robot=plan.robot, goal={})
+    report = verify(flying)
+    assert check(report, "dynamics").passed
+    assert report.info["rk4_defect_max"] > 1e-5
+    assert report.info["rk4_rollout_final_base_position_drift_m"] > 1e-3
+    assert "rk4_defect" not in {c.name for c in report.checks}
+    assert report.info["goal_position"] == "not commanded"
+
+
+def load_robot_of(plan):
+    from ciplan.robots import robot_from_dict
+
+    return robot_from_dict(plan.robot)
+
+
+def test_unknown_integrator_is_refused(standing):
+    plan = variant(standing)
+    plan.integrator = "midpoint"
+    with pytest.raises(PlanFileError, match="integrator"):
+        verify(plan)
+
+
+# --- complementarity products, gait ---------------------------------------------------------
+
+def test_complementarity_products_from_plan_and_from_arrays(standing):
+    plan = variant(standing)
+    plan.foot_position[:, LF, 2] += 0.01
+    from_plan = complementarity_products(plan)
+    arrays = {name: getattr(plan, name) for name in ("foot_position", "foot_velocity", "foot_force")}
+    from_arrays = complementarity_products(arrays, plan.robot, plan.terrain)
+    for key in ("normal_force", "gap", "tangential_speed", "force_gap", "force_slip", "loaded"):
+        assert from_arrays[key].shape == (plan.n_intervals, 4)
+        np.testing.assert_array_equal(from_arrays[key], from_plan[key])
+    np.testing.assert_allclose(from_plan["gap"][:, LF], 0.01)
+    with pytest.raises(InputError):
+        complementarity_products(arrays)  # a mapping needs the robot
+
+
+def test_complementarity_products_of_discovery_arrays(standing, tmp_path):
+    plan = variant(standing)
+    discovery = {name: getattr(plan, name).copy() for name in
+                 ("foot_position", "foot_velocity", "foot_force", "contact")}
+    discovery["foot_position"][:, RH, 2] += 0.02  # the soft stage leaves a gap under load
+    plan.discovery = discovery
+    loaded = load_plan(plan.save(tmp_path / "with_discovery.npz"))
+    products = complementarity_products(loaded.discovery, loaded.robot, loaded.terrain)
+    assert products["force_gap"][:, RH].min() == pytest.approx(0.02 * plan.foot_force[0, RH, 2])
+    assert verify(loaded).passed  # the discovery arrays are not judged
+
+
+def test_gait_statistics_of_a_trot():
+    dt, n = 0.05, 40
+    t = dt * np.arange(n + 1)
+    contact = np.ones((n, 4), dtype=bool)
+    # diagonal pairs swing alternately for 0.2 s after 0.2 s of full stance
+    for start in range(4, 36, 8):
+        contact[start:start + 4, [LH, RF]] = False
+        contact[start + 4:start + 8, [RH, LF]] = False
+    contact[36:, :] = True
+    stats = gait_statistics(contact, t)
+    lh = stats["feet"]["LH"]
+    assert lh["switches"] == 8
+    assert lh["shortest_swing_s"] == pytest.approx(0.2)
+    assert lh["shortest_stance_s"] == pytest.approx(0.2)
+    assert lh["duty_factor"] == pytest.approx(1 - 16 * dt / 2.0)
+    assert lh["first_phase"] == "stance" and lh["last_phase"] == "stance"
+    assert stats["fewest_feet_in_contact"] == 2
+
+
+def test_gait_statistics_ignore_phases_at_the_horizon_ends():
+    t = np.linspace(0, 1, 11)
+    contact = np.ones((10, 4), dtype=bool)
+    contact[:2, LF] = False    # 0.2 s swing at the start: cut off by the horizon
+    contact[5:6, LF] = False   # 0.1 s interior swing
+    contact[9:, LF] = False    # 0.1 s swing at the end
+    stats = gait_statistics(contact, t)["feet"]["LF"]
+    assert stats["shortest_swing_s"] == pytest.approx(0.1)
+    assert stats["shortest_stance_s"] == pytest.approx(0.3)
+    assert stats["switches"] == 4
+    assert stats["first_phase"] == "swing" and stats["last_phase"] == "swing"
+    assert gait_statistics(contact, t)["feet"]["LH"]["shortest_swing_s"] is None
+
+
+def test_gait_ascii_rows_and_width():
+    n = 200
+    t = np.linspace(0, 2, n + 1)
+    contact = np.ones((n, 4), dtype=bool)
+    contact[50:100, LF] = False
+    text = gait_ascii(contact, t)
+    lines = text.splitlines()
+    assert [line[:2] for line in lines[:4]] == list(FOOT_NAMES)
+    for line in lines[:4]:
+        cells = line[4:]
+        assert len(cells) <= 80 and set(cells) <= {"█", "·"}
+    assert lines[2][4:].count("·") == 20  # a quarter of 80 columns
+    assert lines[0][4:] == "█" * 80
+    assert "0.00 s" in lines[4] and "2.00 s" in lines[4]
+    short = gait_ascii(contact[:10], t[:11])
+    assert len(short.splitlines()[0]) == 4 + 10
+
+
+def test_tolerances_are_frozen_and_validated():
+    tolerances = Tolerances()
+    assert tolerances.dynamics_defect == 1e-6 and tolerances.contact_gap == 1e-3
+    with pytest.raises(Exception):
+        tolerances.dynamics_defect = 1.0
+    with pytest.raises(InputError):
+        Tolerances(contact_gap=-1.0)
+    with pytest.raises(InputError):
+        Tolerances(rk4_substeps=0)
+
+
+def test_looser_tolerance_accepts_a_defect(standing):
+    plan = variant(standing)
+    plan.foot_position[:, LF, 2] += 0.0005
+    assert verify(plan).passed  # 0.5 mm gap under load is within 1 mm
+    plan.foot_position[:, LF, 2] += 0.001
+    assert not verify(plan).passed
+    assert verify(plan, Tolerances(contact_gap=2e-3)).passed
+
+
+def test_report_to_dict_is_json(standing):
+    plan = variant(standing)
+    plan.goal = dict(plan.goal, x=1.0)
+    report = verify(plan)
+    data = json.loads(json.dumps(report.to_dict()))
+    assert data["passed"] is False
+    assert data["summary"].startswith("FAIL: 1 of")
+    assert [c["name"] for c in data["checks"] if not c["passed"]] == ["goal_position"]
+    assert "diagram" in data["gait"]
+
+
+def test_report_table_renders(standing):
+    from rich.console import Console
+
+    console = Console(record=True, width=120)
+    console.print(verify(standing).table())
+    text = console.export_text()
+    assert "dynamics" in text and "modes_binary" in text and "pass" in text
+
+
+# --- command line --------------------------------------------------------------------------
+
+def run_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(CIPLAN + list(args), capture_output=True, text=True, timeout=120)
+
+
+def test_cli_verify_exit_codes(standing, tmp_path):
+    good = standing.save(tmp_path / "good.npz")
+    bad_plan = variant(standing)
+    bad_plan.foot_position[:, RH, 2] -= 0.005
+    bad = bad_plan.save(tmp_path / "bad.npz")
+    corrupt = tmp_path / "corrupt.npz"
+    corrupt.write_bytes(Path(good).read_bytes()[:200])
+
+    result = run_cli("verify", str(good))
+    assert result.returncode == 0, result.stderr
+    assert "PASS" in result.stdout
+
+    result = run_cli("verify", str(bad))
+    assert result.returncode == 1, result.stderr
+    assert "penetration" in result.stdout and "FAIL" in result.stdout
+
+    for path in (tmp_path / "missing.npz", corrupt):
+        result = run_cli("verify", str(path))
+        assert result.returncode == 2
+        assert result.stderr.strip().count("\n") == 0 and "error" in result.stderr
+
+
+def test_cli_verify_json(standing, tmp_path):
+    bad_plan = variant(standing)
+    bad_plan.base_position[10, 2] += 0.01
+    path = bad_plan.save(tmp_path / "bad.npz")
+    result = run_cli("verify", str(path), "--json")
+    assert result.returncode == 1
+    data = json.loads(result.stdout)
+    assert data["passed"] is False
+    failed = [c for c in data["checks"] if not c["passed"]]
+    assert [c["name"] for c in failed] == ["dynamics"]
+    assert failed[0]["where"] == "k=9, base_position z"
+
+    result = run_cli("verify", str(standing.save(tmp_path / "good.npz")), "--json")
+    assert result.returncode == 0 and json.loads(result.stdout)["passed"] is True
+
+
+def test_example_script_writes_a_passing_plan(tmp_path):
+    script = Path(__file__).parents[1] / "examples" / "make_standing_plan.py"
+    out = tmp_path / "standing.npz"
+    subprocess.run([sys.executable, str(script), str(out)], check=True, capture_output=True,
+                   timeout=120)
+    assert verify(load_plan(out)).passed
