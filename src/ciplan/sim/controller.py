@@ -1,0 +1,341 @@
+"""Whole-body tracking controller of an SRB plan on the full robot (pinocchio).
+
+Per control tick (``SimSettings.control_rate``):
+
+1. **Reference**: the plan sampled at t (states linearly interpolated, forces and contact modes
+   held over their interval); the plan's base position is the CoM, so the base link's
+   reference is ``p = c − R · c_B`` with ``c_B`` the CoM in the base frame at the standing
+   configuration.
+2. **Inverse kinematics** of each leg (damped Newton on the 3 joints, warm-started): the
+   foot-sphere centre (plan foot point + radius · e_z) relative to the base. Stance legs use
+   the reference base pose (so their PD pushes the base toward the plan); swing legs use the
+   measured base pose (so the foot lands where planned).
+3. **Wrench QP** over the stance feet: the plan's net force and moment about the CoM plus a
+   PD correction (CoM position/velocity, orientation/angular velocity) scaled by the
+   robot's mass and centroidal inertia, distributed with friction pyramids and normal force
+   bounds, staying close to the plan's forces (quadprog through qpsolvers).
+4. **Feed-forward torques**: ``τ_ff = h_j(q, v) − Σ_stance J_iᵀ f_i``, with ``h`` the
+   nonlinear effects (gravity and Coriolis) of the floating-base model and ``f_i`` the force
+   of the ground on foot i (hence the minus sign: the leg pushes the ground with −f_i).
+
+At the physics rate, the drives' loop adds joint PD toward the IK references:
+``τ = τ_ff + K_p (q_ref − q) + K_d (q̇_ref − q̇)``, clipped to the URDF effort limits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ciplan.sim.model import RobotModels
+from ciplan.sim.settings import SimSettings
+
+GRAVITY = np.array([0.0, 0.0, -9.81])
+
+
+def euler_zyx_matrix(euler: np.ndarray) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll) for (yaw, pitch, roll)."""
+    yaw, pitch, roll = euler
+    cy, sy, cp, sp, cr, sr = (np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch),
+                              np.cos(roll), np.sin(roll))
+    return np.array([
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ])
+
+
+def matrix_euler_zyx(rot: np.ndarray) -> np.ndarray:
+    """(yaw, pitch, roll) of a rotation matrix."""
+    pitch = -np.arcsin(np.clip(rot[2, 0], -1.0, 1.0))
+    yaw = np.arctan2(rot[1, 0], rot[0, 0])
+    roll = np.arctan2(rot[2, 1], rot[2, 2])
+    return np.array([yaw, pitch, roll])
+
+
+def rotation_log(rot: np.ndarray) -> np.ndarray:
+    """Rotation vector of a rotation matrix (axis times angle)."""
+    cos = np.clip((np.trace(rot) - 1.0) / 2.0, -1.0, 1.0)
+    angle = np.arccos(cos)
+    axis = np.array([rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]])
+    if angle < 1e-6:
+        return 0.5 * axis
+    return angle / (2.0 * np.sin(angle)) * axis
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+
+
+@dataclass
+class Reference:
+    """The plan at one instant (world frame)."""
+
+    com: np.ndarray
+    rotation: np.ndarray
+    euler: np.ndarray
+    com_velocity: np.ndarray
+    angular_velocity: np.ndarray
+    feet: np.ndarray
+    feet_velocity: np.ndarray
+    forces: np.ndarray
+    stance: np.ndarray
+
+
+class PlanReference:
+    """Samples a plan at any time; after its end, its final state is held at rest."""
+
+    def __init__(self, plan, stance_threshold: float):
+        self.plan = plan
+        self.t = plan.t - plan.t[0]
+        self.end = float(self.t[-1])
+        self.euler = plan.base_euler_zyx.copy()
+        self.euler[:, 0] = np.unwrap(self.euler[:, 0])
+        self.stance = plan.contact > stance_threshold
+
+    def _lerp(self, array: np.ndarray, t: float) -> np.ndarray:
+        if t <= 0:
+            return array[0].copy()
+        if t >= self.end:
+            return array[-1].copy()
+        k = int(np.searchsorted(self.t, t, side="right") - 1)
+        w = (t - self.t[k]) / (self.t[k + 1] - self.t[k])
+        return (1 - w) * array[k] + w * array[k + 1]
+
+    def interval(self, t: float) -> int:
+        n = len(self.t) - 1
+        return int(np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, n - 1))
+
+    def at(self, t: float) -> Reference:
+        p = self.plan
+        k = self.interval(t)
+        after = t >= self.end
+        euler = self._lerp(self.euler, t)
+        return Reference(
+            com=self._lerp(p.base_position, t),
+            rotation=euler_zyx_matrix(euler), euler=euler,
+            com_velocity=np.zeros(3) if after else self._lerp(p.base_linear_velocity, t),
+            angular_velocity=np.zeros(3) if after else self._lerp(p.base_angular_velocity, t),
+            feet=self._lerp(p.foot_position, t),
+            feet_velocity=np.zeros((4, 3)) if after else self._lerp(p.foot_velocity, t),
+            forces=p.foot_force[k].copy(), stance=self.stance[k].copy(),
+        )
+
+
+class Kinematics:
+    """Pinocchio computations on the full robot: feet, Jacobians, CoM, nonlinear effects."""
+
+    def __init__(self, models: RobotModels):
+        import pinocchio as pin
+
+        self.pin = pin
+        self.models = models
+        self.model = models.pin_model
+        self.data = self.model.createData()
+        self.mass = float(pin.computeTotalMass(self.model))
+        self.leg_q = models.pin_q_index.reshape(4, 3)
+        self.leg_v = models.pin_v_index.reshape(4, 3)
+
+    def configuration(self, base_position, base_rotation, joints) -> np.ndarray:
+        pin = self.pin
+        q = pin.neutral(self.model)
+        q[:3] = base_position
+        q[3:7] = pin.Quaternion(base_rotation).coeffs()
+        q[self.models.pin_q_index] = joints
+        return q
+
+    def update(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Kinematics, Jacobians, CoM and nonlinear effects at (q, v)."""
+        pin = self.pin
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.forwardKinematics(self.model, self.data, q, v)
+        pin.updateFramePlacements(self.model, self.data)
+        pin.centerOfMass(self.model, self.data, q, v, False)
+        self.nle = pin.nonLinearEffects(self.model, self.data, q, v)
+        self.q, self.v = q, v
+
+    def feet(self) -> tuple[np.ndarray, np.ndarray]:
+        """Foot-sphere centres (4, 3) and their translation Jacobians (4, 3, nv), world."""
+        pin = self.pin
+        positions = np.zeros((4, 3))
+        jacobians = np.zeros((4, 3, self.model.nv))
+        for i, frame in enumerate(self.models.foot_frame_ids):
+            placement = self.data.oMf[frame]
+            offset = placement.rotation @ self.models.foot_offset
+            positions[i] = placement.translation + offset
+            jac = pin.getFrameJacobian(self.model, self.data, frame,
+                                       pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            jacobians[i] = jac[:3] - skew(offset) @ jac[3:]
+        return positions, jacobians
+
+    def centroidal_inertia(self, q: np.ndarray) -> np.ndarray:
+        """Rotational composite inertia about the CoM, world axes, (3, 3)."""
+        self.pin.ccrba(self.model, self.data, q, np.zeros(self.model.nv))
+        return np.array(self.data.Ig.inertia)
+
+    def leg_ik(self, base_position, base_rotation, targets, guess, iterations=12, tol=1e-6):
+        """Joint angles (12, leg order) putting each foot-sphere centre at targets (4, 3).
+
+        Damped Newton per leg from `guess`, clipped to the joint limits.
+        """
+        pin = self.pin
+        joints = guess.copy()
+        lower, upper = self.models.position_lower, self.models.position_upper
+        for _ in range(iterations):
+            q = self.configuration(base_position, base_rotation, joints)
+            pin.computeJointJacobians(self.model, self.data, q)
+            pin.updateFramePlacements(self.model, self.data)
+            positions, jacobians = self.feet()
+            error = targets - positions
+            if np.max(np.abs(error)) < tol:
+                break
+            for leg in range(4):
+                jac = jacobians[leg][:, self.leg_v[leg]]
+                step = np.linalg.solve(jac.T @ jac + 1e-6 * np.eye(3), jac.T @ error[leg])
+                sl = slice(3 * leg, 3 * leg + 3)
+                joints[sl] = np.clip(joints[sl] + step, lower[sl], upper[sl])
+        return joints
+
+
+class WholeBodyController:
+    """Computes feed-forward torques and joint references from the plan and the state."""
+
+    def __init__(self, plan, models: RobotModels, settings: SimSettings, mu: float):
+        self.models = models
+        self.settings = settings
+        self.reference = PlanReference(plan, settings.stance_threshold)
+        self.kin = Kinematics(models)
+        self.mu = mu * settings.friction_margin
+        self.max_normal_force = float(plan.robot.get("max_normal_force", 1e4)) * 1.5
+        self.foot_lift = np.array([0.0, 0.0, models.foot_radius])
+        self.joint_ref = models.standing_q.copy()
+        self.last_forces = np.zeros((4, 3))
+        kp_st, kd_st = np.tile(settings.kp_stance, 4), np.tile(settings.kd_stance, 4)
+        kp_sw, kd_sw = np.tile(settings.kp_swing, 4), np.tile(settings.kd_swing, 4)
+        self._gains = (kp_st, kd_st, kp_sw, kd_sw)
+
+    def base_reference(self, ref: Reference) -> tuple[np.ndarray, np.ndarray]:
+        """Base-link position and linear velocity for the plan's CoM reference."""
+        arm = ref.rotation @ self.models.com_offset
+        return ref.com - arm, ref.com_velocity - np.cross(ref.angular_velocity, arm)
+
+    def initial_joints(self, ref: Reference) -> tuple[np.ndarray, np.ndarray]:
+        """Joint angles and velocities that put the feet at the plan's initial feet."""
+        base, base_velocity = self.base_reference(ref)
+        joints = self.kin.leg_ik(base, ref.rotation, ref.feet + self.foot_lift,
+                                 self.models.standing_q, iterations=50)
+        q = self.kin.configuration(base, ref.rotation, joints)
+        self.kin.update(q, np.zeros(self.kin.model.nv))
+        feet, jac = self.kin.feet()
+        velocities = np.zeros(12)
+        for leg in range(4):
+            relative = ref.feet_velocity[leg] - base_velocity - np.cross(
+                ref.angular_velocity, feet[leg] - base)
+            velocities[3 * leg:3 * leg + 3] = np.linalg.lstsq(
+                jac[leg][:, self.kin.leg_v[leg]], relative, rcond=None)[0]
+        self.joint_ref = joints
+        return joints, velocities
+
+    def compute(self, t: float, q: np.ndarray, v: np.ndarray) -> dict:
+        """Controller outputs at time t for the pinocchio state (q, v)."""
+        s = self.settings
+        ref = self.reference.at(t)
+        kin = self.kin
+        kin.update(q, v)
+        feet, jac = kin.feet()
+        com = np.array(kin.data.com[0])
+        com_velocity = np.array(kin.data.vcom[0])
+        rot = kin.pin.Quaternion(q[3:7]).toRotationMatrix()
+        omega = rot @ v[3:6]
+        base = q[:3]
+        base_velocity = rot @ v[:3]
+
+        # --- inverse kinematics: stance legs on the reference base, swing on the measured
+        stance = ref.stance
+        base_ref, base_ref_velocity = self.base_reference(ref)
+        targets = ref.feet + self.foot_lift
+        ik_stance = kin.leg_ik(base_ref, ref.rotation, targets, self.joint_ref, iterations=3)
+        ik_swing = kin.leg_ik(base, rot, targets, self.joint_ref, iterations=3)
+        joints = np.where(np.repeat(stance, 3), ik_stance, ik_swing)
+        self.joint_ref = joints
+        kin.update(q, v)  # restore the measured state's kinematics
+        joint_velocity_ref = np.zeros(12)
+        for leg in range(4):
+            if stance[leg]:
+                b, bv, w = base_ref, base_ref_velocity, ref.angular_velocity
+            else:
+                b, bv, w = base, base_velocity, omega
+            relative = ref.feet_velocity[leg] - bv - np.cross(w, feet[leg] - b)
+            jl = jac[leg][:, kin.leg_v[leg]]
+            joint_velocity_ref[3 * leg:3 * leg + 3] = np.linalg.solve(
+                jl.T @ jl + 1e-4 * np.eye(3), jl.T @ relative)
+
+        # --- desired wrench about the CoM and its distribution over the stance feet
+        forces = np.zeros((4, 3))
+        if np.any(stance):
+            plan_forces = np.where(stance[:, None], ref.forces, 0.0)
+            inertia = kin.centroidal_inertia(q)
+            kin.update(q, v)
+            error_rot = rotation_log(ref.rotation @ rot.T)
+            force = plan_forces.sum(axis=0) + kin.mass * (
+                np.asarray(s.kp_com) * (ref.com - com)
+                + np.asarray(s.kd_com) * (ref.com_velocity - com_velocity))
+            moment = np.cross(ref.feet - ref.com, plan_forces).sum(axis=0) + inertia @ (
+                np.asarray(s.kp_orientation) * error_rot
+                + np.asarray(s.kd_orientation) * (ref.angular_velocity - omega))
+            forces[stance] = self._distribute(feet[stance] - com, force, moment,
+                                              plan_forces[stance])
+        self.last_forces = forces
+
+        tau_ff = kin.nle[self.models.pin_v_index].copy()
+        for leg in range(4):
+            if stance[leg]:
+                tau_ff -= jac[leg][:, self.models.pin_v_index].T @ forces[leg]
+        kp_st, kd_st, kp_sw, kd_sw = self._gains
+        st = np.repeat(stance, 3)
+        return {
+            "tau_ff": tau_ff, "q_ref": joints, "dq_ref": joint_velocity_ref,
+            "kp": np.where(st, kp_st, kp_sw), "kd": np.where(st, kd_st, kd_sw),
+            "forces": forces, "stance": stance, "reference": ref,
+        }
+
+    def _distribute(self, arms, force, moment, plan_forces) -> np.ndarray:
+        """min ‖A f − w‖²_W + λ‖f − f_plan‖² s.t. friction pyramids and normal bounds."""
+        from qpsolvers import solve_qp
+
+        s = self.settings
+        n = len(arms)
+        a = np.zeros((6, 3 * n))
+        for i in range(n):
+            a[:3, 3 * i:3 * i + 3] = np.eye(3)
+            a[3:, 3 * i:3 * i + 3] = skew(arms[i])
+        w = np.asarray(s.wrench_weights)
+        target = np.concatenate([force, moment])
+        reg = s.force_regularization
+        hessian = a.T @ (w[:, None] * a) + reg * np.eye(3 * n)
+        gradient = -(a.T @ (w * target) + reg * plan_forces.reshape(-1))
+        mu = self.mu
+        rows = []
+        bounds = []
+        for i in range(n):
+            for axis in (0, 1):
+                for sign in (1.0, -1.0):
+                    row = np.zeros(3 * n)
+                    row[3 * i + axis] = sign
+                    row[3 * i + 2] = -mu
+                    rows.append(row)
+                    bounds.append(0.0)
+            row = np.zeros(3 * n)
+            row[3 * i + 2] = -1.0
+            rows.append(row)
+            bounds.append(-s.min_normal_force)
+            row = np.zeros(3 * n)
+            row[3 * i + 2] = 1.0
+            rows.append(row)
+            bounds.append(self.max_normal_force)
+        solution = solve_qp(hessian, gradient, np.array(rows), np.array(bounds),
+                            solver="quadprog")
+        if solution is None:  # infeasible bounds cannot happen; keep the plan's forces
+            return plan_forces
+        return solution.reshape(n, 3)

@@ -1,0 +1,349 @@
+"""The full robot from its URDF, in MuJoCo (for simulation) and pinocchio (for control).
+
+The URDF comes from ``example-robot-data``. MuJoCo cannot take it as it is; the fixes made
+here, in memory (the installed file is never changed), are:
+
+* visuals are dropped: their ``.dae`` meshes are not readable by MuJoCo, and the collision
+  shapes are primitives (boxes, cylinders, spheres), which is all the simulation needs;
+* inertials are merged per rigid body: every link hanging from a moving body by fixed joints
+  gets its ``<inertial>`` added (parallel-axis theorem, exactly) into one inertial on that
+  moving body, as pinocchio does when it parses the URDF. Some single links carry tensors
+  that MuJoCo rejects (the ``hatch`` link's tensor has all six entries 0.001, which is
+  singular; the depth cameras' tensors break the triangle inequality); their merged sums
+  are valid, so no mass or inertia is changed or dropped;
+* inertia is never computed from geoms (``inertiafromgeom="false"``): links without an
+  ``<inertial>`` are massless, as in the URDF (MuJoCo would otherwise give the robot 81.5 kg
+  instead of the URDF's 52.1 kg);
+* the import gives a fixed base: a free joint is added to ``base``; a ground plane with the
+  plan's friction, one torque motor per joint (``ctrlrange`` = the URDF effort limit), a
+  site at each foot sphere's centre and a tracking camera are added.
+
+Self-collisions between the robot's own geoms are off; every robot geom collides with the
+ground, and contacts of anything other than the foot spheres are reported as failures.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import os
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from ciplan.errors import InputError
+
+FOOT_ORDER = ("LH", "RH", "LF", "RF")
+"""Plan foot order (left hind, right hind, left front, right front)."""
+LEG_JOINTS = ("HAA", "HFE", "KFE")
+
+_URDF_PATHS = {
+    "anymal_c": "anymal_c_simple_description/urdf/anymal.urdf",
+}
+_SRDF_PATHS = {
+    "anymal_c": "anymal_c_simple_description/srdf/anymal.srdf",
+}
+
+
+def _robots_dirs() -> list[Path]:
+    dirs = []
+    env = os.environ.get("EXAMPLE_ROBOT_DATA_MODEL_DIR")
+    if env:
+        dirs.append(Path(env))
+    try:
+        for entry in importlib.metadata.files("example-robot-data") or ():
+            text = str(entry)
+            if text.endswith("package.xml") and "example-robot-data" in text:
+                dirs.append(Path(entry.locate()).parent / "robots")
+                break
+    except importlib.metadata.PackageNotFoundError:
+        pass
+    return dirs
+
+
+def locate_description(robot: str) -> tuple[Path, Path | None]:
+    """Paths of the robot's URDF and SRDF from example-robot-data; InputError if missing."""
+    if robot not in _URDF_PATHS:
+        raise InputError(f"simulation: no URDF known for robot '{robot}'; "
+                         f"known: {', '.join(sorted(_URDF_PATHS))}")
+    for base in _robots_dirs():
+        urdf = base / _URDF_PATHS[robot]
+        if urdf.is_file():
+            srdf = base / _SRDF_PATHS[robot]
+            return urdf, (srdf if srdf.is_file() else None)
+    raise InputError("simulation: the ANYmal C URDF was not found; install the sim extra "
+                     "(pip install 'ciplan[sim]', which brings example-robot-data)")
+
+
+# --- URDF preprocessing ------------------------------------------------------------------
+
+def _floats(text: str | None, n: int = 3) -> np.ndarray:
+    return np.array([float(v) for v in text.split()]) if text else np.zeros(n)
+
+
+def _rpy_matrix(rpy: np.ndarray) -> np.ndarray:
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def _origin(element) -> tuple[np.ndarray, np.ndarray]:
+    origin = element.find("origin") if element is not None else None
+    if origin is None:
+        return np.eye(3), np.zeros(3)
+    return _rpy_matrix(_floats(origin.get("rpy"))), _floats(origin.get("xyz"))
+
+
+def _inertial(link) -> tuple[float, np.ndarray, np.ndarray] | None:
+    """(mass, CoM, inertia about the CoM) of a link in its own frame, or None."""
+    element = link.find("inertial")
+    if element is None:
+        return None
+    mass = float(element.find("mass").get("value"))
+    rot, com = _origin(element)
+    i = element.find("inertia")
+    get = lambda key: float(i.get(key, 0.0))  # noqa: E731
+    tensor = np.array([[get("ixx"), get("ixy"), get("ixz")],
+                       [get("ixy"), get("iyy"), get("iyz")],
+                       [get("ixz"), get("iyz"), get("izz")]])
+    return mass, com, rot @ tensor @ rot.T
+
+
+def merge_fixed_inertials(root: ET.Element) -> dict[str, tuple[float, np.ndarray, np.ndarray]]:
+    """Merge every link's inertial into the moving body it is rigidly attached to (in place).
+
+    Returns {moving link: (mass, CoM, inertia about the CoM)} in that link's frame.
+    """
+    links = {link.get("name"): link for link in root.findall("link")}
+    parent_joint = {j.find("child").get("link"): j for j in root.findall("joint")}
+
+    def anchor(name):
+        """(moving link, rotation, translation) of link `name` relative to its moving body."""
+        rot, pos = np.eye(3), np.zeros(3)
+        while name in parent_joint and parent_joint[name].get("type") == "fixed":
+            joint = parent_joint[name]
+            r_j, p_j = _origin(joint)
+            rot, pos = r_j @ rot, r_j @ pos + p_j
+            name = joint.find("parent").get("link")
+        return name, rot, pos
+
+    sums: dict[str, list] = {}
+    for name, link in links.items():
+        inertial = _inertial(link)
+        if inertial is None:
+            continue
+        mass, com, tensor = inertial
+        body, rot, pos = anchor(name)
+        c = rot @ com + pos
+        acc = sums.setdefault(body, [0.0, np.zeros(3), np.zeros((3, 3))])
+        # Inertia about the body origin: rotated tensor plus the point-mass term.
+        acc[0] += mass
+        acc[1] += mass * c
+        acc[2] += rot @ tensor @ rot.T + mass * (c @ c * np.eye(3) - np.outer(c, c))
+        link.remove(link.find("inertial"))
+    merged = {}
+    for body, (mass, moment, tensor) in sums.items():
+        if mass <= 0:
+            continue
+        com = moment / mass
+        about_com = tensor - mass * (com @ com * np.eye(3) - np.outer(com, com))
+        about_com = 0.5 * (about_com + about_com.T)
+        merged[body] = (mass, com, about_com)
+        element = ET.SubElement(links[body], "inertial")
+        ET.SubElement(element, "origin", xyz=" ".join(f"{v:.12g}" for v in com), rpy="0 0 0")
+        ET.SubElement(element, "mass", value=f"{mass:.12g}")
+        ET.SubElement(element, "inertia", ixx=f"{about_com[0, 0]:.12g}",
+                      ixy=f"{about_com[0, 1]:.12g}", ixz=f"{about_com[0, 2]:.12g}",
+                      iyy=f"{about_com[1, 1]:.12g}", iyz=f"{about_com[1, 2]:.12g}",
+                      izz=f"{about_com[2, 2]:.12g}")
+    return merged
+
+
+def mujoco_ready_urdf(urdf: Path) -> str:
+    """The URDF text with the fixes above (visuals dropped, inertials merged per body)."""
+    root = ET.parse(urdf).getroot()
+    for link in root.findall("link"):
+        for visual in link.findall("visual"):
+            link.remove(visual)
+    merge_fixed_inertials(root)
+    return ET.tostring(root, encoding="unicode")
+
+
+def standing_joint_angles(srdf: Path | None, names: list[str]) -> dict[str, float]:
+    """Joint angles of the SRDF's 'standing' state (empty dict if there is none)."""
+    if srdf is None:
+        return {}
+    root = ET.parse(srdf).getroot()
+    for state in root.findall("group_state"):
+        if state.get("name") == "standing":
+            return {j.get("name"): float(j.get("value")) for j in state.findall("joint")
+                    if j.get("name") in names}
+    return {}
+
+
+# --- the two models -------------------------------------------------------------------------
+
+@dataclass
+class RobotModels:
+    """MuJoCo model (simulation) and pinocchio model (control) of the same URDF.
+
+    Joint vectors of the controller are in *leg order*: feet in plan order (LH, RH, LF, RF),
+    each HAA, HFE, KFE; ``mj_qpos_index``/``mj_dof_index``/``pin_q_index``/``pin_v_index``
+    map them into the two models' vectors.
+    """
+
+    urdf: Path
+    mj_model: object
+    pin_model: object
+    joint_names: list[str]
+    mj_qpos_index: np.ndarray
+    mj_dof_index: np.ndarray
+    mj_actuator_index: np.ndarray
+    pin_q_index: np.ndarray
+    pin_v_index: np.ndarray
+    effort_limit: np.ndarray
+    velocity_limit: np.ndarray
+    position_lower: np.ndarray
+    position_upper: np.ndarray
+    foot_frame_ids: list[int]
+    foot_offset: np.ndarray
+    foot_radius: float
+    foot_geom_ids: list[int]
+    foot_site_ids: list[int]
+    robot_geom_ids: np.ndarray
+    floor_geom_id: int
+    base_body_id: int
+    standing_q: np.ndarray
+    com_offset: np.ndarray
+
+    @property
+    def mass(self) -> float:
+        return float(np.sum(self.mj_model.body_mass))
+
+
+def _build_mujoco(urdf_text: str, mu: float, physics_dt: float, foot_bodies, foot_offset):
+    import mujoco
+
+    spec = mujoco.MjSpec.from_string(urdf_text)
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    spec.compiler.discardvisual = False
+    spec.option.timestep = physics_dt
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.noslip_iterations = 0
+    base = spec.body("base")
+    base.add_freejoint(name="root")
+    for geom in spec.geoms:
+        geom.contype, geom.conaffinity = 1, 0
+        geom.friction = [mu, 0.005, 0.0001]
+        geom.condim = 3
+        geom.rgba = [0.55, 0.55, 0.6, 1.0]
+    world = spec.worldbody
+    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
+                           friction=[mu, 0.005, 0.0001], contype=0, conaffinity=1, condim=3,
+                           rgba=[0.8, 0.8, 0.8, 1], material="grid")
+    spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                               builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+                               rgb1=[0.82, 0.82, 0.8], rgb2=[0.62, 0.64, 0.66],
+                               width=512, height=512)
+    material = spec.add_material(name="grid", texrepeat=[8, 8], reflectance=0.05)
+    material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "grid"
+    world.add_light(pos=[0, 0, 4], dir=[0, 0, -1], diffuse=[0.7, 0.7, 0.7], castshadow=True)
+    for name, body in foot_bodies.items():
+        spec.body(body).add_site(name=f"{name}_foot", pos=list(foot_offset), size=[0.01, 0, 0])
+    spec.worldbody.add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
+                              pos=[0.4, -2.4, 1.2], xyaxes=[1, 0.17, 0, -0.08, 0.45, 0.89])
+    for joint in spec.joints:
+        if joint.type == mujoco.mjtJoint.mjJNT_HINGE:
+            spec.add_actuator(name=joint.name, target=joint.name,
+                              trntype=mujoco.mjtTrn.mjTRN_JOINT, gainprm=[1] + [0] * 9,
+                              biastype=mujoco.mjtBias.mjBIAS_NONE, ctrllimited=1,
+                              ctrlrange=[-1.0, 1.0])
+    spec.visual.global_.offwidth = 1280
+    spec.visual.global_.offheight = 960
+    return spec
+
+
+@lru_cache(maxsize=4)
+def _cached(robot: str, mu: float, physics_dt: float) -> RobotModels:
+    import mujoco
+    import pinocchio as pin
+
+    urdf, srdf = locate_description(robot)
+    pin_model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+    names = [f"{foot}_{j}" for foot in FOOT_ORDER for j in LEG_JOINTS]
+
+    # The foot point: the centre of each foot's collision sphere (in the foot link frame).
+    root = ET.parse(urdf).getroot()
+    foot_link = root.find("link[@name='LF_FOOT']")
+    sphere = [c for c in foot_link.findall("collision") if c.find("geometry/sphere") is not None]
+    foot_offset = _origin(sphere[0])[1]
+    radius = float(sphere[0].find("geometry/sphere").get("radius"))
+    foot_bodies = {foot: f"{foot}_FOOT" for foot in FOOT_ORDER}
+
+    spec = _build_mujoco(mujoco_ready_urdf(urdf), mu, physics_dt, foot_bodies, foot_offset)
+    mj_model = spec.compile()
+
+    jid = [mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
+    aid = [mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in names]
+    pid = [pin_model.getJointId(n) for n in names]
+    effort = np.array([pin_model.effortLimit[pin_model.joints[i].idx_v] for i in pid])
+    velocity = np.array([pin_model.velocityLimit[pin_model.joints[i].idx_v] for i in pid])
+    for k, a in enumerate(aid):
+        mj_model.actuator_ctrlrange[a] = [-effort[k], effort[k]]
+        mj_model.actuator_forcerange[a] = [-effort[k], effort[k]]
+        mj_model.actuator_forcelimited[a] = 1
+
+    site_ids = [mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SITE, f"{f}_foot")
+                for f in FOOT_ORDER]
+    foot_geoms = []
+    for s in site_ids:
+        body = mj_model.site_bodyid[s]
+        site_pos = mj_model.site_pos[s]
+        candidates = [g for g in range(mj_model.ngeom) if mj_model.geom_bodyid[g] == body
+                      and mj_model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE
+                      and np.allclose(mj_model.geom_pos[g], site_pos, atol=1e-6)]
+        if len(candidates) != 1:
+            raise RuntimeError("simulation: could not identify the foot sphere geoms")
+        foot_geoms.append(candidates[0])
+    floor = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    robot_geoms = np.array([g for g in range(mj_model.ngeom) if g != floor])
+
+    frame_ids = [pin_model.getFrameId(f"{foot}_FOOT") for foot in FOOT_ORDER]
+    standing = standing_joint_angles(srdf, names)
+    q = pin.neutral(pin_model)
+    for n, value in standing.items():
+        q[pin_model.joints[pin_model.getJointId(n)].idx_q] = value
+    pin_data = pin_model.createData()
+    com_offset = np.array(pin.centerOfMass(pin_model, pin_data, q))  # base at the origin
+
+    return RobotModels(
+        urdf=urdf, mj_model=mj_model, pin_model=pin_model, joint_names=names,
+        mj_qpos_index=np.array([mj_model.jnt_qposadr[j] for j in jid]),
+        mj_dof_index=np.array([mj_model.jnt_dofadr[j] for j in jid]),
+        mj_actuator_index=np.array(aid),
+        pin_q_index=np.array([pin_model.joints[i].idx_q for i in pid]),
+        pin_v_index=np.array([pin_model.joints[i].idx_v for i in pid]),
+        effort_limit=effort, velocity_limit=velocity,
+        position_lower=np.array([pin_model.lowerPositionLimit[pin_model.joints[i].idx_q]
+                                 for i in pid]),
+        position_upper=np.array([pin_model.upperPositionLimit[pin_model.joints[i].idx_q]
+                                 for i in pid]),
+        foot_frame_ids=frame_ids, foot_offset=foot_offset, foot_radius=radius,
+        foot_geom_ids=foot_geoms, foot_site_ids=site_ids, robot_geom_ids=robot_geoms,
+        floor_geom_id=floor, base_body_id=mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY,
+                                                            "base"),
+        standing_q=np.array([q[pin_model.joints[i].idx_q] for i in pid]),
+        com_offset=com_offset,
+    )
+
+
+def load_models(robot: str = "anymal_c", mu: float = 0.7, physics_dt: float = 0.0005
+                ) -> RobotModels:
+    """Build (once per robot, friction and step) the MuJoCo and pinocchio models."""
+    return _cached(robot, float(mu), float(physics_dt))
