@@ -33,33 +33,37 @@ def _options(debug: Annotated[bool, typer.Option("--debug", help="show traceback
 
 @app.command("robots")
 def robots_command():
-    """List the shipped robots with mass, inertia and nominal stance."""
+    """List the shipped robots with mass, inertia and nominal stance (sources below)."""
     import numpy as np
 
     from ciplan.robots import load_robot, shipped_robots
 
-    table = Table(title="shipped robots (SRB parameters from their URDF)")
-    for column in ("name", "mass kg", "inertia diag kg·m²", "base height m",
-                   "stance L×W m", "μ", "f_N max N", "v max m/s", "min swing s", "source"):
-        table.add_column(column)
+    table = Table(title="shipped robots (SRB parameters from their URDF)", box=None,
+                  pad_edge=False, header_style="bold underline")
+    for column in ("name", "mass\nkg", "Ixx Iyy Izz\nkg·m²", "CoM h\nm", "stance\nL×W m", "μ",
+                   "f_N\nN", "v max\nm/s", "swing\nmin s"):
+        table.add_column(column, no_wrap=True)
+    sources = []
     for name in shipped_robots():
         robot = load_robot(name)
         feet = robot.nominal_feet
         length = feet[2:, 0].mean() - feet[:2, 0].mean()
         width = feet[[0, 2], 1].mean() - feet[[1, 3], 1].mean()
         table.add_row(name, f"{robot.mass:.2f}",
-                      " ".join(f"{v:.3f}" for v in np.diag(robot.inertia_matrix)),
-                      f"{robot.nominal_base_height:.3f}", f"{length:.3f}×{width:.3f}",
+                      " ".join(f"{v:#.3g}" for v in np.diag(robot.inertia_matrix)),
+                      f"{robot.nominal_base_height:.3f}", f"{length:.2f}×{width:.2f}",
                       f"{robot.mu:g}", f"{robot.max_normal_force:.0f}",
-                      f"{robot.max_foot_velocity:g}", f"{robot.min_swing_duration:g}",
-                      robot.source)
+                      f"{robot.max_foot_velocity:.2f}", f"{robot.min_swing_duration:.3f}")
+        sources.append(f"{name}: {robot.source or 'unknown'}")
     console.print(table)
+    console.print("sources:\n  " + "\n  ".join(sources), highlight=False, soft_wrap=True)
 
 
 # Commands of other modules register here: each module exposes ``register(app)`` that adds
 # its commands, with its heavy imports inside the command functions (keep startup fast).
 # (one line per module, e.g. ``from ciplan.verify import register as _r; _r(app)``)
 from ciplan.verify import register as _r; _r(app)  # noqa: E402, E702
+from ciplan.robots.commands import register as _r; _r(app)  # noqa: E402, E702
 
 
 def main(argv: Optional[list[str]] = None) -> None:
