@@ -201,7 +201,11 @@ def viewer_figure(plan, force_scale: float = 0.001, max_frames: int = MAX_FRAMES
                           y=0.02, xanchor="left", yanchor="bottom", pad=dict(r=10, t=10),
                           buttons=[play, pause])],
         sliders=[dict(active=0, x=0.2, y=0.02, len=0.78, xanchor="left", yanchor="bottom",
-                      currentvalue=dict(prefix="t = ", suffix=" s", visible=True),
+                      currentvalue=dict(prefix="t = ", suffix=" s", visible=True,
+                                        font=dict(size=14, color="#222")),
+                      # one step per frame: per-step labels would overlap, the current
+                      # value above the slider shows the time instead
+                      font=dict(color="rgba(0,0,0,0)"), ticklen=3,
                       pad=dict(t=10, b=10), steps=slider_steps)],
     )
     return figure
