@@ -64,6 +64,7 @@ def robots_command():
 # (one line per module, e.g. ``from ciplan.verify import register as _r; _r(app)``)
 from ciplan.verify import register as _r; _r(app)  # noqa: E402, E702
 from ciplan.robots.commands import register as _r; _r(app)  # noqa: E402, E702
+from ciplan.viz.commands import register as _r; _r(app)  # noqa: E402, E702
 
 
 def main(argv: Optional[list[str]] = None) -> None:
