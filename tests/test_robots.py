@@ -1,0 +1,227 @@
+"""Shipped robot files, the loader's errors, and (with pinocchio) the URDF derivation."""
+
+from __future__ import annotations
+
+import tomllib
+from importlib import resources
+
+import numpy as np
+import pytest
+
+from ciplan.errors import InputError
+from ciplan.robots import FOOT_NAMES, load_robot, shipped_robots
+
+SHIPPED = shipped_robots()
+
+
+def test_the_urdf_derived_robots_are_shipped():
+    assert {"anymal_c", "anymal_b", "hyq", "go1"} <= set(SHIPPED)
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_robot_is_consistent(name):
+    robot = load_robot(name)
+    assert robot.name == name
+    assert robot.source.startswith("example-robot-data")
+    assert np.linalg.eigvalsh(robot.inertia_matrix).min() > 0
+    # Triangle inequality of a physical rigid body's principal moments.
+    moments = np.linalg.eigvalsh(robot.inertia_matrix)
+    assert moments[0] + moments[1] >= moments[2]
+    feet = robot.nominal_feet
+    assert list(robot.feet) == list(FOOT_NAMES)
+    assert np.all(robot.box_min < feet) and np.all(feet < robot.box_max)
+    assert np.all(feet[:, 2] < 0)  # feet below the CoM ...
+    assert np.allclose(feet[:, 2], -robot.nominal_base_height, atol=1e-4)  # ... on the ground
+    assert np.all(robot.box_max[:, 2] < 0)
+    # LH, RH behind LF, RF; LH, LF on the left.
+    assert feet[0, 0] < 0 < feet[2, 0] and feet[1, 0] < 0 < feet[3, 0]
+    assert feet[0, 1] > 0 > feet[1, 1] and feet[2, 1] > 0 > feet[3, 1]
+    assert robot.min_swing_duration == robot.min_stance_duration > 0
+    # Legs can hold the robot: four feet bear at least the weight.
+    assert 4 * robot.max_normal_force > robot.weight
+
+
+def test_anymal_c_numbers_are_the_urdf_ones():
+    robot = load_robot("anymal_c")
+    assert robot.mass == pytest.approx(52.13485, abs=1e-4)
+    assert robot.source != "provisional"
+    assert robot.min_swing_duration == pytest.approx(0.2, abs=1e-3)
+
+
+def test_unknown_robot_names_the_known_ones():
+    with pytest.raises(InputError, match=r"unknown robot 'no_such_robot'; known robots: .*anymal_c"):
+        load_robot("no_such_robot")
+
+
+def test_missing_robot_file(tmp_path):
+    with pytest.raises(InputError, match="robot file not found"):
+        load_robot(tmp_path / "absent.toml")
+
+
+def _shipped_dict(name: str) -> dict:
+    text = (resources.files("ciplan.robots") / "data" / f"{name}.toml").read_text()
+    return tomllib.loads(text)
+
+
+def test_malformed_robot_file_is_an_input_error(tmp_path):
+    path = tmp_path / "broken.toml"
+    path.write_text("name = \"broken\"\nmass = [1,\n")
+    with pytest.raises(InputError, match=r"broken.toml: not valid TOML"):
+        load_robot(path)
+
+
+@pytest.mark.parametrize(("change", "field"), [
+    (lambda d: d.update(mass=-1.0), "mass"),
+    (lambda d: d.update(inertia=[[1, 0, 0], [0, -1, 0], [0, 0, 1]]), "inertia"),
+    (lambda d: d["feet"].pop("RF"), "feet"),
+    (lambda d: d.update(wheels=4), "wheels"),
+])
+def test_invalid_robot_fields_are_named(tmp_path, change, field):
+    data = _shipped_dict("anymal_c")
+    change(data)
+    import tomli_w
+
+    path = tmp_path / "bad.toml"
+    path.write_text(tomli_w.dumps(data))
+    with pytest.raises(InputError, match=rf"bad.toml: field '{field}"):
+        load_robot(path)
+
+
+# --- derivation from the URDF (needs the robots extra) --------------------------------------
+
+@pytest.fixture(scope="module")
+def anymal_c_derivation():
+    pytest.importorskip("pinocchio")
+    from ciplan.robots.urdf_import import derive_robot
+
+    try:
+        return derive_robot("anymal_c")
+    except InputError as error:  # example-robot-data missing
+        pytest.skip(str(error))
+
+
+@pytest.mark.robots
+def test_regenerated_anymal_c_matches_shipped_file(anymal_c_derivation):
+    """Tolerances: 1e-4 kg, 1e-5 kg m^2, 1e-4 m, 1 N, 0.01 m/s, 1 ms (the file is rounded)."""
+    fresh = anymal_c_derivation.robot
+    shipped = load_robot("anymal_c")
+    assert fresh.mass == pytest.approx(shipped.mass, abs=1e-4)
+    np.testing.assert_allclose(fresh.inertia_matrix, shipped.inertia_matrix, atol=1e-5)
+    assert fresh.nominal_base_height == pytest.approx(shipped.nominal_base_height, abs=1e-4)
+    np.testing.assert_allclose(fresh.nominal_feet, shipped.nominal_feet, atol=1e-4)
+    np.testing.assert_allclose(fresh.box_min, shipped.box_min, atol=1e-4)
+    np.testing.assert_allclose(fresh.box_max, shipped.box_max, atol=1e-4)
+    assert fresh.mu == shipped.mu
+    assert fresh.max_normal_force == pytest.approx(shipped.max_normal_force, abs=1.0)
+    assert fresh.max_foot_velocity == pytest.approx(shipped.max_foot_velocity, abs=0.01)
+    assert fresh.min_swing_duration == pytest.approx(shipped.min_swing_duration, abs=1e-3)
+
+
+@pytest.mark.robots
+def test_mass_is_the_sum_of_urdf_link_masses(anymal_c_derivation):
+    import pinocchio as pin
+
+    from ciplan.robots.urdf_import import ERD_ROBOTS, erd_models_dir
+
+    model = pin.buildModelFromUrdf(str(erd_models_dir() / ERD_ROBOTS["anymal_c"].urdf),
+                                   pin.JointModelFreeFlyer())
+    link_masses = sum(inertia.mass for inertia in model.inertias)
+    assert anymal_c_derivation.link_mass_sum == pytest.approx(link_masses, rel=1e-12)
+    assert anymal_c_derivation.robot.mass == pytest.approx(link_masses, abs=1e-5)
+
+
+@pytest.mark.robots
+def test_anymal_c_leg_length_constant_is_current(anymal_c_derivation):
+    from ciplan.robots.urdf_import import ANYMAL_C_LEG_LENGTH
+
+    assert anymal_c_derivation.leg_length == pytest.approx(ANYMAL_C_LEG_LENGTH, abs=1e-4)
+
+
+@pytest.mark.robots
+def test_inertia_is_ccrba_about_the_com_in_base_axes(anymal_c_derivation):
+    """Independent check: sum of link inertias shifted to the CoM (parallel axis theorem)."""
+    import pinocchio as pin
+
+    from ciplan.robots.urdf_import import ERD_ROBOTS, erd_models_dir
+
+    base = erd_models_dir()
+    model = pin.buildModelFromUrdf(str(base / ERD_ROBOTS["anymal_c"].urdf),
+                                   pin.JointModelFreeFlyer())
+    pin.loadReferenceConfigurations(model, str(base / ERD_ROBOTS["anymal_c"].srdf), False)
+    q = np.array(model.referenceConfigurations["standing"])
+    q[:7] = [0, 0, 0, 0, 0, 0, 1]
+    data = model.createData()
+    pin.forwardKinematics(model, data, q)
+    com = pin.centerOfMass(model, data, q)
+    total = np.zeros((3, 3))
+    for joint in range(1, model.njoints):
+        placement = data.oMi[joint]
+        inertia = model.inertias[joint]
+        rotation = placement.rotation
+        centre = placement.act(inertia.lever) - com
+        total += rotation @ inertia.inertia @ rotation.T
+        total += inertia.mass * (centre @ centre * np.eye(3) - np.outer(centre, centre))
+    np.testing.assert_allclose(anymal_c_derivation.robot.inertia_matrix, total, atol=2e-6)
+
+
+@pytest.mark.robots
+def test_boxes_are_mirror_symmetric(anymal_c_derivation):
+    robot = anymal_c_derivation.robot
+    # Left/right mirror about the CoM's y (the CoM sits 0.1 mm left of the base's x-z plane).
+    mid = 0.5 * (robot.nominal_feet[0, 1] + robot.nominal_feet[1, 1])
+    np.testing.assert_allclose(robot.box_min[0, 1] - mid, -(robot.box_max[1, 1] - mid), atol=2e-5)
+    np.testing.assert_allclose(robot.box_min[:, 2], robot.box_min[0, 2], atol=2e-5)
+
+
+@pytest.mark.robots
+def test_import_command_writes_a_loadable_file(tmp_path, anymal_c_derivation):
+    from ciplan.cli import main
+
+    out = tmp_path / "go1_copy.toml"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["robot", "import", "go1", "--out", str(out), "--name", "go1_copy"])
+    assert exit_info.value.code in (0, None)
+    robot = load_robot(out)
+    assert robot.name == "go1_copy"
+    shipped = load_robot("go1")
+    assert robot.mass == shipped.mass
+    np.testing.assert_allclose(robot.box_max, shipped.box_max, atol=1e-4)
+    assert out.read_text().startswith("# go1_copy: single-rigid-body parameters")
+
+
+@pytest.mark.robots
+@pytest.mark.parametrize(("args", "message"), [
+    (["no_such_robot"], "unknown robot 'no_such_robot'"),
+    (["anymal_c", "--state", "crouching"], "no state 'crouching'"),
+    (["anymal_c", "--feet", "LH=LH_FOOT"], "feet must map exactly"),
+    (["anymal_c", "--feet", "LH"], "--feet: expected"),
+    (["anymal_c", "--mu", "-1"], "--mu must be positive"),
+])
+def test_import_command_bad_input(tmp_path, capsys, anymal_c_derivation, args, message):
+    from ciplan.cli import main
+
+    out = tmp_path / "robot.toml"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["robot", "import", *args, "--out", str(out)])
+    assert exit_info.value.code == 2
+    error = capsys.readouterr().err
+    assert message in error and len(error.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+@pytest.mark.robots
+def test_urdf_path_needs_srdf_and_feet(tmp_path, anymal_c_derivation):
+    from ciplan.robots.urdf_import import ERD_ROBOTS, derive_robot, erd_models_dir
+
+    urdf = erd_models_dir() / ERD_ROBOTS["anymal_c"].urdf
+    with pytest.raises(InputError, match="needs --srdf"):
+        derive_robot(urdf)
+    srdf = erd_models_dir() / ERD_ROBOTS["anymal_c"].srdf
+    with pytest.raises(InputError, match="needs --feet"):
+        derive_robot(urdf, srdf=srdf)
+    with pytest.raises(InputError, match="no frame 'NOPE'"):
+        derive_robot(urdf, srdf=srdf, feet={**ERD_ROBOTS["anymal_c"].feet, "RF": "NOPE"})
+    garbage = tmp_path / "garbage.urdf"
+    garbage.write_text("<robot")
+    with pytest.raises(InputError, match="not a readable URDF"):
+        derive_robot(garbage, srdf=srdf, feet=ERD_ROBOTS["anymal_c"].feet)
