@@ -103,7 +103,8 @@ def test_euler_rate_matrix_gives_world_angular_velocity(seed):
     from ciplan.model.rotations import euler_rate_matrix
 
     rng = np.random.default_rng(seed)
-    theta = np.array([rng.uniform(-np.pi, np.pi), rng.uniform(-1.3, 1.3), rng.uniform(-np.pi, np.pi)])
+    theta = np.array([rng.uniform(-np.pi, np.pi), rng.uniform(-1.3, 1.3),
+                      rng.uniform(-np.pi, np.pi)])
     omega = rng.normal(0, 1, 3)
     theta_dot = np.asarray(euler_rate_matrix(theta)).reshape(3, 3) @ omega
     h = 1e-6
@@ -140,9 +141,10 @@ def angular_momentum(x) -> np.ndarray:
     return r @ ROBOT.inertia_matrix @ r.T @ x[9:12]
 
 
-# RK4 at dt = 1e-3 over 1 s conserves I_W ω to rounding level (measured: 3e-15 to 8e-15
-# relative for the cases below); 1e-9 leaves a wide margin and still catches a wrong T(θ)
-# (measured 1e-2) or a sign error in the gyroscopic term (measured 2e-1).
+# RK4 at dt = 1e-3 over 1 s conserves I_W ω to rounding level (measured below 1e-14 relative
+# for the cases below; the error shrinks as dt⁴: 2e-12 at dt = 1e-2, 2e-8 at dt = 1e-1).
+# 1e-9 leaves a wide margin and still catches a wrong T(θ) (measured 1e-2) or a sign error
+# in the gyroscopic term (measured 2e-1).
 MOMENTUM_RTOL = 1e-9
 
 

@@ -238,8 +238,11 @@ def test_modes_not_binary_and_disagreeing_with_forces(standing):
 
 
 def test_kinematic_box(standing):
+    """Raise the base so that the feet end up 5 cm below the lowest corner of their boxes."""
     plan = variant(standing)
-    plan.base_position[:, 2] += 0.15  # feet 0.67 m below the CoM, box ends at 0.62 m
+    box_bottom = max(foot["box_min"][2] for foot in plan.robot["feet"].values())  # base frame
+    below_com = plan.base_position[0, 2] - plan.foot_position[0, :, 2].min()
+    plan.base_position[:, 2] += -box_bottom - below_com + 0.05
     report = verify(plan)
     assert failed_names(report) == {"kinematic_box"}
     assert check(report, "kinematic_box").value == pytest.approx(0.05)
@@ -318,7 +321,8 @@ def test_complementarity_products_from_plan_and_from_arrays(standing):
     plan = variant(standing)
     plan.foot_position[:, LF, 2] += 0.01
     from_plan = complementarity_products(plan)
-    arrays = {name: getattr(plan, name) for name in ("foot_position", "foot_velocity", "foot_force")}
+    arrays = {name: getattr(plan, name)
+              for name in ("foot_position", "foot_velocity", "foot_force")}
     from_arrays = complementarity_products(arrays, plan.robot, plan.terrain)
     for key in ("normal_force", "gap", "tangential_speed", "force_gap", "force_slip", "loaded"):
         assert from_arrays[key].shape == (plan.n_intervals, 4)
@@ -481,3 +485,36 @@ def test_example_script_writes_a_passing_plan(tmp_path):
     subprocess.run([sys.executable, str(script), str(out)], check=True, capture_output=True,
                    timeout=120)
     assert verify(load_plan(out)).passed
+
+
+def test_complementarity_products_on_a_sloped_terrain():
+    """The generic Terrain path (no NumPy shortcuts): a plane rising along x with slope 1."""
+    import casadi as ca
+
+    from ciplan.terrain import Terrain
+
+    class Ramp(Terrain):
+        name = "ramp"
+
+        def height(self, x, y):
+            return x
+
+        def normal(self, x, y):
+            return ca.DM([-1.0, 0.0, 1.0]) / np.sqrt(2.0)
+
+    n = 3
+    positions = np.zeros((n + 1, 4, 3))
+    positions[..., 0] = 1.0
+    positions[..., 2] = 1.05                      # 5 cm above the ramp (vertical gap)
+    velocities = np.zeros((n + 1, 4, 3))
+    velocities[..., 0] = 1.0                      # along the normal's tangent t1 and ...
+    velocities[..., 2] = 1.0                      # ... up the ramp: |v_T| = √2
+    forces = np.zeros((n, 4, 3))
+    forces[..., 2] = 10.0 * np.sqrt(2.0)          # normal component 10 N
+    products = complementarity_products(
+        {"foot_position": positions, "foot_velocity": velocities, "foot_force": forces},
+        "anymal_c", Ramp())
+    np.testing.assert_allclose(products["gap"], 0.05)
+    np.testing.assert_allclose(products["normal_force"], 10.0)
+    np.testing.assert_allclose(products["tangential_speed"], np.sqrt(2.0))
+    np.testing.assert_allclose(products["force_gap"], 0.5)

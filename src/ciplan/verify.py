@@ -90,9 +90,11 @@ class Tolerances:
         for item in fields(self):
             value = getattr(self, item.name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise InputError(f"tolerance '{item.name}' must be a finite number ≥ 0, got {value!r}")
+                raise InputError(f"tolerance '{item.name}' must be a finite number ≥ 0, "
+                                 f"got {value!r}")
         if int(self.rk4_substeps) != self.rk4_substeps or self.rk4_substeps < 1:
-            raise InputError(f"tolerance 'rk4_substeps' must be a positive integer, got {self.rk4_substeps!r}")
+            raise InputError("tolerance 'rk4_substeps' must be a positive integer, "
+                             f"got {self.rk4_substeps!r}")
 
 
 @dataclass
@@ -223,9 +225,11 @@ def _rotation(euler_zyx: np.ndarray) -> np.ndarray:
     def stack(rows):
         return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
 
-    rz = stack([[np.cos(yaw), -np.sin(yaw), zero], [np.sin(yaw), np.cos(yaw), zero], [zero, zero, one]])
-    ry = stack([[np.cos(pitch), zero, np.sin(pitch)], [zero, one, zero], [-np.sin(pitch), zero, np.cos(pitch)]])
-    rx = stack([[one, zero, zero], [zero, np.cos(roll), -np.sin(roll)], [zero, np.sin(roll), np.cos(roll)]])
+    cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+    cr, sr = np.cos(roll), np.sin(roll)
+    rz = stack([[cy, -sy, zero], [sy, cy, zero], [zero, zero, one]])
+    ry = stack([[cp, zero, sp], [zero, one, zero], [-sp, zero, cp]])
+    rx = stack([[one, zero, zero], [zero, cr, -sr], [zero, sr, cr]])
     return rz @ ry @ rx
 
 
@@ -373,7 +377,8 @@ def gait_ascii(contact_bool: np.ndarray, t: np.ndarray, width: int = 80) -> str:
     edges = np.linspace(0, n, columns + 1).round().astype(int)
     rows = []
     for i, name in enumerate(FOOT_NAMES):
-        cells = ["█" if contact[a:b, i].mean() >= 0.5 else "·" for a, b in zip(edges[:-1], edges[1:])]
+        cells = ["█" if contact[a:b, i].mean() >= 0.5 else "·"
+                 for a, b in zip(edges[:-1], edges[1:])]
         rows.append(f"{name}  {''.join(cells)}")
     start, stop = f"{t[0]:.2f} s", f"{t[-1]:.2f} s"
     axis = start + " " * max(1, columns - len(start) - len(stop)) + stop
@@ -509,7 +514,8 @@ def verify(plan: "Plan", tolerances: Tolerances | None = None) -> VerificationRe
     info["rk4_rollout_final_base_position_drift_m"] = float(
         np.linalg.norm(x[:3, 0] - plan.base_position[-1]))
     info["rk4_note"] = ("RK4 figures measure the forward-Euler discretization error of the "
-                        f"plan ({substeps} substeps per interval, input held); not a pass/fail check")
+                        f"plan ({substeps} substeps per interval, input held); "
+                        "not a pass/fail check")
 
     # gait, from the forces and from the modes
     from_forces = loaded
@@ -537,7 +543,8 @@ def register(app) -> None:
     @app.command("verify")
     def verify_command(
         plan: Annotated[Path, typer.Argument(help="plan file (.npz) to check")],
-        json_output: Annotated[bool, typer.Option("--json", help="print the report as JSON")] = False,
+        json_output: Annotated[bool, typer.Option("--json",
+                                                  help="print the report as JSON")] = False,
     ):
         """Check a plan independently: dynamics, contact, friction, limits, goal, modes.
 
@@ -556,8 +563,9 @@ def register(app) -> None:
             console.print("gait (contact from forces):", highlight=False)
             console.print(report.gait["diagram"], highlight=False)
             if "diagram_from_modes" in report.gait:
-                console.print(f"modes disagree with forces in {report.gait['modes_disagree_steps']} "
-                              "foot-steps; gait from modes:", highlight=False)
+                steps = report.gait["modes_disagree_steps"]
+                console.print(f"modes disagree with forces in {steps} foot-steps; "
+                              "gait from modes:", highlight=False)
                 console.print(report.gait["diagram_from_modes"], highlight=False)
             console.print("info (not judged): " + ", ".join(
                 f"{key} = {value:.3g}" if isinstance(value, float) else f"{key} = {value}"
