@@ -155,6 +155,14 @@ def test_broken_dynamics_step(standing):
     assert worst.where == "k=22, base_position z"
 
 
+def test_broken_foot_dynamics_names_the_foot(standing):
+    plan = variant(standing)
+    plan.foot_velocity[31, RH, 1] += 0.01
+    report = verify(plan)
+    assert failed_names(report) >= {"dynamics"}
+    assert check(report, "dynamics").where == "RH, k=30, foot_velocity y"
+
+
 def test_small_dynamics_defect_within_tolerance(standing):
     plan = variant(standing)
     plan.base_linear_velocity[23, 0] += 1e-7

@@ -255,14 +255,15 @@ def _where_foot(index, empty: str = "—") -> str:
     return f"{FOOT_NAMES[foot]}, k={k}"
 
 
-def _state_entry_names() -> list[str]:
+def _state_entry_where(k: int, entry: int) -> str:
+    """Where a state entry sits: "k=3, base_position z" or "LF, k=3, foot_velocity x"."""
     names = []
     for block, labels in (("base_position", "xyz"), ("base_euler_zyx", ("yaw", "pitch", "roll")),
                           ("base_linear_velocity", "xyz"), ("base_angular_velocity", "xyz")):
-        names += [f"{block} {label}" for label in labels]
+        names += [f"k={k}, {block} {label}" for label in labels]
     for block in ("foot_position", "foot_velocity"):
-        names += [f"{foot} {block} {axis}" for foot in FOOT_NAMES for axis in "xyz"]
-    return names
+        names += [f"{foot}, k={k}, {block} {axis}" for foot in FOOT_NAMES for axis in "xyz"]
+    return names[entry]
 
 
 def _wrap_angle(angle: float) -> float:
@@ -431,7 +432,7 @@ def verify(plan: "Plan", tolerances: Tolerances | None = None) -> VerificationRe
     predicted = np.asarray(model.f_dt.map(n)(states[:-1].T, inputs.T, dt[None, :])).T
     defect = np.abs(states[1:] - predicted)
     value, (k, entry) = _worst(defect)
-    add("dynamics", value, tol.dynamics_defect, "mixed", f"k={k}, {_state_entry_names()[entry]}")
+    add("dynamics", value, tol.dynamics_defect, "mixed", _state_entry_where(k, entry))
 
     # contact consistency (time-stepping: force k against the foot state at sample k+1)
     products = complementarity_products(plan, robot, terrain, tol)
@@ -507,7 +508,7 @@ def verify(plan: "Plan", tolerances: Tolerances | None = None) -> VerificationRe
     rk4_defect = np.abs(states[1:] - rk4_next)
     value, (k, entry) = _worst(rk4_defect)
     info["rk4_defect_max"] = value
-    info["rk4_defect_where"] = f"k={k}, {_state_entry_names()[entry]}"
+    info["rk4_defect_where"] = _state_entry_where(k, entry)
     x = states[0][:, None]
     for k in range(n):
         x = _rk4_step(model.f_ct, x, inputs[k][:, None], dt[k:k + 1], substeps)
