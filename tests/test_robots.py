@@ -196,13 +196,14 @@ def test_import_command_writes_a_loadable_file(tmp_path, anymal_c_derivation):
     (["anymal_c", "--feet", "LH=LH_FOOT"], "feet must map exactly"),
     (["anymal_c", "--feet", "LH"], "--feet: expected"),
     (["anymal_c", "--mu", "-1"], "--mu must be positive"),
+    (["anymal_c", "--out", "."], "is a folder"),
 ])
 def test_import_command_bad_input(tmp_path, capsys, anymal_c_derivation, args, message):
     from ciplan.cli import main
 
     out = tmp_path / "robot.toml"
     with pytest.raises(SystemExit) as exit_info:
-        main(["robot", "import", *args, "--out", str(out)])
+        main(["robot", "import", *args, *([] if "--out" in args else ["--out", str(out)])])
     assert exit_info.value.code == 2
     error = capsys.readouterr().err
     assert message in error and len(error.strip().splitlines()) == 1

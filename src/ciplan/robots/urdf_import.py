@@ -595,5 +595,10 @@ def write_robot(derivation: Derivation, out: str | Path) -> Path:
     text = robot_toml(derivation)
     robot_from_dict(tomllib.loads(text), "generated robot file")
     out = Path(out)
-    write_text_atomic(out, text)
+    if out.is_dir():
+        raise InputError(f"--out {out} is a folder; give a .toml file path")
+    try:
+        write_text_atomic(out, text)
+    except OSError as error:
+        raise InputError(f"cannot write {out}: {error.strerror or error}") from None
     return out
