@@ -226,3 +226,22 @@ def test_urdf_path_needs_srdf_and_feet(tmp_path, anymal_c_derivation):
     garbage.write_text("<robot")
     with pytest.raises(InputError, match="not a readable URDF"):
         derive_robot(garbage, srdf=srdf, feet=ERD_ROBOTS["anymal_c"].feet)
+
+
+@pytest.mark.robots
+def test_random_points_of_the_anymal_c_boxes_are_reachable(anymal_c_derivation):
+    """Beyond the 5x5x5 grid the derivation checks: random box points, IK from standing."""
+    import pinocchio as pin
+
+    from ciplan.robots.urdf_import import ERD_ROBOTS, _Importer, erd_models_dir
+
+    known, base = ERD_ROBOTS["anymal_c"], erd_models_dir()
+    importer = _Importer(base / known.urdf, base / known.srdf, known.feet, "standing")
+    com = pin.centerOfMass(importer.model, importer.data, importer.q0).copy()
+    robot = load_robot("anymal_c")
+    rng = np.random.default_rng(1)
+    for index, leg in enumerate(importer.legs):
+        for _ in range(40):
+            point = rng.uniform(robot.box_min[index], robot.box_max[index]) + com
+            centre = point + np.array([0.0, 0.0, leg.radius])
+            assert importer._ik(leg, centre, [importer.q0[leg.q_index]]), (leg.name, point - com)
