@@ -543,7 +543,7 @@ def register(app) -> None:
 
     @app.command("verify")
     def verify_command(
-        plan: Annotated[Path, typer.Argument(help="plan file (.npz) to check")],
+        plan: Annotated[Path, typer.Argument(metavar="PLAN", help="plan file (.npz) to check")],
         json_output: Annotated[bool, typer.Option("--json",
                                                   help="print the report as JSON")] = False,
     ):
