@@ -14,9 +14,11 @@ Per control tick (``SimSettings.control_rate``):
    PD correction (CoM position/velocity, orientation/angular velocity) scaled by the
    robot's mass and centroidal inertia, distributed with friction pyramids and normal force
    bounds, staying close to the plan's forces (quadprog through qpsolvers).
-4. **Feed-forward torques**: ``τ_ff = h_j(q, v) − Σ_stance J_iᵀ f_i``, with ``h`` the
-   nonlinear effects (gravity and Coriolis) of the floating-base model and ``f_i`` the force
-   of the ground on foot i (hence the minus sign: the leg pushes the ground with −f_i).
+4. **Feed-forward torques**: ``τ_ff = h_j(q, v) + M_jj q̈_ref − Σ_stance J_iᵀ f_i``, with
+   ``h`` the nonlinear effects (gravity and Coriolis) of the floating-base model, ``M_jj``
+   the joint block of its mass matrix, ``q̈_ref`` the swing legs' joint accelerations for
+   the plan's foot accelerations, and ``f_i`` the force of the ground on foot i (hence the
+   minus sign: the leg pushes the ground with −f_i).
 
 At the physics rate, the drives' loop adds joint PD toward the IK references:
 ``τ = τ_ff + K_p (q_ref − q) + K_d (q̇_ref − q̇)``, clipped to the URDF effort limits.
@@ -68,6 +70,14 @@ def skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b over the last axis (faster than np.cross for small arrays)."""
+    a, b = np.asarray(a), np.asarray(b)
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
 @dataclass
 class Reference:
     """The plan at one instant (world frame)."""
@@ -79,6 +89,7 @@ class Reference:
     angular_velocity: np.ndarray
     feet: np.ndarray
     feet_velocity: np.ndarray
+    feet_acceleration: np.ndarray
     forces: np.ndarray
     stance: np.ndarray
 
@@ -119,6 +130,7 @@ class PlanReference:
             angular_velocity=np.zeros(3) if after else self._lerp(p.base_angular_velocity, t),
             feet=self._lerp(p.foot_position, t),
             feet_velocity=np.zeros((4, 3)) if after else self._lerp(p.foot_velocity, t),
+            feet_acceleration=np.zeros((4, 3)) if after else p.foot_acceleration[k].copy(),
             forces=p.foot_force[k].copy(), stance=self.stance[k].copy(),
         )
 
@@ -153,6 +165,7 @@ class Kinematics:
         pin.updateFramePlacements(self.model, self.data)
         pin.centerOfMass(self.model, self.data, q, v, False)
         self.nle = pin.nonLinearEffects(self.model, self.data, q, v)
+        self.mass_matrix = pin.crba(self.model, self.data, q)
         self.q, self.v = q, v
 
     def feet(self) -> tuple[np.ndarray, np.ndarray]:
@@ -174,25 +187,35 @@ class Kinematics:
         self.pin.ccrba(self.model, self.data, q, np.zeros(self.model.nv))
         return np.array(self.data.Ig.inertia)
 
-    def leg_ik(self, base_position, base_rotation, targets, guess, iterations=12, tol=1e-6):
+    def leg_ik(self, base_position, base_rotation, targets, guess, iterations=12, tol=1e-6,
+               legs=(0, 1, 2, 3), max_step=0.3):
         """Joint angles (12, leg order) putting each foot-sphere centre at targets (4, 3).
 
-        Damped Newton per leg from `guess`, clipped to the joint limits.
+        Damped Newton per leg (only `legs`; the others keep `guess`), steps of at most
+        `max_step` rad, clipped to the joint limits. An unreachable target gives the closest
+        reachable posture.
         """
         pin = self.pin
         joints = guess.copy()
-        lower, upper = self.models.position_lower, self.models.position_upper
+        legs = list(legs)
+        if not legs:
+            return joints
+        # Joint limits, narrowed to half a turn around the standing posture for the joints
+        # that can turn several times (the flexion joints): IK never flips a knee.
+        lower = np.maximum(self.models.position_lower, self.models.standing_q - np.pi / 2)
+        upper = np.minimum(self.models.position_upper, self.models.standing_q + np.pi / 2)
         for _ in range(iterations):
             q = self.configuration(base_position, base_rotation, joints)
             pin.computeJointJacobians(self.model, self.data, q)
             pin.updateFramePlacements(self.model, self.data)
             positions, jacobians = self.feet()
             error = targets - positions
-            if np.max(np.abs(error)) < tol:
+            if np.max(np.abs(error[legs])) < tol:
                 break
-            for leg in range(4):
+            for leg in legs:
                 jac = jacobians[leg][:, self.leg_v[leg]]
-                step = np.linalg.solve(jac.T @ jac + 1e-6 * np.eye(3), jac.T @ error[leg])
+                step = np.linalg.solve(jac.T @ jac + 1e-4 * np.eye(3), jac.T @ error[leg])
+                step *= min(1.0, max_step / max(np.max(np.abs(step)), 1e-12))
                 sl = slice(3 * leg, 3 * leg + 3)
                 joints[sl] = np.clip(joints[sl] + step, lower[sl], upper[sl])
         return joints
@@ -218,7 +241,7 @@ class WholeBodyController:
     def base_reference(self, ref: Reference) -> tuple[np.ndarray, np.ndarray]:
         """Base-link position and linear velocity for the plan's CoM reference."""
         arm = ref.rotation @ self.models.com_offset
-        return ref.com - arm, ref.com_velocity - np.cross(ref.angular_velocity, arm)
+        return ref.com - arm, ref.com_velocity - cross(ref.angular_velocity, arm)
 
     def initial_joints(self, ref: Reference) -> tuple[np.ndarray, np.ndarray]:
         """Joint angles and velocities that put the feet at the plan's initial feet."""
@@ -230,15 +253,21 @@ class WholeBodyController:
         feet, jac = self.kin.feet()
         velocities = np.zeros(12)
         for leg in range(4):
-            relative = ref.feet_velocity[leg] - base_velocity - np.cross(
+            relative = ref.feet_velocity[leg] - base_velocity - cross(
                 ref.angular_velocity, feet[leg] - base)
             velocities[3 * leg:3 * leg + 3] = np.linalg.lstsq(
                 jac[leg][:, self.kin.leg_v[leg]], relative, rcond=None)[0]
         self.joint_ref = joints
         return joints, velocities
 
-    def compute(self, t: float, q: np.ndarray, v: np.ndarray) -> dict:
-        """Controller outputs at time t for the pinocchio state (q, v)."""
+    def compute(self, t: float, q: np.ndarray, v: np.ndarray,
+                in_contact: np.ndarray | None = None) -> dict:
+        """Controller outputs at time t for the pinocchio state (q, v).
+
+        `in_contact` (4 bools) tells which feet touch the ground. A foot in planned stance
+        carries force only once it touches (or is within ``touchdown_height``); until then it
+        keeps descending toward its planned foothold (a late touchdown).
+        """
         s = self.settings
         ref = self.reference.at(t)
         kin = self.kin
@@ -251,44 +280,61 @@ class WholeBodyController:
         base = q[:3]
         base_velocity = rot @ v[:3]
 
+        # --- support feet: planned stance and touching (or about to)
+        planned = ref.stance
+        touching = np.ones(4, bool) if in_contact is None else np.asarray(in_contact, bool)
+        near = feet[:, 2] - self.models.foot_radius < s.touchdown_height
+        stance = planned & (touching | near)
+        late = planned & ~stance
+
         # --- inverse kinematics: stance legs on the reference base, swing on the measured
-        stance = ref.stance
         base_ref, base_ref_velocity = self.base_reference(ref)
         targets = ref.feet + self.foot_lift
-        ik_stance = kin.leg_ik(base_ref, ref.rotation, targets, self.joint_ref, iterations=3)
-        ik_swing = kin.leg_ik(base, rot, targets, self.joint_ref, iterations=3)
-        joints = np.where(np.repeat(stance, 3), ik_stance, ik_swing)
+        targets[late, 2] -= s.touchdown_depth
+        ref.feet_velocity[late] = np.array([0.0, 0.0, -s.touchdown_speed])
+        ref.feet_acceleration[late] = 0.0
+        joints = kin.leg_ik(base_ref, ref.rotation, targets, self.joint_ref, iterations=3,
+                            legs=np.flatnonzero(stance))
+        joints = kin.leg_ik(base, rot, targets, joints, iterations=3,
+                            legs=np.flatnonzero(~stance))
         self.joint_ref = joints
         kin.update(q, v)  # restore the measured state's kinematics
         joint_velocity_ref = np.zeros(12)
+        joint_acceleration_ref = np.zeros(12)
         for leg in range(4):
             if stance[leg]:
                 b, bv, w = base_ref, base_ref_velocity, ref.angular_velocity
             else:
                 b, bv, w = base, base_velocity, omega
-            relative = ref.feet_velocity[leg] - bv - np.cross(w, feet[leg] - b)
+            relative = ref.feet_velocity[leg] - bv - cross(w, feet[leg] - b)
             jl = jac[leg][:, kin.leg_v[leg]]
-            joint_velocity_ref[3 * leg:3 * leg + 3] = np.linalg.solve(
-                jl.T @ jl + 1e-4 * np.eye(3), jl.T @ relative)
+            damped = np.linalg.solve(jl.T @ jl + 1e-4 * np.eye(3), jl.T)
+            joint_velocity_ref[3 * leg:3 * leg + 3] = damped @ relative
+            if not stance[leg]:  # swing: the plan's foot acceleration, base taken as steady
+                joint_acceleration_ref[3 * leg:3 * leg + 3] = damped @ ref.feet_acceleration[leg]
 
         # --- desired wrench about the CoM and its distribution over the stance feet
         forces = np.zeros((4, 3))
         if np.any(stance):
-            plan_forces = np.where(stance[:, None], ref.forces, 0.0)
+            plan_forces = np.where(planned[:, None], ref.forces, 0.0)
             inertia = kin.centroidal_inertia(q)
             kin.update(q, v)
             error_rot = rotation_log(ref.rotation @ rot.T)
             force = plan_forces.sum(axis=0) + kin.mass * (
                 np.asarray(s.kp_com) * (ref.com - com)
                 + np.asarray(s.kd_com) * (ref.com_velocity - com_velocity))
-            moment = np.cross(ref.feet - ref.com, plan_forces).sum(axis=0) + inertia @ (
+            moment = cross(ref.feet - ref.com, plan_forces).sum(axis=0) + inertia @ (
                 np.asarray(s.kp_orientation) * error_rot
                 + np.asarray(s.kd_orientation) * (ref.angular_velocity - omega))
-            forces[stance] = self._distribute(feet[stance] - com, force, moment,
-                                              plan_forces[stance])
+            self.debug = (force, moment, error_rot, ref.com - com, ref.com_velocity, com_velocity, omega)
+            share = plan_forces[stance]
+            if np.any(late):  # the late feet's share goes to the feet that are down
+                share = share + plan_forces[late].sum(axis=0) / np.count_nonzero(stance)
+            forces[stance] = self._distribute(feet[stance] - com, force, moment, share)
         self.last_forces = forces
 
-        tau_ff = kin.nle[self.models.pin_v_index].copy()
+        vi = self.models.pin_v_index
+        tau_ff = kin.nle[vi] + kin.mass_matrix[np.ix_(vi, vi)] @ joint_acceleration_ref
         for leg in range(4):
             if stance[leg]:
                 tau_ff -= jac[leg][:, self.models.pin_v_index].T @ forces[leg]
@@ -297,7 +343,7 @@ class WholeBodyController:
         return {
             "tau_ff": tau_ff, "q_ref": joints, "dq_ref": joint_velocity_ref,
             "kp": np.where(st, kp_st, kp_sw), "kd": np.where(st, kd_st, kd_sw),
-            "forces": forces, "stance": stance, "reference": ref,
+            "forces": forces, "stance": stance, "planned_stance": planned, "reference": ref,
         }
 
     def _distribute(self, arms, force, moment, plan_forces) -> np.ndarray:

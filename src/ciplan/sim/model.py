@@ -38,6 +38,9 @@ from ciplan.errors import InputError
 FOOT_ORDER = ("LH", "RH", "LF", "RF")
 """Plan foot order (left hind, right hind, left front, right front)."""
 LEG_JOINTS = ("HAA", "HFE", "KFE")
+CONTACT_SOLREF = [0.004, 1.0]
+"""MuJoCo contact time constant (s) and damping ratio: stiffer than the default (0.02 s),
+so that a loaded foot sinks about a millimetre, not a centimetre, into the ground."""
 
 _URDF_PATHS = {
     "anymal_c": "anymal_c_simple_description/urdf/anymal.urdf",
@@ -242,10 +245,12 @@ def _build_mujoco(urdf_text: str, mu: float, physics_dt: float, foot_bodies, foo
         geom.contype, geom.conaffinity = 1, 0
         geom.friction = [mu, 0.005, 0.0001]
         geom.condim = 3
+        geom.solref = CONTACT_SOLREF
         geom.rgba = [0.55, 0.55, 0.6, 1.0]
     world = spec.worldbody
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
                            friction=[mu, 0.005, 0.0001], contype=0, conaffinity=1, condim=3,
+                           solref=CONTACT_SOLREF,
                            rgba=[0.8, 0.8, 0.8, 1], material="grid")
     spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
                                builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,

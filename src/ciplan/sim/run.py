@@ -105,16 +105,6 @@ def simulate(plan, robot: str = "anymal_c", video: str | Path | None = None,
             pin_v[:3] = rot.T @ data.qvel[:3]
             pin_v[3:6] = data.qvel[3:6]
             pin_v[models.pin_v_index] = data.qvel[models.mj_dof_index]
-            out = controller.compute(t, pin_q, pin_v)
-
-            # measurements at the control rate
-            ref = out["reference"]
-            com = data.subtree_com[models.base_body_id]
-            euler = matrix_euler_zyx(rot)
-            errors.append(np.linalg.norm(com - ref.com))
-            yaw_errors.append(float(_wrap(euler[0] - ref.euler[0])))
-            min_height = min(min_height, com[2] - ground)
-            max_tilt = max(max_tilt, abs(euler[1]), abs(euler[2]))
             in_contact[:] = False
             for c in data.contact[:data.ncon]:
                 pair = (c.geom1, c.geom2)
@@ -127,9 +117,19 @@ def simulate(plan, robot: str = "anymal_c", video: str | Path | None = None,
                     body = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY,
                                              model.geom_bodyid[other])
                     non_foot.setdefault(body, t)
+            out = controller.compute(t, pin_q, pin_v, in_contact)
+
+            # measurements at the control rate
+            ref = out["reference"]
+            com = data.subtree_com[models.base_body_id]
+            euler = matrix_euler_zyx(rot)
+            errors.append(np.linalg.norm(com - ref.com))
+            yaw_errors.append(float(_wrap(euler[0] - ref.euler[0])))
+            min_height = min(min_height, com[2] - ground)
+            max_tilt = max(max_tilt, abs(euler[1]), abs(euler[2]))
             for i in range(4):
                 xy = data.site_xpos[models.foot_site_ids[i]][:2].copy()
-                if out["stance"][i] and in_contact[i]:
+                if out["planned_stance"][i] and in_contact[i]:
                     if anchors[i] is None:
                         anchors[i] = xy
                     slip[i] = max(slip[i], float(np.linalg.norm(xy - anchors[i])))

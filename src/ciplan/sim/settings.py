@@ -34,6 +34,11 @@ class SimSettings:
         kp_stance / kd_stance: stance legs, N m/rad and N m s/rad.
         kp_swing / kd_swing: swing legs, N m/rad and N m s/rad.
         stance_threshold: a foot is in planned stance when its mode z > this.
+        touchdown_height: a foot in planned stance carries force once it touches the
+            ground or its lowest point is below this height, m.
+        touchdown_depth: a late foot (planned stance, not yet down) aims this far below
+            its planned foothold, m.
+        touchdown_speed: downward speed reference of a late foot, m/s.
 
     Success bounds
         min_height_fraction: the CoM must stay above this fraction of the robot's nominal
@@ -71,6 +76,9 @@ class SimSettings:
     kp_swing: tuple[float, float, float] = (150.0, 150.0, 150.0)
     kd_swing: tuple[float, float, float] = (4.0, 4.0, 4.0)
     stance_threshold: float = 0.5
+    touchdown_height: float = 0.005
+    touchdown_depth: float = 0.02
+    touchdown_speed: float = 0.2
 
     min_height_fraction: float = 0.6
     max_tilt: float = 0.6
