@@ -326,7 +326,6 @@ class WholeBodyController:
             moment = cross(ref.feet - ref.com, plan_forces).sum(axis=0) + inertia @ (
                 np.asarray(s.kp_orientation) * error_rot
                 + np.asarray(s.kd_orientation) * (ref.angular_velocity - omega))
-            self.debug = (force, moment, error_rot, ref.com - com, ref.com_velocity, com_velocity, omega)
             share = plan_forces[stance]
             if np.any(late):  # the late feet's share goes to the feet that are down
                 share = share + plan_forces[late].sum(axis=0) / np.count_nonzero(stance)

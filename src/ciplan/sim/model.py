@@ -256,13 +256,26 @@ def _build_mujoco(urdf_text: str, mu: float, physics_dt: float, foot_bodies, foo
                                builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
                                rgb1=[0.82, 0.82, 0.8], rgb2=[0.62, 0.64, 0.66],
                                width=512, height=512)
-    material = spec.add_material(name="grid", texrepeat=[8, 8], reflectance=0.05)
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=[0.55, 0.65, 0.8],
+                     rgb2=[0.15, 0.15, 0.2], width=256, height=256)
+    material = spec.add_material(name="grid", texrepeat=[8, 8], reflectance=0.0)
     material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "grid"
-    world.add_light(pos=[0, 0, 4], dir=[0, 0, -1], diffuse=[0.7, 0.7, 0.7], castshadow=True)
+    # No shadows: with software OpenGL they cost four times the rest of a frame.
+    world.add_light(pos=[0, 0, 4], dir=[0, 0, -1], diffuse=[0.6, 0.6, 0.6], castshadow=False)
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
     for name, body in foot_bodies.items():
         spec.body(body).add_site(name=f"{name}_foot", pos=list(foot_offset), size=[0.01, 0, 0])
+    # Tracking camera: keeps its offset to the CoM (the offset is taken at the model's
+    # reference pose, base at the origin), from the front right, looking slightly down.
+    eye, target = np.array([1.2, -1.9, 0.55]), np.array([0.0, 0.0, -0.05])
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
     spec.worldbody.add_camera(name="track", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
-                              pos=[0.4, -2.4, 1.2], xyaxes=[1, 0.17, 0, -0.08, 0.45, 0.89])
+                              pos=list(eye), xyaxes=list(right) + list(up))
     for joint in spec.joints:
         if joint.type == mujoco.mjtJoint.mjJNT_HINGE:
             spec.add_actuator(name=joint.name, target=joint.name,

@@ -88,9 +88,9 @@ class SimSettings:
     goal_position_slack: float = 0.05
     goal_yaw_slack: float = 0.1
 
-    video_fps: float = 30.0
-    video_width: int = 640
-    video_height: int = 480
+    video_fps: float = 25.0
+    video_width: int = 480
+    video_height: int = 360
 
     def __post_init__(self):
         for f in fields(self):
