@@ -65,6 +65,7 @@ def robots_command():
 from ciplan.verify import register as _r; _r(app)  # noqa: E402, E702
 from ciplan.robots.commands import register as _r; _r(app)  # noqa: E402, E702
 from ciplan.viz.commands import register as _r; _r(app)  # noqa: E402, E702
+from ciplan.sim.commands import register as _r; _r(app)  # noqa: E402, E702
 
 
 def main(argv: Optional[list[str]] = None) -> None:
