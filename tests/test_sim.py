@@ -1,0 +1,227 @@
+"""MuJoCo tracking of plans on the full ANYmal C (the ``sim`` extra)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from ciplan.errors import InputError
+from ciplan.sim import SimSettings
+
+pytestmark = pytest.mark.sim
+
+mujoco = pytest.importorskip("mujoco")
+pin = pytest.importorskip("pinocchio")
+pytest.importorskip("qpsolvers")
+
+from ciplan.sim import simulate  # noqa: E402
+from ciplan.sim.model import load_models, locate_description, merge_fixed_inertials  # noqa: E402
+from ciplan.testing import standing_plan  # noqa: E402
+
+try:
+    locate_description("anymal_c")
+except InputError:  # pragma: no cover - the extra is installed without its data
+    pytest.skip("example-robot-data's ANYmal C URDF is not installed", allow_module_level=True)
+
+from sim_plans import sway_plan, trot_plan  # noqa: E402
+
+STANDING_DRIFT_TOLERANCE = 0.005
+"""Largest CoM drift (m) allowed while standing for 2 s."""
+
+
+@pytest.fixture(scope="module")
+def models():
+    return load_models("anymal_c", mu=0.7, physics_dt=SimSettings().physics_dt)
+
+
+def _mujoco_at(models, joints):
+    """MjData with the base at the origin (identity) and the given joint angles."""
+    data = mujoco.MjData(models.mj_model)
+    data.qpos[:3] = 0.0
+    data.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
+    data.qpos[models.mj_qpos_index] = joints
+    mujoco.mj_forward(models.mj_model, data)
+    return data
+
+
+def _pinocchio_at(models, joints):
+    model = models.pin_model
+    q = pin.neutral(model)
+    q[models.pin_q_index] = joints
+    data = model.createData()
+    return q, data
+
+
+def test_total_mass_matches_the_urdf(models):
+    expected = pin.computeTotalMass(models.pin_model)
+    assert expected == pytest.approx(52.13485, abs=1e-4)  # the URDF's link masses
+    assert models.mass == pytest.approx(expected, rel=1e-9)
+
+
+def test_composite_inertia_and_com_match_the_urdf(models):
+    joints = models.standing_q + np.linspace(-0.2, 0.2, 12)  # a non-symmetric posture
+    data = _mujoco_at(models, joints)
+    m = models.mj_model
+    masses = m.body_mass
+    com = (masses[:, None] * data.xipos).sum(axis=0) / masses.sum()
+    inertia = np.zeros((3, 3))
+    for b in range(1, m.nbody):
+        rot = data.ximat[b].reshape(3, 3)
+        r = data.xipos[b] - com
+        inertia += rot @ np.diag(m.body_inertia[b]) @ rot.T
+        inertia += masses[b] * (r @ r * np.eye(3) - np.outer(r, r))
+
+    q, pdata = _pinocchio_at(models, joints)
+    pin.ccrba(models.pin_model, pdata, q, np.zeros(models.pin_model.nv))
+    expected_com = pin.centerOfMass(models.pin_model, pdata, q)
+    np.testing.assert_allclose(com, expected_com, atol=1e-9)
+    np.testing.assert_allclose(inertia, pdata.Ig.inertia, atol=1e-8)
+
+
+def test_merging_keeps_every_link_mass():
+    import xml.etree.ElementTree as ET
+
+    urdf, _ = locate_description("anymal_c")
+    root = ET.parse(urdf).getroot()
+    total = sum(float(link.find("inertial/mass").get("value"))
+                for link in root.findall("link") if link.find("inertial") is not None)
+    merged = merge_fixed_inertials(root)
+    assert sum(m for m, _, _ in merged.values()) == pytest.approx(total, rel=1e-12)
+    # one inertial per moving body (base + 12 joint bodies that carry mass), all valid
+    assert len(merged) == 13
+    for _, _, tensor in merged.values():
+        eig = np.linalg.eigvalsh(tensor)
+        assert eig.min() > 0 and eig[0] + eig[1] >= eig[2] - 1e-12
+
+
+def test_feet_joints_and_limits_agree_between_models(models):
+    joints = models.standing_q + 0.1
+    data = _mujoco_at(models, joints)
+    q, pdata = _pinocchio_at(models, joints)
+    pin.framesForwardKinematics(models.pin_model, pdata, q)
+    for i, frame in enumerate(models.foot_frame_ids):
+        placement = pdata.oMf[frame]
+        expected = placement.translation + placement.rotation @ models.foot_offset
+        np.testing.assert_allclose(data.site_xpos[models.foot_site_ids[i]], expected, atol=1e-9)
+    np.testing.assert_allclose(models.effort_limit, 80.0)
+    ranges = models.mj_model.actuator_ctrlrange[models.mj_actuator_index]
+    np.testing.assert_allclose(ranges[:, 1], models.effort_limit)
+    joint_ranges = models.mj_model.jnt_range[1:]
+    assert np.all(joint_ranges[:, 0] < joint_ranges[:, 1])
+    assert models.mj_model.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
+
+
+def test_standing_plan_holds_the_robot_for_two_seconds():
+    plan = standing_plan("anymal_c", horizon=1.5, dt=0.02)
+    report = simulate(plan, settings=SimSettings(settle_time=0.5))
+    assert report.success, report.failed_checks
+    assert report.simulated_time == pytest.approx(2.0, abs=1e-6)
+    drift = np.linalg.norm(report.final_base_position - plan.base_position[-1])
+    assert drift < STANDING_DRIFT_TOLERANCE
+    assert report.max_position_error < STANDING_DRIFT_TOLERANCE
+    assert report.saturation_time == 0.0
+    assert report.peak_torque_ratio < 0.5
+    assert report.non_foot_contacts == []
+
+
+def test_plan_without_forces_or_stance_fails():
+    plan = standing_plan("anymal_c", horizon=1.0, dt=0.02)
+    plan.foot_force = np.zeros_like(plan.foot_force)
+    plan.contact = np.zeros_like(plan.contact)
+    report = simulate(plan, settings=SimSettings(settle_time=0.0))
+    assert not report.success
+    assert report.terminated_early
+    assert "no fall: CoM height" in report.failed_checks or report.non_foot_contacts
+
+
+def test_plan_that_teleports_the_base_fails():
+    plan = standing_plan("anymal_c", horizon=0.6, dt=0.02)
+    plan.base_position[1:, 0] += 0.3  # 0.3 m ahead after one interval
+    plan.foot_position[1:, :, 0] += 0.3
+    plan.goal = dict(plan.goal, x=0.3)
+    report = simulate(plan, settings=SimSettings(settle_time=0.2))
+    assert not report.success
+    assert report.max_position_error > 0.15
+
+
+def test_slow_sway_tracks():
+    plan = sway_plan(horizon=2.0, amplitude=(0.02, 0.03, 0.015), period=2.0)
+    report = simulate(plan, settings=SimSettings(settle_time=0.2))
+    assert report.success, report.failed_checks
+    assert report.position_rmse < 0.01
+    assert report.max_yaw_error < 0.02
+    assert np.max(report.foot_slip) < 0.01
+
+
+def test_report_serializes_and_renders_as_a_table():
+    from rich.console import Console
+
+    plan = standing_plan("anymal_c", horizon=0.2, dt=0.02)
+    report = simulate(plan, settings=SimSettings(settle_time=0.0))
+    data = json.loads(json.dumps(report.to_dict()))
+    assert data["success"] is True
+    for key in ("base_position_rmse_m", "yaw_rmse_rad", "foot_slip_m", "peak_torque_Nm",
+                "effort_limit_Nm", "saturation_time_s", "final_base_position_m", "goal",
+                "goal_position_error_m", "checks"):
+        assert key in data
+    console = Console(record=True, width=120)
+    console.print(report.table())
+    assert "success" in console.export_text()
+
+
+def test_cli_exit_code_and_json(tmp_path):
+    from typer.testing import CliRunner
+
+    from ciplan.cli import app
+
+    good = standing_plan("anymal_c", horizon=0.2, dt=0.02)
+    bad = standing_plan("anymal_c", horizon=0.6, dt=0.02)
+    bad.foot_force[:] = 0.0
+    bad.contact[:] = 0.0
+    good.save(tmp_path / "good.npz")
+    bad.save(tmp_path / "bad.npz")
+    runner = CliRunner()
+    result = runner.invoke(app, ["simulate", str(tmp_path / "good.npz"), "--json"])
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.output)["success"] is True
+    result = runner.invoke(app, ["simulate", str(tmp_path / "bad.npz"), "--json"])
+    assert result.exit_code == 1
+    assert json.loads(result.output)["success"] is False
+
+
+def test_video_is_written_or_rendering_is_skipped_with_a_reason(tmp_path):
+    plan = standing_plan("anymal_c", horizon=0.2, dt=0.02)
+    path = tmp_path / "stand.gif"
+    report = simulate(plan, video=path, settings=SimSettings(settle_time=0.0, video_width=160,
+                                                             video_height=120))
+    assert report.success
+    if report.video is None:
+        assert report.rendering.startswith("skipped")
+        pytest.skip(f"no OpenGL here: {report.rendering}")
+    import imageio.v2 as imageio
+
+    frames = imageio.mimread(report.video)
+    assert len(frames) >= 4 and frames[0].shape[:2] == (120, 160)
+    assert np.std(frames[0]) > 1.0  # not a blank image
+
+
+@pytest.mark.slow
+def test_trot_tracks():
+    plan = trot_plan(speed=0.2, period=0.6, cycles=3)
+    report = simulate(plan)
+    assert report.success, report.failed_checks
+    assert report.position_rmse < 0.02
+    assert report.final_base_position[0] == pytest.approx(plan.base_position[-1, 0], abs=0.05)
+
+
+def test_settings_are_validated():
+    with pytest.raises(InputError):
+        SimSettings(control_rate=300.0)  # 1/300 s is not a whole number of 0.5 ms steps
+    with pytest.raises(InputError):
+        SimSettings(friction_margin=1.5)
+    with pytest.raises(InputError):
+        SimSettings.from_dict({"no_such_gain": 1.0})
+    assert SimSettings.from_dict({"kp_com": [1, 2, 3]}).kp_com == (1, 2, 3)
+    assert SimSettings().physics_steps_per_control == 4
