@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ciplan.errors import InputError
 from ciplan.robots import load_robot
 from ciplan.sim.controller import WholeBodyController, matrix_euler_zyx
 from ciplan.sim.model import FOOT_ORDER, load_models
@@ -32,6 +33,9 @@ def simulate(plan, robot: str = "anymal_c", video: str | Path | None = None,
     settings = settings or SimSettings()
     wall_start = time.perf_counter()
     robot_params = plan.robot or load_robot(robot).summary()
+    if robot_params.get("name", robot) != robot:
+        raise InputError(f"simulation: the plan is for robot '{robot_params['name']}', "
+                         f"not '{robot}'")
     mu = float(robot_params.get("mu", load_robot(robot).mu))
     nominal_height = float(robot_params.get("nominal_base_height",
                                             load_robot(robot).nominal_base_height))
@@ -40,8 +44,8 @@ def simulate(plan, robot: str = "anymal_c", video: str | Path | None = None,
     model = models.mj_model
     data = mujoco.MjData(model)
     controller = WholeBodyController(plan, models, settings, mu)
-    if ground != 0.0:
-        raise NotImplementedError("simulation: only flat ground at height 0 is modelled")
+    if ground != 0.0 or (plan.terrain or {}).get("name", "flat") != "flat":
+        raise InputError("simulation: only flat ground at height 0 is modelled")
 
     # --- initial state: the plan's base pose and velocity, joints from IK of its feet
     ref0 = controller.reference.at(0.0)
