@@ -12,7 +12,12 @@ from ciplan.sim import SimSettings
 
 pytestmark = pytest.mark.sim
 
-mujoco = pytest.importorskip("mujoco")
+try:  # MuJoCo with rendering disabled if the system has no usable OpenGL library
+    from ciplan.sim._gl import import_mujoco
+
+    mujoco = import_mujoco()
+except ImportError:
+    pytest.skip("the sim extra (mujoco) is not installed", allow_module_level=True)
 pin = pytest.importorskip("pinocchio")
 pytest.importorskip("qpsolvers")
 

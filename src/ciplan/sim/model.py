@@ -230,7 +230,9 @@ class RobotModels:
 
 
 def _build_mujoco(urdf_text: str, mu: float, physics_dt: float, foot_bodies, foot_offset):
-    import mujoco
+    from ciplan.sim._gl import import_mujoco
+
+    mujoco = import_mujoco()
 
     spec = mujoco.MjSpec.from_string(urdf_text)
     spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
@@ -289,7 +291,9 @@ def _build_mujoco(urdf_text: str, mu: float, physics_dt: float, foot_bodies, foo
 
 @lru_cache(maxsize=4)
 def _cached(robot: str, mu: float, physics_dt: float) -> RobotModels:
-    import mujoco
+    from ciplan.sim._gl import import_mujoco
+
+    mujoco = import_mujoco()
     import pinocchio as pin
 
     urdf, srdf = locate_description(robot)

@@ -17,7 +17,9 @@ class VideoRecorder:
     """Collects frames from the model's tracking camera; writes them at ``close``."""
 
     def __init__(self, model, path: str | Path, width: int, height: int, fps: float):
-        import mujoco
+        from ciplan.sim._gl import import_mujoco
+
+        mujoco = import_mujoco()
 
         self.path = Path(path)
         self.fps = fps

@@ -146,7 +146,8 @@ class TrackingReport:
              f"{np.max(self.peak_torque):.1f} / {np.min(self.effort_limit):.0f} N·m "
              f"({100 * self.peak_torque_ratio:.0f} %)"),
             ("time in torque saturation", f"{self.saturation_time:.3f} s"),
-            ("video", self.video or f"none ({self.rendering})"),
+            ("video", (self.video + ("" if self.rendering == "ok" else f" ({self.rendering})"))
+             if self.video else f"none ({self.rendering})"),
             ("wall time", f"{self.wall_time:.1f} s"),
         ]
         for name, value in rows:

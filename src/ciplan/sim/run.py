@@ -28,8 +28,9 @@ def simulate(plan, robot: str = "anymal_c", video: str | Path | None = None,
     ``settings.settle_time`` (holding the final state), and a video from a tracking camera
     is written to `video` (``.mp4`` or ``.gif``) when an OpenGL backend works.
     """
-    import mujoco
+    from ciplan.sim._gl import import_mujoco, rendering_problem
 
+    mujoco = import_mujoco()
     settings = settings or SimSettings()
     wall_start = time.perf_counter()
     robot_params = plan.robot or load_robot(robot).summary()
@@ -62,7 +63,10 @@ def simulate(plan, robot: str = "anymal_c", video: str | Path | None = None,
 
     # --- rendering
     recorder, rendering = None, "not requested"
-    if video is not None:
+    if video is not None and rendering_problem():
+        rendering = f"skipped: {rendering_problem()}; install the system GL libraries " \
+                    "(see docs/simulation.md) or set MUJOCO_GL"
+    elif video is not None:
         try:
             from ciplan.sim.render import VideoRecorder
 
