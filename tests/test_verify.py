@@ -269,11 +269,15 @@ def test_foot_velocity_limit(standing):
     path = plan.foot_position[:, LF].copy()
     path[20:, 2] += 0.06 * np.minimum(plan.t[20:] - plan.t[20], 0.5)  # lifts at 6 cm/s
     plan.foot_force[:, LF] = 0.0  # an unloaded foot may move ...
-    plan.robot = dict(plan.robot, max_foot_velocity=0.05)  # ... but not faster than this
+    plan.robot = dict(plan.robot, max_foot_vertical_velocity=0.05)  # ... but not faster than this
     report = verify(set_foot_path(plan, LF, path))
     assert "foot_velocity_limit" in failed_names(report)
     assert check(report, "foot_velocity_limit").where.startswith("LF, k=")
     assert check(report, "foot_velocity_limit").where.endswith("axis z")
+    assert check(report, "foot_velocity_limit").value == pytest.approx(0.01, abs=1e-6)
+    # the same lift is within the (larger) horizontal limit: only the vertical one binds
+    plan.robot = dict(plan.robot, max_foot_vertical_velocity=0.07, max_foot_velocity=0.01)
+    assert "foot_velocity_limit" not in failed_names(verify(set_foot_path(plan, LF, path)))
     assert {"contact_gap", "contact_slip", "penetration"}.isdisjoint(failed_names(report))
 
 

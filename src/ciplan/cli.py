@@ -15,7 +15,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from ciplan.errors import CiplanError
+from ciplan.errors import CiplanError, InputError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Contact-implicit motion planning for legged robots.")
@@ -57,6 +57,92 @@ def robots_command():
         sources.append(f"{name}: {robot.source or 'unknown'}")
     console.print(table)
     console.print("sources:\n  " + "\n  ".join(sources), highlight=False, soft_wrap=True)
+
+
+def _stage_table(stages: list[dict]) -> Table:
+    table = Table(title="stages")
+    for column in ("stage", "solve", "status", "iter", "build s", "solve s", "objective",
+                   "worst violation"):
+        table.add_column(column)
+    for stage in stages:
+        worst = max(stage["violations"].items(), key=lambda item: item[1]["value"],
+                    default=("-", {"value": 0.0, "where": ""}))
+        table.add_row(stage["stage"], stage["name"], stage["status"], str(stage["iterations"]),
+                      f"{stage['build_time']:.1f}", f"{stage['solve_time']:.1f}",
+                      f"{stage['objective']:.4g}",
+                      f"{worst[1]['value']:.1e} {worst[0]} [{worst[1]['where']}]")
+    return table
+
+
+@app.command("plan")
+def plan_command(
+    goal: Annotated[tuple[float, float], typer.Option(
+        "--goal", metavar="X Y", help="goal base position at the end of the horizon, m")] = (1.0, 0.0),
+    yaw: Annotated[Optional[float], typer.Option(
+        help="goal yaw, rad (default 0; use --free-yaw to leave it free)")] = None,
+    free_yaw: Annotated[bool, typer.Option("--free-yaw", help="do not command the yaw")] = False,
+    horizon: Annotated[float, typer.Option(help="duration of the motion, s")] = 2.0,
+    robot: Annotated[str, typer.Option(help="shipped robot name or robot TOML file")] = "anymal_c",
+    config: Annotated[Optional[Path], typer.Option(help="planner settings TOML file")] = None,
+    seed: Annotated[int, typer.Option(help="seed of the initial-guess noise")] = 0,
+    out: Annotated[Path, typer.Option(help="plan file to write (.npz)")] = Path("plan.npz"),
+    save_infeasible: Annotated[bool, typer.Option(
+        "--save-infeasible", help="also save a plan that fails verification (marked as such)")] = False,
+    report: Annotated[Optional[Path], typer.Option(help="also write an HTML report here")] = None,
+    simulate: Annotated[bool, typer.Option(
+        "--simulate", help="track the plan in MuJoCo afterwards (needs the sim extra)")] = False,
+):
+    """Plan a motion to a goal: discovery, refinement, verification; writes the plan file."""
+    import time
+
+    from ciplan.pipeline import plan as make_plan
+    from ciplan.verify import gait_ascii
+
+    if yaw is not None and free_yaw:
+        raise InputError("--yaw and --free-yaw contradict each other")
+    goal_tuple = (goal[0], goal[1], None if free_yaw else (0.0 if yaw is None else yaw))
+    started = time.perf_counter()
+    with console.status("planning") as status:
+        def progress(message: str) -> None:
+            status.update(f"[{time.perf_counter() - started:6.1f} s] {message}")
+            console.log(message)
+
+        result = make_plan(goal_tuple, robot=robot, horizon=horizon, config=config, seed=seed,
+                           progress=progress)
+    console.print(_stage_table(result.stages))
+    contact = result.contact > 0.5
+    console.print("gait (█ stance, · swing):")
+    console.print(gait_ascii(contact, result.t), highlight=False)
+    from ciplan.verify import verify
+
+    verification = verify(result)
+    console.print(verification.table())
+    console.print(f"total wall time {time.perf_counter() - started:.1f} s")
+    if not verification.passed:
+        failed = ", ".join(f"{c.name} ({c.value:.2g} {c.unit} at {c.where})"
+                           for c in verification.failed())
+        if save_infeasible:
+            result.save(out)
+            error_console.print(f"plan FAILED verification ({failed}); saved anyway to {out}, "
+                                "marked failed_verification")
+        else:
+            error_console.print(f"plan FAILED verification: {failed}; nothing saved "
+                                "(--save-infeasible saves it marked as failed)")
+        raise typer.Exit(1)
+    result.save(out)
+    console.print(f"[green]verified plan written to {out}[/]")
+    if report is not None:
+        from ciplan.viz.report import write_report
+
+        write_report(result, report)
+        console.print(f"report written to {report}")
+    if simulate:
+        from ciplan.sim import simulate as track
+
+        tracking = track(result, robot=robot)
+        console.print(tracking.table())
+        if not tracking.success:
+            raise typer.Exit(1)
 
 
 # Commands of other modules register here: each module exposes ``register(app)`` that adds

@@ -68,6 +68,7 @@ class Plan:
     settings: dict = field(default_factory=dict)
     software_version: str = __version__
     discovery: dict | None = None
+    verification: dict | None = None  # the verifier's report (to_dict) when the planner ran it
 
     def __post_init__(self):
         self._check_shapes()
@@ -122,7 +123,7 @@ class Plan:
             "format": FORMAT_NAME, "format_version": FORMAT_VERSION,
             "software_version": self.software_version, "robot": self.robot, "goal": self.goal,
             "terrain": self.terrain, "status": self.status, "integrator": self.integrator,
-            "stages": self.stages, "settings": self.settings,
+            "stages": self.stages, "settings": self.settings, "verification": self.verification,
         }
 
     def save(self, path: str | Path) -> Path:
@@ -185,6 +186,7 @@ def load_plan(path: str | Path) -> Plan:
             integrator=meta.get("integrator", "forward_euler"),
             stages=meta.get("stages", []), settings=meta.get("settings", {}),
             software_version=meta.get("software_version", "unknown"), discovery=discovery,
+            verification=meta.get("verification"),
         )
     except PlanFileError as error:
         raise PlanFileError(f"{path}: {error}") from None

@@ -59,7 +59,7 @@ class Tolerances:
             fraction of m·g (dimensionless); 1e-6.
         penetration: largest allowed ground penetration −φ at any sample, m (1e-6).
         foot_velocity_margin: allowed excess of |ṙ| per axis over the robot's
-            max_foot_velocity, m/s (1e-6).
+            max_foot_velocity (x, y) or max_foot_vertical_velocity (z), m/s (1e-6).
         kinematic_box: allowed excess of a foot outside its base-frame box, m (1e-6).
         force_limit_margin: allowed excess of f_N over the robot's max_normal_force, N (1e-6).
         unilateral_fraction: allowed pulling force −f_N as a fraction of m·g (1e-6).
@@ -462,9 +462,11 @@ def verify(plan: "Plan", tolerances: Tolerances | None = None) -> VerificationRe
     gap_all = _gap(terrain, plan.foot_position)
     value, index = _worst(-gap_all)
     add("penetration", value, tol.penetration, "m", _where_foot(index))
-    speed = np.abs(plan.foot_velocity)  # (N+1, 4, 3)
-    value, index = _worst(speed)
-    add("foot_velocity_limit", value, robot.max_foot_velocity + tol.foot_velocity_margin, "m/s",
+    limits = np.array([robot.max_foot_velocity, robot.max_foot_velocity,
+                       robot.max_foot_vertical_velocity])
+    excess = np.abs(plan.foot_velocity) - limits  # (N+1, 4, 3), m/s over each axis' limit
+    value, index = _worst(excess)
+    add("foot_velocity_limit", value, tol.foot_velocity_margin, "m/s over the limit",
         f"{_where_foot(index)}, axis {'xyz'[index[2]]}")
     rotation = _rotation(plan.base_euler_zyx)  # (N+1, 3, 3)
     relative = plan.foot_position - plan.base_position[:, None, :]

@@ -52,7 +52,8 @@ class Robot(BaseModel):
     nominal_base_height: float = Field(gt=0, description="CoM height above flat ground, m")
     mu: float = Field(gt=0, description="friction coefficient")
     max_normal_force: float = Field(gt=0, description="normal force limit per foot, N")
-    max_foot_velocity: float = Field(gt=0, description="foot speed limit per axis, m/s")
+    max_foot_velocity: float = Field(gt=0, description="horizontal foot speed limit per axis (x, y), m/s")
+    max_foot_vertical_velocity: float = Field(gt=0, description="vertical foot speed limit, m/s")
     min_swing_duration: float = Field(gt=0, description="shortest swing phase, s")
     min_stance_duration: float = Field(gt=0, description="shortest stance phase, s")
     feet: dict[str, FootLimits]
@@ -89,6 +90,12 @@ class Robot(BaseModel):
     @cached_property
     def box_max(self) -> np.ndarray:
         return np.array([self.feet[name].box_max for name in FOOT_NAMES])
+
+    @cached_property
+    def foot_velocity_limits(self) -> np.ndarray:
+        """Per-axis foot speed limits (x, y, z), world frame, m/s: eq. (17) as a box."""
+        return np.array([self.max_foot_velocity, self.max_foot_velocity,
+                         self.max_foot_vertical_velocity])
 
     @property
     def weight(self) -> float:

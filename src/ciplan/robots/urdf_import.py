@@ -71,11 +71,16 @@ Leg length ``L``.
     ``f_z max = min_i tau_max_i / |J_zi|``. Rounded down to 1 N. It varies over the box; the
     standing value is the one used.
 
-``max_foot_velocity``
-    The largest ``v`` such that every foot velocity with ``|v_x|, |v_y|, |v_z| <= v`` needs joint
-    speeds within the URDF velocity limits at standing: ``v = min_i qdot_max_i / ||row_i(J^-1)||_1``
-    (the worst case over the velocity cube of ``qdot = J^-1 v``). Rounded down to 0.01 m/s;
-    minimum over the four legs.
+``max_foot_velocity`` (horizontal, per axis) and ``max_foot_vertical_velocity``
+    The largest box of foot velocities ``|v_x|, |v_y| <= v_h``, ``|v_z| <= v_z`` with
+    ``v_z = VERTICAL_SPEED_RATIO * v_h`` whose every corner needs joint speeds within the URDF
+    velocity limits at standing: ``v_h = min_i qdot_max_i / (|A_ix| + |A_iy| + r |A_iz|)`` with
+    ``A = J^-1`` (``qdot = J^-1 v``). Rounded down to 0.01 m/s; minimum over the four legs.
+    Why a box and not a cube: at standing the legs are nearly stretched (84 % for ANYmal C), so
+    vertical foot speed is expensive in knee speed while horizontal speed is cheap; a single
+    cube bound (1.0 m/s for ANYmal C) would forbid the horizontal swing speeds of an ordinary
+    walk, whereas swing feet need far less vertical than horizontal speed. The ratio 0.5 is a
+    design choice (a swing rises by ~h_nominal while it travels ~2 step lengths).
 
 ``min_swing_duration`` / ``min_stance_duration``
     0.2 s for ANYmal C, scaled by Froude similarity to other robots: ``0.2 s * sqrt(L / L_C)``
@@ -117,6 +122,8 @@ BOX_FLEXION_FRACTION = 0.5
 BOX_UP_FRACTION = 0.35
 """Highest box face at most this fraction of the leg length above the nominal foot."""
 JOINT_WINDOW = math.pi / 2
+VERTICAL_SPEED_RATIO = 0.5
+"""Vertical foot speed limit as a fraction of the horizontal one (see max_foot_velocity)."""
 """Joint ranges are clipped to this window about the standing value, rad."""
 PLACEHOLDER_EFFORT = 500.0
 PLACEHOLDER_VELOCITY = 100.0
@@ -391,6 +398,7 @@ class _Importer:
 
         force = max_normal_force if max_normal_force is not None else self._force_limit()
         speed = max_foot_velocity if max_foot_velocity is not None else self._speed_limit()
+        vertical_speed = math.floor(100 * VERTICAL_SPEED_RATIO * speed) / 100
         swing = round(ANYMAL_C_SWING_DURATION * math.sqrt(leg_length / ANYMAL_C_LEG_LENGTH), 3)
         values = {
             "name": name,
@@ -403,6 +411,7 @@ class _Importer:
             "mu": mu,
             "max_normal_force": force,
             "max_foot_velocity": speed,
+            "max_foot_vertical_velocity": vertical_speed,
             "min_swing_duration": swing,
             "min_stance_duration": swing,
             "feet": feet,
@@ -483,8 +492,9 @@ class _Importer:
         for leg in self.legs:
             self._check_limits(leg.velocity, PLACEHOLDER_VELOCITY, "velocity",
                                "--max-foot-velocity")
-            inverse = np.linalg.inv(self._jacobian(self.q0, leg))
-            limits.append(float(np.min(leg.velocity / np.abs(inverse).sum(axis=1))))
+            inverse = np.abs(np.linalg.inv(self._jacobian(self.q0, leg)))
+            weights = inverse[:, 0] + inverse[:, 1] + VERTICAL_SPEED_RATIO * inverse[:, 2]
+            limits.append(float(np.min(leg.velocity / weights)))
         return math.floor(100 * min(limits)) / 100
 
 

@@ -111,7 +111,10 @@ class NLPBuilder:
 
     def set_parameter(self, name: str, value) -> None:
         symbol, old = self._params[name]
-        self._params[name] = (symbol, np.broadcast_to(np.asarray(value, float), old.shape).copy())
+        value = np.asarray(value, float)
+        if value.size == old.size and value.shape != old.shape:
+            value = value.reshape(old.shape)
+        self._params[name] = (symbol, np.broadcast_to(value, old.shape).copy())
 
     def constraint(self, name: str, expr: ca.MX, lb=0.0, ub=0.0, grid: str = "",
                    labels: tuple[str, ...] | None = None) -> None:
@@ -142,7 +145,10 @@ class NLPBuilder:
                 opts["ipopt"].update(value)
             else:
                 opts[key] = value
-        self._solver = ca.nlpsol("nlp", "ipopt", {"x": w, "p": p, "f": objective, "g": g}, opts)
+        self._nlp = {"x": w, "p": p, "f": objective, "g": g}
+        self._options = opts
+        self._variants = {}
+        self._solver = ca.nlpsol("nlp", "ipopt", self._nlp, opts)
         self._cost_function = ca.Function("costs", [w, p], [ca.vertcat(*self._costs.values())])
         self._g_function = ca.Function("g", [w, p], [g])
         self._lbg = np.concatenate(self._glb) if self._glb else np.zeros(0)
@@ -184,6 +190,14 @@ class NLPBuilder:
         if multipliers:
             args["lam_x0"], args["lam_g0"] = multipliers["lam_x"], multipliers["lam_g"]
         solver = self._solver
+        if ipopt_overrides:
+            # warm-start options differ per solve: a solver with those options is built once
+            key = tuple(sorted(ipopt_overrides.items()))
+            if key not in self._variants:
+                options = dict(self._options)
+                options["ipopt"] = {**options["ipopt"], **ipopt_overrides}
+                self._variants[key] = ca.nlpsol("nlp", "ipopt", self._nlp, options)
+            solver = self._variants[key]
         start = time.perf_counter()
         result = solver(**args)
         solve_time = time.perf_counter() - start

@@ -27,6 +27,17 @@ from ciplan.viz._common import (
 )
 
 VIEWER_DIV_ID = "ciplan-viewer"
+
+# Pausing interrupts the running Plotly.animate call, whose promise plotly.js then rejects
+# with no reason; nothing handles it, so browsers log "Uncaught (in promise) undefined".
+# Mark exactly those reason-less rejections as handled (any other error still shows).
+_QUIET_INTERRUPTED_ANIMATION = (
+    "window.addEventListener('unhandledrejection', function (event) {"
+    " if (event.reason === undefined) { event.preventDefault(); } });"
+)
+_HTML_OPTIONS = dict(include_plotlyjs=True, div_id=VIEWER_DIV_ID, auto_play=False,
+                     post_script=_QUIET_INTERRUPTED_ANIMATION,
+                     config={"displaylogo": False, "responsive": True})
 MAX_FRAMES = 200
 BODY_HALF_HEIGHT = 0.06  # m; the SRB model has no body shape, this only draws a slab
 
@@ -213,9 +224,7 @@ def viewer_figure(plan, force_scale: float = 0.001, max_frames: int = MAX_FRAMES
 
 def viewer_html_fragment(plan, **options) -> str:
     """The viewer as an HTML ``<div>`` with plotly.js inline (for embedding in a page)."""
-    return viewer_figure(plan, **options).to_html(
-        full_html=False, include_plotlyjs=True, div_id=VIEWER_DIV_ID, auto_play=False,
-        config={"displaylogo": False, "responsive": True})
+    return viewer_figure(plan, **options).to_html(full_html=False, **_HTML_OPTIONS)
 
 
 def write_viewer_html(plan, path: str | Path, **options) -> Path:
@@ -223,6 +232,5 @@ def write_viewer_html(plan, path: str | Path, **options) -> Path:
     path = Path(path)
     figure = viewer_figure(plan, **options)
     with atomic_path(path) as tmp:
-        figure.write_html(tmp, full_html=True, include_plotlyjs=True, div_id=VIEWER_DIV_ID,
-                          auto_play=False, config={"displaylogo": False, "responsive": True})
+        figure.write_html(tmp, full_html=True, **_HTML_OPTIONS)
     return path

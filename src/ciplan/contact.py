@@ -1,0 +1,85 @@
+"""Contact conditions, each written once as a residual with bounds.
+
+For every foot: the gap φ (m), the normal and tangential force components (N), the
+tangential velocity (m/s), and the foot position in the base frame (kinematic box). The
+discovery stage turns these residuals into penalties that are zero inside their bounds; the
+refinement stage imposes them hard, gated by the contact modes; the verifier does not use
+this module (it recomputes everything from the plan on its own).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ciplan.model.rotations import rotation_matrix
+from ciplan.model.srb import LAYOUT, N_FEET
+from ciplan.robots import FOOT_NAMES, Robot
+from ciplan.terrain import Terrain
+
+FRICTION_LABELS = tuple(f"{foot} {side}t{axis}" for foot in FOOT_NAMES
+                        for axis in (1, 2) for side in ("+", "-"))
+AXIS_LABELS = tuple(f"{foot} {axis}" for foot in FOOT_NAMES for axis in "xyz")
+TANGENT_LABELS = tuple(f"{foot} t{axis}" for foot in FOOT_NAMES for axis in (1, 2))
+
+
+class ContactConditions:
+    """CasADi Functions of (x, u) giving the per-foot contact quantities (stacked by foot)."""
+
+    def __init__(self, robot: Robot, terrain: Terrain):
+        self.robot, self.terrain = robot, terrain
+        x = ca.SX.sym("x", LAYOUT.nx)
+        u = ca.SX.sym("u", LAYOUT.nu)
+        gaps, normal_forces, tangential_forces, tangential_velocities, feet_in_base = [], [], [], [], []
+        c = x[LAYOUT.base_position]
+        rotation = rotation_matrix(x[LAYOUT.base_euler])
+        for i in range(N_FEET):
+            r = x[LAYOUT.foot(i, LAYOUT.foot_position)]
+            v = x[LAYOUT.foot(i, LAYOUT.foot_velocity)]
+            f = u[LAYOUT.foot(i, LAYOUT.foot_force)]
+            gaps.append(terrain.gap(r))
+            f_n, f_t = terrain.decompose(r, f)
+            _, v_t = terrain.decompose(r, v)
+            normal_forces.append(f_n)
+            tangential_forces.append(f_t)
+            tangential_velocities.append(v_t)
+            feet_in_base.append(rotation.T @ (r - c))
+        self.gap = ca.Function("gap", [x], [ca.vertcat(*gaps)])
+        self.normal_force = ca.Function("normal_force", [u, x], [ca.vertcat(*normal_forces)])
+        self.tangential_velocity = ca.Function("tangential_velocity", [x],
+                                               [ca.vertcat(*tangential_velocities)])
+        mu = robot.mu
+        friction = []
+        for f_n, f_t in zip(normal_forces, tangential_forces):
+            for axis in range(2):
+                friction += [mu * f_n - f_t[axis], mu * f_n + f_t[axis]]
+        self.friction_margin = ca.Function("friction_margin", [u, x], [ca.vertcat(*friction)])
+        """μ f_N ∓ f_t ≥ 0: the linear (pyramid) outer approximation of the friction cone, eq. (15)."""
+        self.feet_in_base = ca.Function("feet_in_base", [x], [ca.vertcat(*feet_in_base)])
+        self.box_min = robot.box_min.ravel()
+        self.box_max = robot.box_max.ravel()
+
+    @property
+    def max_gap(self) -> float:
+        """Largest possible foot height over flat ground implied by the kinematic box, m.
+
+        The CoM is at most −min(box_min_z) above a foot on the ground (full leg extension)
+        and a foot is at least −max(box_max_z) below the CoM, so no foot can be higher than
+        the difference. Used as the big-M of the gap (M_φ).
+        """
+        return float(-self.robot.box_min[:, 2].min() + self.robot.box_max[:, 2].max())
+
+
+def smooth_step(value, scale: float, offset: float):
+    """g(x) = 0.5 + 0.5 tanh(x / a − b), eq. (12): ~0 for x ≪ a·b, ~1 for x ≫ a·b."""
+    return 0.5 + 0.5 * ca.tanh(value / scale - offset)
+
+
+def relaxed_log_barrier(value, relaxation: float):
+    """B̂(z): −ln z for z ≥ δ, extended below δ by the quadratic that matches value and slope.
+
+    B̂(z) = ½((z − 2δ)/δ)² − ½ − ln δ for z < δ, so it is finite and smooth everywhere.
+    """
+    delta = relaxation
+    quadratic = 0.5 * ((value - 2 * delta) / delta) ** 2 - 0.5 - np.log(delta)
+    return ca.if_else(value >= delta, -ca.log(ca.fmax(value, delta)), quadratic)

@@ -1,0 +1,83 @@
+"""Periodic, non-informative initial guess of stage MD (paper Sec. V-A4, Fig. 1).
+
+Everything is the standing state plus small seeded Gaussian noise, except:
+
+* the commanded quantities (base x, y and yaw when commanded) interpolate linearly from the
+  start to the goal, and the feet keep their nominal stance under that moving base;
+* the normal force and the foot height carry a periodic pattern: zero knot values and knot
+  slopes alternating +s, −s, +s, ... so that each interval between knots bulges up or down
+  by h·s/4. The diagonal pairs LH-RF and RH-LF are shifted by one knot. The height pattern
+  is in anti-phase with the force pattern (a foot rises while it is unloaded), as in a trot.
+  Negative bulges are clipped by the bounds (f_N ≥ 0, φ ≥ 0), so the guess is a crude 2-beat
+  trot with one-interval phases; it violates the contact physics, as the paper's does.
+
+The same scheme serves every goal and robot; nothing in it depends on the task.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ciplan.goal import Goal
+from ciplan.model.rotations import rotation_matrix
+from ciplan.model.srb import LAYOUT, SRBModel
+from ciplan.settings import DiscoverySettings
+from ciplan.transcription.splines import HermiteSpline, Trajectory
+
+DIAGONAL_PHASE = (0, 1, 1, 0)  # LH, RH, LF, RF: LH-RF in one phase, RH-LF shifted by one knot
+
+
+def reference_pose(model: SRBModel, x0: np.ndarray, goal: Goal, t: np.ndarray) -> dict:
+    """Linear interpolation of the commanded base quantities, and the rates that go with it."""
+    horizon = goal.horizon
+    s = np.clip(t / horizon, 0.0, 1.0)[:, None]
+    start_xy = x0[LAYOUT.base_position][:2]
+    start_yaw = x0[LAYOUT.base_euler][0]
+    goal_yaw = goal.yaw if goal.yaw_commanded else start_yaw
+    xy = start_xy + s * (np.array([goal.x, goal.y]) - start_xy)
+    yaw = start_yaw + s[:, 0] * (goal_yaw - start_yaw)
+    velocity_xy = np.tile((np.array([goal.x, goal.y]) - start_xy) / horizon, (len(t), 1))
+    yaw_rate = np.full(len(t), (goal_yaw - start_yaw) / horizon)
+    feet_xy = np.empty((len(t), 4, 2))
+    for j, angle in enumerate(yaw):
+        rotation = np.asarray(rotation_matrix([angle, 0.0, 0.0]))
+        feet_xy[j] = xy[j] + (model.robot.nominal_feet @ rotation.T)[:, :2]
+    return {"xy": xy, "yaw": yaw, "velocity_xy": velocity_xy, "yaw_rate": yaw_rate,
+            "feet_xy": feet_xy}
+
+
+def periodic_initial_guess(model: SRBModel, x0: np.ndarray, goal: Goal, knot_times: np.ndarray,
+                           settings: DiscoverySettings, seed: int) -> Trajectory:
+    """The initial trajectory (splines on the MD knots)."""
+    rng = np.random.default_rng(seed)
+    n_knots = len(knot_times)
+    ref = reference_pose(model, x0, goal, knot_times)
+    X = np.tile(x0, (n_knots, 1))
+    X_slopes = np.zeros_like(X)
+    X[:, 0:2] = ref["xy"]
+    X[:, 3] = ref["yaw"]
+    X[:, 6:8] = ref["velocity_xy"]
+    X[:, 11] = ref["yaw_rate"]  # ω_z = yaw rate at zero roll and pitch
+    X_slopes[:, 0:2] = ref["velocity_xy"]
+    X_slopes[:, 3] = ref["yaw_rate"]
+    U = np.zeros((n_knots, LAYOUT.nu))
+    U_slopes = np.zeros_like(U)
+    weight = model.robot.weight
+    knot_sign = np.where(np.arange(n_knots) % 2 == 0, 1.0, -1.0)
+    for i in range(4):
+        position = LAYOUT.foot(i, LAYOUT.foot_position)
+        velocity = LAYOUT.foot(i, LAYOUT.foot_velocity)
+        force = LAYOUT.foot(i, LAYOUT.foot_force)
+        sign = knot_sign * (1.0 if DIAGONAL_PHASE[i] == 0 else -1.0)
+        X[:, position.start:position.start + 2] = ref["feet_xy"][:, i]
+        X[:, position.start + 2] = 0.0
+        X[:, velocity.start:velocity.start + 2] = ref["velocity_xy"]
+        X_slopes[:, position.start:position.start + 2] = ref["velocity_xy"]
+        # foot height: slope of the height spline is the vertical foot velocity (a state)
+        X[:, velocity.start + 2] = -settings.init_height_slope * sign
+        X_slopes[:, position.start + 2] = -settings.init_height_slope * sign
+        U_slopes[:, force.start + 2] = settings.init_force_slope * weight * sign
+    X += settings.noise_std * rng.standard_normal(X.shape)
+    X[0] = x0
+    U += settings.noise_std * rng.standard_normal(U.shape)
+    return Trajectory(HermiteSpline(knot_times, X, X_slopes), HermiteSpline(knot_times, U, U_slopes))

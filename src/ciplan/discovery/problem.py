@@ -1,0 +1,226 @@
+"""Stage MD: the optimal control problem of motion discovery, eqs. (7)-(20).
+
+One ``DiscoveryProblem`` is built per (robot, horizon, knots, settings, sub-stage); the goal,
+the initial state and the contact-penalty weight are parameters or bounds of the built NLP,
+so a problem is reused across goals and across the contact-weight continuation.
+
+Costs (named registry, values reported after each solve):
+  terminal      L_f (8): base pose/velocity error and foot heights at T
+  regularization L_reg (9): base x-y and yaw to the linear reference, height and attitude to
+                standing, velocities, feet to the nominal stance under the reference base,
+                forces, foot accelerations and the input rates U̇
+  contact_physics L_CP (10): Σ g_cp(f_N) (φ² + ‖v_T‖²)
+  ground_clearance L_GC (11): Σ g_gc(−f_N) B̂(φ − h_nominal)
+Constraints: collocation (13), initial state (14, bounds), friction pyramid (15), normal
+force limits (16, bounds), foot velocity limits (17, bounds), no penetration (18, bounds),
+kinematic box (19), terminal box (20, bounds). In the preliminary sub-stage the nonlinear
+ones (collocation, kinematic box) are quadratic penalties and the limits are relaxed.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ciplan.contact import (AXIS_LABELS, FRICTION_LABELS, ContactConditions,
+                            relaxed_log_barrier, smooth_step)
+from ciplan.costs import N_REF, goal_vector, reference_columns, regularization, terminal
+from ciplan.discovery.initialization import periodic_initial_guess
+from ciplan.goal import Goal
+from ciplan.model.srb import LAYOUT, SRBModel
+from ciplan.settings import DiscoverySettings, SolverSettings
+from ciplan.terrain import Terrain
+from ciplan.transcription.hermite_simpson import HermiteSimpson
+from ciplan.transcription.nlp import NLPBuilder, SolveStats
+from ciplan.transcription.splines import Trajectory
+
+
+
+def ipopt_options(solver: SolverSettings, **overrides) -> dict:
+    ordering = {"metis": 5, "amd": 0, "auto": 7}[solver.linear_solver_ordering]
+    options = {"max_iter": solver.max_iterations, "max_wall_time": solver.max_wall_time,
+               "tol": solver.tolerance, "constr_viol_tol": solver.constraint_tolerance,
+               "mumps_pivot_order": ordering, "print_level": solver.print_level, "sb": "yes"}
+    options.update(overrides)
+    return {"ipopt": options}
+
+
+@dataclass
+class DiscoveryResult:
+    """The MD solution as splines, with the statistics of each sub-stage solve."""
+
+    trajectory: Trajectory
+    stages: list[SolveStats] = field(default_factory=list)
+
+    @property
+    def success(self) -> bool:
+        return bool(self.stages) and self.stages[-1].success
+
+
+class DiscoveryProblem:
+    def __init__(self, model: SRBModel, terrain: Terrain, horizon: float,
+                 settings: DiscoverySettings, solver: SolverSettings, preliminary: bool):
+        start = time.perf_counter()
+        self.model, self.terrain, self.settings = model, terrain, settings
+        self.horizon, self.preliminary = horizon, preliminary
+        robot = model.robot
+        self.n_intervals = max(2, int(round(horizon / settings.knot_interval)))
+        builder = NLPBuilder()
+        self.builder = builder
+        soft = (settings.w_soft_constraints
+                if preliminary and settings.preliminary_soft_dynamics else None)
+        hs = HermiteSimpson(builder, model.f_ct, self.n_intervals, horizon,
+                            soft_dynamics_weight=soft)
+        self.transcription = hs
+        n_points = 2 * self.n_intervals + 1
+        self.reference = builder.parameter("reference", N_REF, n_points)
+        self.goal_parameter = builder.parameter("goal", 4, 1)  # x, y, yaw, yaw commanded (0/1)
+        self.contact_weight = builder.parameter("contact_weight", 1, 1, settings.w_contact[0])
+        contact = ContactConditions(robot, terrain)
+        self.contact = contact
+        factor = settings.preliminary_limit_factor if preliminary else 1.0
+        force_limit = factor * robot.max_normal_force
+        velocity_limit = np.tile(factor * robot.foot_velocity_limits, 4)
+
+        # ---- limits as bounds (flat ground: normal force = f_z, gap = z − ground height)
+        if not terrain.is_flat:
+            raise NotImplementedError("stage MD handles flat terrain only so far")
+        for name in ("X", "Xm"):
+            builder.set_bounds(name, lb=-velocity_limit[:, None], ub=velocity_limit[:, None],
+                               rows=LAYOUT.foot_velocity)
+            for i in range(4):
+                z_row = LAYOUT.foot(i, LAYOUT.foot_position).start + 2
+                builder.set_bounds(name, lb=terrain.height(0.0, 0.0), rows=z_row)
+        for name in ("U", "Um"):
+            for i in range(4):
+                fz_row = LAYOUT.foot(i, LAYOUT.foot_force).start + 2
+                builder.set_bounds(name, lb=0.0, ub=force_limit, rows=fz_row)
+
+        # ---- path constraints at knots and midpoints
+        points = hs.points
+        friction = contact.friction_margin.map(n_points)(points.inputs, points.states)
+        builder.constraint("friction_pyramid", friction, lb=0.0, ub=np.inf, grid="point",
+                           labels=FRICTION_LABELS)
+        feet_in_base = contact.feet_in_base.map(n_points)(points.states)
+        box_min = np.tile(contact.box_min[:, None], (1, n_points))
+        box_max = np.tile(contact.box_max[:, None], (1, n_points))
+        if preliminary:
+            excess = ca.fmax(box_min - feet_in_base, 0) + ca.fmax(feet_in_base - box_max, 0)
+            builder.cost("kinematic_penalty", settings.w_soft_constraints * ca.sumsqr(excess))
+        else:
+            builder.constraint("kinematic_box", feet_in_base, lb=box_min, ub=box_max,
+                               grid="point", labels=AXIS_LABELS)
+
+        # ---- costs
+        builder.cost("regularization", hs.integral(regularization(model, settings), self.reference))
+        contact_cost, clearance_cost = self._contact_terms()
+        builder.cost("contact_physics", self.contact_weight * hs.integral(contact_cost))
+        builder.cost("ground_clearance", settings.w_clearance * hs.integral(clearance_cost))
+        builder.cost("terminal", terminal(model, settings, hs.X[:, -1], self.goal_parameter))
+        cap = {"max_iter": settings.preliminary_max_iterations} if preliminary else {}
+        builder.build(ipopt_options(solver, **cap))
+        self.build_time = time.perf_counter() - start
+
+    # ---- cost terms ---------------------------------------------------------------------
+    def _contact_terms(self) -> tuple[ca.Function, ca.Function]:
+        s, robot = self.settings, self.model.robot
+        x, u, ud = ca.SX.sym("x", LAYOUT.nx), ca.SX.sym("u", LAYOUT.nu), ca.SX.sym("ud", LAYOUT.nu)
+        gap = self.contact.gap(x)
+        normal_force = self.contact.normal_force(u, x)
+        slip = self.contact.tangential_velocity(x)
+        contact_cost, clearance_cost = 0, 0
+        for i in range(4):
+            loaded = smooth_step(normal_force[i], s.contact_gate_scale * robot.weight,
+                                 s.contact_gate_offset)
+            unloaded = smooth_step(-normal_force[i], s.clearance_gate_scale * robot.weight,
+                                   s.clearance_gate_offset)
+            contact_cost += loaded * (gap[i] ** 2 + ca.sumsqr(slip[2 * i:2 * i + 2]))
+            clearance_cost += unloaded * relaxed_log_barrier(gap[i] - s.swing_height,
+                                                             s.barrier_relaxation)
+        return (ca.Function("L_CP", [x, u, ud], [contact_cost]),
+                ca.Function("L_GC", [x, u, ud], [clearance_cost]))
+
+    # ---- solving -------------------------------------------------------------------------
+    def set_task(self, x0: np.ndarray, goal: Goal) -> None:
+        """Initial state and goal: bounds and parameters of the built NLP (no rebuild)."""
+        builder, hs = self.builder, self.transcription
+        K = self.n_intervals
+        builder.set_bounds("X", lb=x0, ub=x0, cols=0)
+        set_terminal_box(builder, "X", K, goal)
+        builder.set_parameter("reference", reference_columns(self.model, x0, goal, hs.points.times))
+        builder.set_parameter("goal", goal_vector(goal))
+
+    def initial_values(self, trajectory: Trajectory) -> dict[str, np.ndarray]:
+        return self.transcription.initial_guess(trajectory)
+
+    def solve(self, name: str, initial: dict, contact_weight: float,
+              multipliers: dict | None = None, warm: bool = False):
+        self.builder.set_parameter("contact_weight", contact_weight)
+        overrides = ({"warm_start_init_point": "yes", "mu_init": 1e-4,
+                      "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6}
+                     if warm else None)
+        values, stats, lam = self.builder.solve(name, initial, multipliers if warm else None,
+                                                ipopt_overrides=overrides)
+        return values, stats, lam
+
+
+def set_terminal_box(builder: NLPBuilder, name: str, column: int, goal: Goal) -> None:
+    """Terminal box (20)/(34) on base x-y (and yaw when commanded) as bounds of one state column."""
+    lb, ub = builder.bounds(name)
+    lb[0:2, column] = [goal.x - goal.position_tolerance, goal.y - goal.position_tolerance]
+    ub[0:2, column] = [goal.x + goal.position_tolerance, goal.y + goal.position_tolerance]
+    yaw_row = LAYOUT.base_euler.start
+    if goal.yaw_commanded:
+        lb[yaw_row, column] = goal.yaw - goal.yaw_tolerance
+        ub[yaw_row, column] = goal.yaw + goal.yaw_tolerance
+    else:
+        lb[yaw_row, column], ub[yaw_row, column] = -np.inf, np.inf
+
+
+def discover(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
+             settings: DiscoverySettings, solver: SolverSettings, seed: int = 0,
+             problems: dict | None = None, progress=None) -> DiscoveryResult:
+    """Initialization → preliminary sub-stage → main sub-stage (contact-weight continuation).
+
+    ``problems`` caches built problems by structure key, so repeated calls reuse them.
+    """
+    problems = problems if problems is not None else {}
+    stages: list[SolveStats] = []
+
+    def problem(preliminary: bool) -> DiscoveryProblem:
+        key = ("MD", preliminary, goal.horizon, settings, solver)
+        if key not in problems:
+            if progress:
+                progress(f"building MD {'preliminary' if preliminary else 'main'} problem")
+            problems[key] = DiscoveryProblem(model, terrain, goal.horizon, settings, solver,
+                                             preliminary)
+            problems[key].fresh_build_time = problems[key].build_time
+        else:
+            problems[key].fresh_build_time = 0.0
+        return problems[key]
+
+    preliminary = problem(True)
+    preliminary.set_task(x0, goal)
+    guess = periodic_initial_guess(model, x0, goal, preliminary.transcription.knot_times,
+                                   settings, seed)
+    if progress:
+        progress("MD preliminary: solving")
+    values, stats, _ = preliminary.solve("MD preliminary", preliminary.initial_values(guess),
+                                         settings.w_contact[0])
+    stats.build_time = preliminary.fresh_build_time
+    stages.append(stats)
+
+    main = problem(False)
+    main.set_task(x0, goal)
+    multipliers = None
+    for j, weight in enumerate(settings.w_contact):
+        if progress:
+            progress(f"MD main: contact weight {weight:g}")
+        values, stats, multipliers = main.solve(f"MD main (w_CP={weight:g})", values, weight,
+                                                multipliers, warm=j > 0)
+        stats.build_time = main.fresh_build_time if j == 0 else 0.0
+        stages.append(stats)
+    return DiscoveryResult(main.transcription.trajectory(values), stages)

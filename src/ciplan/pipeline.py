@@ -1,0 +1,110 @@
+"""goal → Plan: the continuation MD preliminary → MD main → MR, with progress and timing.
+
+``plan(goal, robot, ...)`` validates the input, rejects plainly unreachable goals before any
+solve, runs the stages, verifies the result with the independent verifier and returns a
+Plan whose ``status`` is "verified" or "failed_verification". The discovery solution is
+stored in the plan, sampled on the refinement grid, for comparison (the paper's Fig. 4).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from ciplan.discovery import discover
+from ciplan.errors import InputError, UnreachableGoalError
+from ciplan.goal import Goal, make_goal
+from ciplan.model.srb import LAYOUT, SRBModel, unpack_input, unpack_state
+from ciplan.plan import Plan
+from ciplan.refinement import refine
+from ciplan.robots import Robot, load_robot
+from ciplan.settings import PlannerSettings, load_settings
+from ciplan.terrain import FlatGround, Terrain
+
+_PROBLEM_CACHE: dict = {}
+"""Built CasADi problems by (robot, structure) key, reused across calls in one process."""
+
+
+def check_reachable(robot: Robot, goal: Goal) -> None:
+    """Reject goals that no plan can reach, before any solve.
+
+    The base cannot move faster on average than the feet can (v_limit per axis, so at most
+    √2·v_limit in the plane), and each foot can move only while it is in the air, at most
+    half of the time in a gait that keeps two feet down; so the mean base speed is bounded
+    by √2·v_limit/2. Turning is bounded the same way through the stance radius.
+    """
+    speed_bound = math.sqrt(2) * robot.max_foot_velocity / 2
+    reach = goal.distance - goal.position_tolerance
+    if reach > speed_bound * goal.horizon:
+        raise UnreachableGoalError(
+            f"goal ({goal.x:g}, {goal.y:g}) m is {goal.distance:.2f} m away, but {robot.name} "
+            f"can cover at most {speed_bound * goal.horizon:.2f} m in {goal.horizon:g} s "
+            f"(foot speed limit {robot.max_foot_velocity:g} m/s); lengthen the horizon")
+    if goal.yaw_commanded:
+        radius = float(np.linalg.norm(robot.nominal_feet[:, :2], axis=1).max())
+        turn_bound = speed_bound / radius * goal.horizon
+        if abs(goal.yaw) - goal.yaw_tolerance > turn_bound:
+            raise UnreachableGoalError(
+                f"a turn of {goal.yaw:g} rad in {goal.horizon:g} s exceeds what {robot.name} can "
+                f"turn ({turn_bound:.2f} rad at its foot speed limit); lengthen the horizon")
+
+
+def plan(goal: Goal | tuple = (1.0, 0.0, 0.0), robot: str | Robot = "anymal_c",
+         horizon: float | None = None, config: PlannerSettings | str | None = None,
+         seed: int = 0, terrain: Terrain | None = None, modes: np.ndarray | None = None,
+         progress: Callable[[str], None] | None = None) -> Plan:
+    """Plan a motion to ``goal`` = Goal or (x, y[, yaw]) with yaw in rad (None: free yaw).
+
+    ``modes`` (N, 4) fixes the contact schedule on the refinement grid and skips discovery.
+    """
+    robot = load_robot(robot)
+    if not isinstance(goal, Goal):
+        values = tuple(goal)
+        if not 2 <= len(values) <= 3:
+            raise InputError(f"goal must be (x, y) or (x, y, yaw), got {values!r}")
+        goal = make_goal(*values[:2], values[2] if len(values) == 3 else None,
+                         horizon=2.0 if horizon is None else horizon)
+    elif horizon is not None:
+        goal = goal.model_copy(update={"horizon": horizon})
+    settings = config if isinstance(config, PlannerSettings) else load_settings(config)
+    terrain = terrain or FlatGround()
+    check_reachable(robot, goal)
+    model = SRBModel(robot)
+    x0 = model.nominal_state()
+    cache = _PROBLEM_CACHE.setdefault(robot.model_dump_json(), {})
+    started = time.perf_counter()
+
+    discovery = None
+    stages = []
+    if modes is None:
+        md = discover(model, terrain, x0, goal, settings.discovery, settings.solver, seed,
+                      problems=cache, progress=progress)
+        discovery = md.trajectory
+        stages += [dict(s.to_dict(), stage="MD") for s in md.stages]
+    mr = refine(model, terrain, x0, goal, discovery, settings.refinement, settings.discovery,
+                settings.solver, problems=cache, given_modes=modes, progress=progress)
+    stages += [dict(s.to_dict(), stage="MR") for s in mr.stages]
+
+    discovery_arrays = None
+    if discovery is not None:
+        states = discovery.state(mr.times)
+        inputs = discovery.input(mr.times[:-1])
+        forces = inputs[:, LAYOUT.foot_force].reshape(-1, 4, 3)[..., 2]
+        discovery_arrays = {**unpack_state(states), **unpack_input(inputs),
+                            "contact": (forces > settings.refinement.mode_init_threshold
+                                        * robot.weight).astype(float)}
+    result = Plan(
+        t=mr.times, **unpack_state(mr.states), **unpack_input(mr.inputs), contact=mr.modes,
+        robot=robot.summary(), goal=goal.model_dump(), terrain=terrain.describe(),
+        stages=stages, settings={**settings.model_dump(mode="json"), "seed": seed,
+                                 "wall_time": time.perf_counter() - started},
+        discovery=discovery_arrays)
+    from ciplan.verify import verify
+
+    report = verify(result)
+    result.status = "verified" if report.passed else "failed_verification"
+    result.verification = report.to_dict()
+    return result

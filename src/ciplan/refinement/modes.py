@@ -1,0 +1,72 @@
+"""Linear constraints on the contact modes z ∈ [0, 1] (the paper's eq. 33), each switchable.
+
+With binary modes these are the classic minimum up/down-time constraints: a swing that starts
+at step k (z(k−1) = 1, z(k) = 0) must last n_swing steps,
+
+    z(k−1) − z(k) + z(k+j) ≤ 1,   j = 1 .. n_swing − 1,
+
+and a stance that starts at k must last n_stance steps,
+
+    z(k) − z(k−1) − z(k+j) ≤ 0,   j = 1 .. n_stance − 1.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from ciplan.robots import FOOT_NAMES, Robot
+from ciplan.settings import RefinementSettings
+from ciplan.transcription.nlp import NLPBuilder
+
+
+def steps_for(duration: float, dt: float) -> int:
+    """Number of steps of length dt that cover at least ``duration`` (to within 1e-9)."""
+    return max(1, math.ceil(duration / dt - 1e-9))
+
+
+def add_mode_constraints(builder: NLPBuilder, Z: ca.MX, robot: Robot, dt: float,
+                         settings: RefinementSettings) -> None:
+    n_steps = Z.size2()
+    if settings.stance_at_start:
+        builder.set_bounds("Z", lb=1.0, cols=0)
+    if settings.stance_at_end:
+        builder.set_bounds("Z", lb=1.0, cols=n_steps - 1)
+    if settings.min_feet_in_contact > 0:
+        builder.constraint("min_feet_in_contact", ca.sum1(Z), lb=settings.min_feet_in_contact,
+                           ub=np.inf, grid="step")
+    if settings.min_phase_durations:
+        n_swing = steps_for(robot.min_swing_duration, dt)
+        n_stance = steps_for(robot.min_stance_duration, dt)
+        for j in range(1, n_swing):
+            if j + 1 >= n_steps:
+                break
+            expr = Z[:, 0:n_steps - 1 - j] - Z[:, 1:n_steps - j] + Z[:, 1 + j:n_steps]
+            builder.constraint(f"min_swing[j={j}]", expr, lb=-np.inf, ub=1.0, grid="step",
+                               labels=FOOT_NAMES)
+        for j in range(1, n_stance):
+            if j + 1 >= n_steps:
+                break
+            expr = Z[:, 1:n_steps - j] - Z[:, 0:n_steps - 1 - j] - Z[:, 1 + j:n_steps]
+            builder.constraint(f"min_stance[j={j}]", expr, lb=-np.inf, ub=0.0, grid="step",
+                               labels=FOOT_NAMES)
+
+
+def trot_schedule(n_steps: int, dt: float, robot: Robot, period: float | None = None) -> np.ndarray:
+    """A fixed trot (LH-RF, then RH-LF) with all feet down for one stance time at both ends.
+
+    Modes (n_steps, 4); swing time = the robot's shortest swing, period = two swings by default.
+    """
+    swing = steps_for(robot.min_swing_duration, dt)
+    period_steps = steps_for(period, dt) if period else 2 * swing
+    hold = steps_for(robot.min_stance_duration, dt)
+    modes = np.ones((n_steps, 4))
+    pairs = ((0, 3), (1, 2))
+    k, pair = hold, 0
+    while k + swing <= n_steps - hold:
+        modes[k:k + swing, pairs[pair]] = 0.0
+        k += period_steps // 2
+        pair = 1 - pair
+    return modes

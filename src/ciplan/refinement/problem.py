@@ -1,0 +1,224 @@
+"""Stage MR: motion refinement as a relaxed mixed-integer NLP, eqs. (21)-(34).
+
+Direct transcription with forward Euler (24): inputs piecewise constant, states piecewise
+linear, step ``dt`` (default 0.04 s, half the discovery knot interval: fine enough for the
+shortest swing of 0.2 s to span 5 steps, coarse enough to keep the NLP small).
+
+Contact modes z_i(k) ∈ [0, 1] (30) gate the time-stepping complementarity with big-M bounds:
+
+    0 ≤ f_N(k) ≤ M_f z(k)                    (27)   M_f = the robot's normal-force limit
+    0 ≤ φ(k+1) ≤ M_φ (1 − z(k))              (28)   M_φ = highest foot the kinematic box allows
+    ‖v_T(k+1)‖∞ ≤ M_v (1 − z(k))             (29)   M_v = the horizontal foot velocity limit
+    z(k) (1 − z(k)) ≤ ε                      (31)
+
+Every big-M equals a bound that the variable has anyway, so none cuts off a feasible plan.
+ε is driven down by continuation (each solve warm-started from the last); then the now
+nearly binary modes are rounded and fixed, and the smooth problem that remains is solved
+again, so that the returned plan is exactly complementary.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ciplan.contact import AXIS_LABELS, FRICTION_LABELS, TANGENT_LABELS, ContactConditions
+from ciplan.costs import N_REF, goal_vector, reference_columns, regularization, terminal
+from ciplan.discovery.problem import ipopt_options, set_terminal_box
+from ciplan.goal import Goal
+from ciplan.model.srb import LAYOUT, SRBModel
+from ciplan.refinement.modes import add_mode_constraints
+from ciplan.robots import FOOT_NAMES
+from ciplan.settings import DiscoverySettings, RefinementSettings, SolverSettings
+from ciplan.terrain import Terrain
+from ciplan.transcription.nlp import NLPBuilder, SolveStats
+from ciplan.transcription.splines import Trajectory
+
+
+@dataclass
+class RefinementResult:
+    times: np.ndarray
+    states: np.ndarray  # (N+1, 36)
+    inputs: np.ndarray  # (N, 24)
+    modes: np.ndarray  # (N, 4)
+    stages: list[SolveStats] = field(default_factory=list)
+
+    @property
+    def success(self) -> bool:
+        return bool(self.stages) and self.stages[-1].success
+
+
+class RefinementProblem:
+    def __init__(self, model: SRBModel, terrain: Terrain, horizon: float,
+                 settings: RefinementSettings, costs: DiscoverySettings, solver: SolverSettings,
+                 fixed_modes: bool = False):
+        start = time.perf_counter()
+        if not terrain.is_flat:
+            raise NotImplementedError("stage MR handles flat terrain only so far")
+        self.model, self.settings = model, settings
+        robot = model.robot
+        N = max(2, int(round(horizon / settings.dt)))
+        self.n_steps, self.dt = N, horizon / N
+        self.times = np.linspace(0.0, horizon, N + 1)
+        dt = self.dt
+        builder = NLPBuilder()
+        self.builder = builder
+        X = builder.variable("X", LAYOUT.nx, N + 1)
+        U = builder.variable("U", LAYOUT.nu, N)
+        Z = builder.variable("Z", 4, N, lb=0.0, ub=1.0)
+        self.epsilon = builder.parameter("epsilon", 1, 1, settings.epsilons[0])
+        self.reference = builder.parameter("reference", N_REF, N)
+        self.goal_parameter = builder.parameter("goal", 4, 1)
+        contact = ContactConditions(robot, terrain)
+        M_f, M_phi, M_v = robot.max_normal_force, contact.max_gap, robot.max_foot_velocity
+        self.big_m = {"force": M_f, "gap": M_phi, "velocity": M_v}
+
+        # ---- bounds: limits (16)-(18) on flat ground
+        ground = terrain.height(0.0, 0.0)
+        velocity_limit = np.tile(robot.foot_velocity_limits, 4)[:, None]
+        builder.set_bounds("X", lb=-velocity_limit, ub=velocity_limit, rows=LAYOUT.foot_velocity)
+        for i in range(4):
+            z_row = LAYOUT.foot(i, LAYOUT.foot_position).start + 2
+            builder.set_bounds("X", lb=ground, ub=ground + M_phi, rows=z_row)
+            builder.set_bounds("U", lb=0.0, ub=M_f, rows=LAYOUT.foot(i, LAYOUT.foot_force).start + 2)
+
+        # ---- dynamics (24): forward Euler
+        x_next = model.f_dt.map(N)(X[:, :-1], U, dt)
+        builder.constraint("dynamics", X[:, 1:] - x_next, grid="step")
+
+        # ---- contact: friction (26) and big-M complementarity (27)-(29), orthogonality (31)
+        X_next = X[:, 1:]
+        builder.constraint("friction_pyramid", contact.friction_margin.map(N)(U, X_next),
+                           lb=0.0, ub=np.inf, grid="step", labels=FRICTION_LABELS)
+        normal = contact.normal_force.map(N)(U, X_next)
+        builder.constraint("force_needs_contact", normal - M_f * Z, lb=-np.inf, ub=0.0,
+                           grid="step", labels=FOOT_NAMES)
+        gap = contact.gap.map(N)(X_next)
+        builder.constraint("contact_closes_gap", gap - M_phi * (1 - Z), lb=-np.inf, ub=0.0,
+                           grid="step", labels=FOOT_NAMES)
+        slip = contact.tangential_velocity.map(N)(X_next)
+        Z_tangent = ca.repmat(Z, 1, 1)[[0, 0, 1, 1, 2, 2, 3, 3], :]
+        builder.constraint("contact_stops_slip_pos", slip - M_v * (1 - Z_tangent), lb=-np.inf,
+                           ub=0.0, grid="step", labels=TANGENT_LABELS)
+        builder.constraint("contact_stops_slip_neg", -slip - M_v * (1 - Z_tangent), lb=-np.inf,
+                           ub=0.0, grid="step", labels=TANGENT_LABELS)
+        if not fixed_modes:
+            builder.constraint("mode_orthogonality", Z * (1 - Z) - self.epsilon, lb=-np.inf,
+                               ub=0.0, grid="step", labels=FOOT_NAMES)
+            add_mode_constraints(builder, Z, robot, dt, settings)
+
+        # ---- kinematics (32)
+        feet_in_base = contact.feet_in_base.map(N + 1)(X)
+        builder.constraint("kinematic_box", feet_in_base,
+                           lb=np.tile(contact.box_min[:, None], (1, N + 1)),
+                           ub=np.tile(contact.box_max[:, None], (1, N + 1)),
+                           grid="knot", labels=AXIS_LABELS)
+
+        # ---- costs (21)-(23)
+        input_rate = ca.horzcat((U[:, 1:] - U[:, :-1]) / dt, ca.MX.zeros(LAYOUT.nu, 1))
+        stage = regularization(model, costs).map(N)(X[:, :-1], U, input_rate, self.reference)
+        builder.cost("regularization", dt * ca.sum2(stage))
+        builder.cost("terminal", terminal(model, costs, X[:, -1], self.goal_parameter))
+        builder.cost("mode_switches", settings.w_mode_switch * ca.sumsqr(Z[:, 1:] - Z[:, :-1]))
+        builder.build(ipopt_options(solver))
+        self.build_time = time.perf_counter() - start
+
+    def set_task(self, x0: np.ndarray, goal: Goal) -> None:
+        self.builder.set_bounds("X", lb=x0, ub=x0, cols=0)
+        set_terminal_box(self.builder, "X", self.n_steps, goal)
+        self.builder.set_parameter("reference",
+                                   reference_columns(self.model, x0, goal, self.times[:-1]))
+        self.builder.set_parameter("goal", goal_vector(goal))
+
+    def fix_modes(self, modes: np.ndarray | None) -> None:
+        """Fix Z to given binary modes (N, 4), or free it again (None)."""
+        if modes is None:
+            self.builder.set_bounds("Z", lb=0.0, ub=1.0)
+            if self.settings.stance_at_start:
+                self.builder.set_bounds("Z", lb=1.0, cols=0)
+            if self.settings.stance_at_end:
+                self.builder.set_bounds("Z", lb=1.0, cols=self.n_steps - 1)
+        else:
+            self.builder.set_bounds("Z", lb=modes.T, ub=modes.T)
+
+
+def initial_modes(discovery: Trajectory, times: np.ndarray, robot, settings: RefinementSettings):
+    """Z for the first MR solve: 0.5 everywhere (the paper) or from the MD normal forces."""
+    n = len(times) - 1
+    if settings.mode_init == "half":
+        return np.full((n, 4), 0.5)
+    forces = discovery.input(times[:-1])[:, LAYOUT.foot_force].reshape(n, 4, 3)[..., 2]
+    return (forces > settings.mode_init_threshold * robot.weight).astype(float)
+
+
+def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
+           discovery: Trajectory | None, settings: RefinementSettings, costs: DiscoverySettings,
+           solver: SolverSettings, problems: dict | None = None, given_modes: np.ndarray | None = None,
+           progress=None) -> RefinementResult:
+    """ε continuation from the MD solution, then the fixed-mode re-solve.
+
+    ``given_modes`` (N, 4) fixes the gait instead of discovering it (a fixed-gait planner).
+    ``discovery`` None starts from the standing state (used by ablations).
+    """
+    problems = problems if problems is not None else {}
+
+    def problem(fixed: bool) -> RefinementProblem:
+        key = ("MR", fixed, goal.horizon, settings, costs, solver)
+        if key not in problems:
+            if progress:
+                progress("building MR problem" + (" (fixed modes)" if fixed else ""))
+            problems[key] = RefinementProblem(model, terrain, goal.horizon, settings, costs,
+                                              solver, fixed_modes=fixed)
+            problems[key].fresh_build_time = problems[key].build_time
+        else:
+            problems[key].fresh_build_time = 0.0
+        return problems[key]
+
+    stages: list[SolveStats] = []
+    relaxed = problem(False) if given_modes is None else None
+    any_problem = relaxed or problem(True)
+    times = any_problem.times
+    if discovery is not None:
+        X_init = discovery.state(times).T
+        U_init = discovery.input(times[:-1]).T
+    else:
+        X_init = np.tile(x0[:, None], (1, len(times)))
+        U_init = np.zeros((LAYOUT.nu, len(times) - 1))
+        U_init[LAYOUT.foot_force.start + 2:LAYOUT.foot_force.stop:3] = model.robot.weight / 4
+    values = {"X": X_init, "U": U_init}
+    if given_modes is None:
+        modes = (initial_modes(discovery, times, model.robot, settings) if discovery is not None
+                 else np.full((len(times) - 1, 4), 0.5))
+        values["Z"] = modes.T
+        relaxed.set_task(x0, goal)
+        relaxed.fix_modes(None)
+        multipliers = None
+        for j, epsilon in enumerate(settings.epsilons):
+            if progress:
+                progress(f"MR: ε = {epsilon:g}")
+            relaxed.builder.set_parameter("epsilon", epsilon)
+            overrides = ({"warm_start_init_point": "yes", "mu_init": 1e-5,
+                          "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6}
+                         if j > 0 else None)
+            values, stats, multipliers = relaxed.builder.solve(
+                f"MR (ε={epsilon:g})", values, multipliers if j > 0 else None, overrides)
+            stats.build_time = relaxed.fresh_build_time if j == 0 else 0.0
+            stages.append(stats)
+        modes = np.round(values["Z"].T)
+        if not settings.fixed_mode_resolve:
+            return RefinementResult(times, values["X"].T, values["U"].T, values["Z"].T, stages)
+    else:
+        modes = np.asarray(given_modes, dtype=float)
+        values["Z"] = modes.T
+    fixed = problem(True)
+    fixed.set_task(x0, goal)
+    fixed.fix_modes(modes)
+    if progress:
+        progress("MR: fixed-mode re-solve")
+    values, stats, _ = fixed.builder.solve("MR (modes fixed)", values)
+    stats.build_time = fixed.fresh_build_time
+    stages.append(stats)
+    return RefinementResult(times, values["X"].T, values["U"].T, modes, stages)

@@ -1,0 +1,140 @@
+"""Typed, frozen, documented settings of the planner (SI units), loadable from TOML.
+
+A config file has up to three tables, each optional, each field optional::
+
+    [discovery]            # stage MD
+    knot_interval = 0.08
+    [refinement]           # stage MR
+    dt = 0.04
+    [solver]
+    max_iterations = 3000
+
+Unknown keys, wrong types and NaN/infinite numbers are rejected with the field's name.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from ciplan.errors import InputError
+
+_STRICT = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+
+class DiscoverySettings(BaseModel):
+    """Stage MD (paper Sec. V-A): Hermite-Simpson collocation with soft contact physics."""
+
+    model_config = _STRICT
+    knot_interval: float = Field(0.08, gt=0, description="target time between knots, s")
+    noise_std: float = Field(1e-3, ge=0, description="std of the Gaussian noise of the initial guess (SI units)")
+    init_force_slope: float = Field(
+        1.0e2, gt=0, description="knot slope of the periodic normal-force pattern, in m·g per s")
+    init_height_slope: float = Field(
+        1.5, gt=0, description="knot slope of the periodic foot-height pattern, m/s")
+    # --- regularization L_reg (9) and terminal cost L_f (8)
+    w_base_xy: float = Field(50.0, ge=0, description="weight on base x-y error to the linear reference, 1/(m² s)")
+    w_base_height: float = Field(50.0, ge=0, description="weight on CoM height error to nominal, 1/(m² s)")
+    w_yaw: float = Field(20.0, ge=0, description="weight on yaw error to the linear reference, 1/(rad² s)")
+    w_roll_pitch: float = Field(10.0, ge=0, description="weight on roll and pitch, 1/(rad² s)")
+    w_base_velocity: float = Field(1.0, ge=0, description="weight on base velocity error, s/m²")
+    w_angular_velocity: float = Field(1.0, ge=0, description="weight on base angular velocity, s/rad²")
+    w_foot_position: float = Field(5.0, ge=0, description="weight on foot x-y offset from the nominal stance under the reference base, 1/(m² s)")
+    w_foot_velocity: float = Field(0.05, ge=0, description="weight on foot velocity, s/m²")
+    w_force: float = Field(1e-2, ge=0, description="weight on (f / m·g)², 1/s")
+    w_foot_acceleration: float = Field(1e-4, ge=0, description="weight on foot acceleration, s³/m²")
+    w_force_rate: float = Field(1e-5, ge=0, description="weight on (ḟ / m·g)², s")
+    w_acceleration_rate: float = Field(1e-7, ge=0, description="weight on foot jerk, s⁵/m²")
+    w_terminal: float = Field(100.0, ge=0, description="terminal weight on base pose and velocities and foot heights")
+    # --- contact physics L_CP (10), ground clearance L_GC (11)
+    w_contact: tuple[float, ...] = Field(
+        (1e3, 1e4, 1e5), min_length=1,
+        description="continuation of the contact-physics weight, 1/(m² s) (one main solve each)")
+    contact_gate_scale: float = Field(0.01, gt=0, description="a of g(f_N) in L_CP, in m·g")
+    contact_gate_offset: float = Field(3.0, description="b of g(f_N) in L_CP")
+    w_clearance: float = Field(1.0, ge=0, description="weight of the ground-clearance barrier, 1/s")
+    clearance_gate_scale: float = Field(0.01, gt=0, description="a of g(−f_N) in L_GC, in m·g")
+    clearance_gate_offset: float = Field(-2.0, description="b of g(−f_N) in L_GC")
+    swing_height: float = Field(0.08, gt=0, description="h_nominal: desired swing foot height, m")
+    barrier_relaxation: float = Field(0.05, gt=0, description="δ of the relaxed log barrier, m")
+    # --- preliminary sub-stage
+    preliminary_limit_factor: float = Field(2.0, ge=1, description="factor on f_N,limit and v_limit in the preliminary sub-stage")
+    preliminary_soft_dynamics: bool = Field(
+        False, description="also soften the collocation constraints in the preliminary sub-stage "
+        "(the paper's literal reading; measured to stall IPOPT, see discovery/problem.py)")
+    preliminary_max_iterations: int = Field(500, gt=0, description="IPOPT iteration cap of the preliminary sub-stage")
+    w_soft_constraints: float = Field(1e3, gt=0, description="quadratic penalty weight of the nonlinear constraints in the preliminary sub-stage")
+
+
+class RefinementSettings(BaseModel):
+    """Stage MR (paper Sec. V-B): forward Euler, relaxed integer contact modes, big-M."""
+
+    model_config = _STRICT
+    dt: float = Field(0.04, gt=0, description="time step of the direct transcription, s")
+    mode_init: Literal["discovery_forces", "half"] = Field(
+        "discovery_forces",
+        description="'half': Z = 0.5 everywhere (the paper); 'discovery_forces': z = 1 where the "
+        "discovery stage's normal force exceeds mode_init_threshold")
+    mode_init_threshold: float = Field(0.05, gt=0, description="normal force threshold of the mode initialization, in m·g")
+    epsilons: tuple[float, ...] = Field((1e-3, 1e-6), min_length=1, description="ε continuation of z(1 − z) ≤ ε (31)")
+    fixed_mode_resolve: bool = Field(True, description="round the modes and re-solve the smooth problem that remains")
+    stance_at_start: bool = Field(True, description="all feet in contact in the first interval")
+    stance_at_end: bool = Field(True, description="all feet in contact in the last interval")
+    min_feet_in_contact: int = Field(2, ge=0, le=4, description="fewest feet in contact at any step")
+    min_phase_durations: bool = Field(True, description="enforce the robot's shortest swing and stance durations")
+    w_mode_switch: float = Field(1.0, ge=0, description="P of the switch cost L_FC (23), per switch")
+
+
+class SolverSettings(BaseModel):
+    """IPOPT and time limits of each solve."""
+
+    model_config = _STRICT
+    max_iterations: int = Field(3000, gt=0, description="IPOPT iteration limit per solve")
+    max_wall_time: float = Field(300.0, gt=0, description="IPOPT wall-time limit per solve, s")
+    tolerance: float = Field(1e-6, gt=0, description="IPOPT tol")
+    constraint_tolerance: float = Field(1e-8, gt=0, description="IPOPT constr_viol_tol")
+    linear_solver_ordering: Literal["metis", "amd", "auto"] = Field(
+        "metis", description="MUMPS pivot ordering; METIS measured 2.8x cheaper per iteration than auto")
+    print_level: int = Field(0, ge=0, le=12, description="IPOPT print_level (0: silent, 5: per iteration)")
+    retries: int = Field(1, ge=0, le=5, description="extra attempts with another seed when the plan fails")
+
+
+class PlannerSettings(BaseModel):
+    """All settings of one planning run."""
+
+    model_config = _STRICT
+    discovery: DiscoverySettings = DiscoverySettings()
+    refinement: RefinementSettings = RefinementSettings()
+    solver: SolverSettings = SolverSettings()
+
+
+def _first_error(error: ValidationError, origin: str) -> InputError:
+    first = error.errors()[0]
+    field = ".".join(str(p) for p in first["loc"]) or "(top level)"
+    value = first.get("input")
+    shown = "" if isinstance(value, dict) else f" (got {value!r})"
+    return InputError(f"{origin}: field '{field}': {first['msg']}{shown}")
+
+
+def settings_from_dict(data: dict, origin: str = "config") -> PlannerSettings:
+    try:
+        return PlannerSettings.model_validate(data)
+    except ValidationError as error:
+        raise _first_error(error, origin) from None
+
+
+def load_settings(path: str | Path | None) -> PlannerSettings:
+    """Settings from a TOML file (None: the defaults)."""
+    if path is None:
+        return PlannerSettings()
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"config file not found: {path}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+        raise InputError(f"{path}: not valid TOML: {error}") from None
+    return settings_from_dict(data, str(path))
