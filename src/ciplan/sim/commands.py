@@ -14,7 +14,7 @@ def register(app: typer.Typer) -> None:
 
     @app.command("simulate")
     def simulate_command(
-        plan_file: Annotated[Path, typer.Argument(help="plan file (.npz) to track")],
+        plan_file: Annotated[Path, typer.Argument(metavar="PLAN", help="plan file (.npz) to track")],
         robot: Annotated[str, typer.Option("--robot", help="robot whose URDF is simulated")] =
         "anymal_c",
         video: Annotated[Optional[Path], typer.Option(
@@ -25,7 +25,7 @@ def register(app: typer.Typer) -> None:
         as_json: Annotated[bool, typer.Option("--json", help="print the report as JSON")] =
         False,
     ):
-        """Track PLAN_FILE with a whole-body controller on the robot's URDF in MuJoCo.
+        """Track PLAN with a whole-body controller on the robot's URDF in MuJoCo.
 
         Exits with 1 when the tracking fails (fall, body contact, tracking error, slip or
         goal missed), 2 on bad input.
