@@ -95,6 +95,23 @@ class Watched:
         png = canvas.screenshot()  # scrolls it into view; the WebGL area of the scene
         return np.asarray(Image.open(io.BytesIO(png)).convert("L"), dtype=float)
 
+    def button_centre(self, label: str) -> tuple[float, float]:
+        box = self.page.locator("g.updatemenu-button", has_text=label).first.bounding_box()
+        assert box, f"no {label} button"
+        return box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+
+    def settled_step(self, timeout: float = 30.0) -> int:
+        """The slider position once it stops moving (the last frame may still be drawing)."""
+        deadline = time.monotonic() + timeout
+        step = self.slider_step()
+        while time.monotonic() < deadline:
+            time.sleep(0.5)
+            now = self.slider_step()
+            if now == step:
+                return step
+            step = now
+        raise AssertionError("the animation did not stop after Pause")
+
     def slider_step(self) -> int:
         return self.page.evaluate(
             "() => document.getElementById('ciplan-viewer')._fullLayout.sliders[0].active")
@@ -117,17 +134,18 @@ def test_viewer_renders_and_plays(browser, pages):
     before = watched.scene_shot()
     assert before.var() > MIN_SCENE_VARIANCE, "the 3D scene looks blank"
     assert watched.slider_step() == 0
+    play, pause = (watched.button_centre(label) for label in ("Play", "Pause"))
 
-    watched.page.locator("g.updatemenu-button", has_text="Play").click()
-    time.sleep(1.2)
+    # real mouse clicks at the buttons' places: Playwright's actionability checks wait for
+    # idle animation frames, which a software-rendered animation hardly leaves
+    watched.page.mouse.click(*play)
+    time.sleep(1.0)
+    watched.page.mouse.click(*pause)
+    paused_at = watched.settled_step()
+    assert paused_at > 0, "the animation did not advance the time slider"
     after = watched.scene_shot()
-    assert watched.slider_step() > 0, "the animation did not advance the time slider"
     assert np.abs(after - before).mean() > 0.2, "the picture did not change while playing"
-
-    watched.page.locator("g.updatemenu-button", has_text="Pause").click()
-    time.sleep(0.3)
-    paused_at = watched.slider_step()
-    time.sleep(0.6)
+    time.sleep(1.0)
     assert watched.slider_step() == paused_at, "pause did not stop the animation"
 
     assert watched.errors == [], watched.errors
