@@ -221,10 +221,12 @@ def test_stages_table_tolerates_missing_and_extra_keys():
 
 
 def test_report_survives_a_plan_the_verifier_rejects(standing):
-    broken = standing_like = standing
-    broken = type(standing_like)(**{**standing_like.__dict__, "robot": {"name": "mystery"}})
+    import dataclasses
+
+    broken = dataclasses.replace(standing, robot={"name": "mystery"})
     text = report_html(broken)
-    assert "verifier could not run" in text or "FAIL" in text
+    assert "verifier could not run" in text
+    assert "figure-gait" in text and VIEWER_DIV_ID in text
 
 
 # --- command line -----------------------------------------------------------------------------
