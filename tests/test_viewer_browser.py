@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from synthetic import trot_plan
 
 pytestmark = pytest.mark.browser

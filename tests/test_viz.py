@@ -10,14 +10,13 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
+from synthetic import trot_plan
 from typer.testing import CliRunner
 
 from ciplan.viz import figures
 from ciplan.viz.figures import FIGURES, write_figures
 from ciplan.viz.report import report_html, stages_table, write_report
 from ciplan.viz.viewer import VIEWER_DIV_ID, viewer_figure, write_viewer_html
-
-from synthetic import trot_plan
 
 EXPECTED_AXES = {"gait": 1, "complementarity": 4, "forces": 4, "base": 3, "foot_heights": 1,
                  "top_view": 1}

@@ -8,7 +8,7 @@ path that cannot be written raises :class:`ciplan.errors.InputError` (exit code 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Optional
 
 import typer
 
@@ -40,12 +40,14 @@ def register(app: typer.Typer) -> None:
         plan: PlanArgument,
         out: Annotated[Path, typer.Option("--out", "-o", help="folder for the figures")] = Path(
             "figures"),
-        fmt: Annotated[list[str], typer.Option(
-            "--format", help="file formats to write (repeat the option): png, svg, pdf")] = [
-            "png", "svg"],
+        fmt: Annotated[Optional[list[str]], typer.Option(
+            "--format", help="file format to write, repeatable: png, svg, pdf "
+                             "[default: png and svg]")] = None,
     ):
         """Draw the plan's figures (gait, complementarity, forces, base, feet, top view)."""
         from ciplan.plan import load_plan
+
+        fmt = fmt or ["png", "svg"]
 
         allowed = {"png", "svg", "pdf"}
         bad = [f for f in fmt if f.lower() not in allowed]

@@ -334,13 +334,14 @@ def save_figure(figure: Figure, target: str | Path, dpi: int = 120) -> Path:
     return target
 
 
-def write_figures(plan, out_dir: str | Path, formats: tuple[str, ...] = ("png", "svg")) -> list[Path]:
+def write_figures(plan, out_dir: str | Path,
+                  formats: tuple[str, ...] = ("png", "svg")) -> list[Path]:
     """Write every figure of :data:`FIGURES` as ``<out_dir>/<name>.<format>``; returns the paths."""
     out_dir = Path(out_dir)
+    drawn = {name: draw(plan) for name, draw in FIGURES.items()}  # all or nothing on errors
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, draw in FIGURES.items():
-        figure = draw(plan)
+    for name, figure in drawn.items():
         for fmt in formats:
             written.append(save_figure(figure, out_dir / f"{name}.{fmt}"))
     return written

@@ -13,6 +13,7 @@ import io
 import math
 from pathlib import Path
 
+from ciplan import __version__
 from ciplan._atomic import write_text_atomic
 
 # stage statistics: (column title, accepted keys in order of preference)
@@ -196,7 +197,7 @@ def report_html(plan, title: str | None = None) -> str:
 <title>{html.escape(title)}</title><style>{_CSS}</style></head>
 <body>
 <h1>{html.escape(title)}</h1>
-<p class="muted">written {html.escape(created)} by ciplan {html.escape(str(plan.software_version))}</p>
+<p class="muted">written {html.escape(created)} by ciplan {html.escape(__version__)}</p>
 <p>Verifier: {summary}</p>
 <h2>Plan</h2>{_overview(plan)}
 <h2>Stages</h2>{stages_table(plan.stages)}
