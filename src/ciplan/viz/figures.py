@@ -128,7 +128,7 @@ def complementarity_figure(plan, floor: float = LOG_FLOOR) -> Figure:
         rows.append(("discovery solution", _products(discovery, plan)))
     rows.append(("refined plan", _products(plan, plan)))
     figure = _figure(10.0, 3.0 * len(rows) + 0.6)
-    grid = figure.subplots(len(rows), 2, sharex=True, squeeze=False)
+    grid = figure.subplots(len(rows), 2, sharex=True, sharey="col", squeeze=False)
     columns = (("f_N · φ", "N·m", "normal force × gap"),
                ("f_N · ‖v_T‖", "N·m/s", "normal force × tangential foot speed"))
     for r, (label, products) in enumerate(rows):
@@ -140,7 +140,6 @@ def complementarity_figure(plan, floor: float = LOG_FLOOR) -> Figure:
                 axes.plot(x, y[:, foot], color=FOOT_COLORS[foot], lw=1.2, label=name,
                           ls=FOOT_LINESTYLES[foot])
             axes.set_yscale("log")
-            axes.set_ylim(floor / 3, max(float(values.max(initial=0.0)) * 3, floor * 30))
             axes.set_ylabel(f"{symbol} [{unit}]\n(values ≤ {floor:.0e} drawn at {floor:.0e})",
                             fontsize=8)
             worst = float(values.max(initial=0.0))
@@ -149,6 +148,9 @@ def complementarity_figure(plan, floor: float = LOG_FLOOR) -> Figure:
             axes.grid(True, which="major", alpha=0.3)
             if r == len(rows) - 1:
                 axes.set_xlabel("time [s]")
+    for c in range(2):  # one y range per column, so both rows compare at a glance
+        top = max(float(np.abs(products[c]).max(initial=0.0)) for _, products in rows)
+        grid[0, c].set_ylim(floor / 3, max(top * 3, floor * 30))
     handles, labels = grid[0, 0].get_legend_handles_labels()
     figure.legend(handles, labels, loc="outside lower center", ncols=4, fontsize=8)
     title = ("Complementarity feasibility (0 = satisfied; force on [t_k, t_k+1) "

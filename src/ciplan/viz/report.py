@@ -21,11 +21,13 @@ STAGE_COLUMNS = (
     ("stage", ("name", "stage")),
     ("status", ("status", "return_status", "solver_status")),
     ("iterations", ("iterations", "iter_count", "iter", "n_iterations")),
-    ("wall time [s]", ("wall_time", "wall_time_s", "time_s", "time", "seconds")),
+    ("wall time [s]", ("wall_time", "wall_time_s", "time_s", "seconds")),
     ("objective", ("objective", "cost", "f")),
     ("worst violation", ("worst_violation", "max_violation", "constraint_violation",
                          "violation", "inf_pr")),
 )
+# per-constraint-group details, shown in a second, narrower table when present
+STAGE_DETAILS = ("violations", "costs")
 
 _CSS = """
 body { font-family: system-ui, -apple-system, 'Segoe UI', sans-serif; margin: 1.5em auto;
@@ -73,34 +75,83 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
+def _stage_value(stage: dict, keys: tuple[str, ...]):
+    value = next((stage[key] for key in keys if key in stage), None)
+    if value is None and keys is STAGE_COLUMNS[3][1]:
+        parts = [stage[key] for key in ("build_time", "solve_time")
+                 if isinstance(stage.get(key), (int, float))]
+        value = float(sum(parts)) if parts else None  # build + solve when no total is stored
+    if keys is STAGE_COLUMNS[5][1] and isinstance(stage.get("violations"), dict):
+        worst = _worst_violation(stage["violations"])
+        if worst is not None:
+            value = f"{_format(value if value is not None else worst[1])} ({worst[0]}" + (
+                f", {worst[2]})" if worst[2] else ")")
+    return value
+
+
+def _worst_violation(violations: dict):
+    """(group, value, where) of the largest violation in a {group: {value, where}} dict."""
+    best = None
+    for group, entry in violations.items():
+        value = entry.get("value") if isinstance(entry, dict) else entry
+        if isinstance(value, (int, float)) and (best is None or value > best[1]):
+            where = entry.get("where", "") if isinstance(entry, dict) else ""
+            best = (str(group), float(value), str(where))
+    return best
+
+
+def _details(value) -> str:
+    """A nested dict as 'key: value' lines ({value, where} entries as 'value (where)')."""
+    if not isinstance(value, dict):
+        return html.escape(_format(value))
+    lines = []
+    for key, item in value.items():
+        if isinstance(item, dict) and "value" in item:
+            text = _format(item.get("value")) + (f" ({item['where']})" if item.get("where") else "")
+        else:
+            text = _format(item)
+        lines.append(f"{html.escape(str(key))}: {html.escape(text)}")
+    return "<br>".join(lines)
+
+
 def stages_table(stages: list) -> str:
-    """HTML table of per-stage statistics; missing keys show as '—', extra keys get columns."""
+    """HTML table of per-stage statistics; missing keys show as '—', extra keys get columns.
+
+    Nested per-group statistics (``violations``, ``costs``) go to a second table.
+    """
     stages = [stage for stage in (stages or []) if isinstance(stage, dict)]
     if not stages:
         return '<p class="muted">The plan records no stage statistics.</p>'
-    used = set()
-    header, getters = [], []
-    for title, keys in STAGE_COLUMNS:
-        header.append(title)
-        getters.append(keys)
+    used = set(STAGE_DETAILS)
+    for _, keys in STAGE_COLUMNS:
         used.update(keys)
     extra = []
     for stage in stages:
         for key in stage:
-            if key not in used and key not in extra:
+            if key not in used and key not in extra and not isinstance(stage[key], dict):
                 extra.append(key)
-    header += extra
-    rows = []
+    header = [title for title, _ in STAGE_COLUMNS] + extra
+    rows, detail_rows = [], []
     for index, stage in enumerate(stages):
-        row = []
-        for keys in getters:
-            value = next((stage[key] for key in keys if key in stage), None)
-            if keys is STAGE_COLUMNS[0][1] and value is None:
-                value = f"stage {index + 1}"
-            row.append(_cell(value))
+        name = _stage_value(stage, STAGE_COLUMNS[0][1]) or f"stage {index + 1}"
+        row = [_cell(name)] + [_cell(_stage_value(stage, keys)) for _, keys in STAGE_COLUMNS[1:]]
         row += [_cell(stage.get(key)) for key in extra]
         rows.append(row)
-    return _table(header, rows)
+        nested = {key: value for key, value in stage.items()
+                  if isinstance(value, dict) and key not in ("name", "stage")}
+        if nested:
+            detail_rows.append([_cell(name)] + [
+                f"<td>{_details(nested.get(key, {}))}</td>" for key in STAGE_DETAILS] + [
+                "<td>" + "<br>".join(f"<b>{html.escape(k)}</b>: {_details(v)}"
+                                     for k, v in nested.items() if k not in STAGE_DETAILS)
+                + "</td>"])
+    out = _table(header, rows)
+    if detail_rows:
+        columns = ["stage", "constraint violations (value, where)", "objective terms", "other"]
+        if all(row[-1] == "<td></td>" for row in detail_rows):
+            columns, detail_rows = columns[:-1], [row[:-1] for row in detail_rows]
+        out += "<h3>Per-stage details</h3>" + _table(columns, detail_rows)
+    return out
 
 
 def _verification_section(plan) -> tuple[str, str]:
