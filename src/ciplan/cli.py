@@ -152,6 +152,7 @@ from ciplan.verify import register as _r; _r(app)  # noqa: E402, E702
 from ciplan.robots.commands import register as _r; _r(app)  # noqa: E402, E702
 from ciplan.viz.commands import register as _r; _r(app)  # noqa: E402, E702
 from ciplan.sim.commands import register as _r; _r(app)  # noqa: E402, E702
+from ciplan.batch import register as _r; _r(app)  # noqa: E402, E702
 
 
 def main(argv: Optional[list[str]] = None) -> None:
