@@ -752,54 +752,75 @@ class BatchInterrupted(KeyboardInterrupt):
 def _execute(client, todo: list[GoalSpec], rows: dict[str, dict], out_dir: Path,
              time_limit: float | None, planner: Planner | None, all_rows, progress: bool,
              console, skipped: int) -> None:
+    """Submit the goals, at most one per worker thread in flight, and record each result.
+
+    Keeping no more tasks in flight than the cluster has threads means that no worker holds
+    queued goals: a worker that dies takes only the goal it was running with it (Dask would
+    otherwise charge its death to every goal assigned to it, see ``allowed-failures``).
+    """
+    from collections import deque
+
     from distributed import as_completed
 
     token = f"{os.getpid()}-{time.time_ns()}"
-    futures = {}
-    for spec in todo:
-        future = client.submit(plan_task, spec, time_limit, planner,
-                               key=f"ciplan-plan-{spec.id}-{token}", pure=False)
-        futures[future.key] = (future, spec)
-    pending = as_completed([future for future, _ in futures.values()])
+    queue = deque(todo)
+    futures: dict[str, tuple[Any, GoalSpec]] = {}
+    pending = as_completed()
     bar = _progress_bar(progress, console)
     failed = done = 0
-    last_written = 0.0
-    last_polled, running = 0.0, 0
+    last_written = last_polled = 0.0
+    running, slots = 0, _threads(client, 1)
     with bar:
         task = bar.add_task(f"planning ({skipped} already done)", total=len(todo), failed=0,
                             running=0)
-        while not pending.is_empty():
+        while queue or futures:
+            while queue and len(futures) < slots:
+                spec = queue.popleft()
+                future = client.submit(plan_task, spec, time_limit, planner,
+                                       key=f"ciplan-plan-{spec.id}-{token}", pure=False)
+                futures[future.key] = (future, spec)
+                pending.add(future)
             batch = pending.next_batch(block=False) if pending.has_ready() else []
             for future in batch:
                 _, spec = futures.pop(future.key)
-                record = _collect(client, future, spec, time_limit)
+                record = _collect(future, spec)
+                future.release()  # before any restart, or Dask would recompute the lost result
+                if record.pop("restart_worker", False) and record.get("worker"):
+                    _restart_worker(client, record)
                 path = out_dir / "plans" / f"{spec.id}.npz"
                 data = record.pop("plan_bytes", None)
                 if data is not None:
                     with atomic_path(path) as tmp:
                         tmp.write_bytes(data)
                     record["plan_path"] = str(path.relative_to(out_dir))
-                elif path.exists() and record["status"] != "verified":
+                elif path.exists():
                     path.unlink()  # a plan of an earlier attempt would contradict this row
-                record.pop("restart_worker", None)
                 rows[spec.id] = {**spec.fields(), **record}
                 done += 1
                 failed += record["status"] != "verified"
-                future.release()
             now = time.monotonic()
             if batch and now - last_written > 0.5:
                 write_index(all_rows(), out_dir)
                 last_written = now
             if now - last_polled > 1.0:
                 running = _running(client, futures)
+                slots = _threads(client, slots)
                 last_polled = now
             bar.update(task, completed=done, failed=failed, running=running)
             if not batch:
-                time.sleep(0.1)
+                time.sleep(0.05)
         bar.update(task, completed=done, failed=failed, running=0)
 
 
-def _collect(client, future, spec: GoalSpec, time_limit: float | None) -> dict:
+def _threads(client, default: int) -> int:
+    """Worker threads of the cluster now (``default`` while no worker is connected)."""
+    try:
+        return sum(client.nthreads().values()) or default
+    except Exception:  # noqa: BLE001 - keep the previous figure
+        return default
+
+
+def _collect(future, spec: GoalSpec) -> dict:
     from distributed import KilledWorker
 
     try:
@@ -810,15 +831,17 @@ def _collect(client, future, spec: GoalSpec, time_limit: float | None) -> dict:
                           f"(retried once): {_one_line(error)}"}
     except Exception as error:  # noqa: BLE001 - cancelled, lost, unpicklable...
         return {"id": spec.id, "status": "error", "reason": _one_line(error)}
-    if record.get("restart_worker") and record.get("worker"):
-        # the timed-out solve runs on in that process: replace the process
-        try:
-            outcome = client.restart_workers([record["worker"]], raise_for_error=False)
-            if outcome and any(v != "OK" for v in outcome.values()):
-                record["reason"] += f" (worker restart: {next(iter(outcome.values()))})"
-        except Exception as error:  # noqa: BLE001 - reported, the batch goes on
-            record["reason"] += f" (the worker could not be restarted: {_one_line(error)})"
     return record
+
+
+def _restart_worker(client, record: dict) -> None:
+    """Replace the worker process of a timed-out goal (its solve runs on in that process)."""
+    try:
+        outcome = client.restart_workers([record["worker"]], raise_for_error=False)
+        if outcome and any(value != "OK" for value in outcome.values()):
+            record["reason"] += f" (worker restart: {next(iter(outcome.values()))})"
+    except Exception as error:  # noqa: BLE001 - reported, the batch goes on
+        record["reason"] += f" (the worker could not be restarted: {_one_line(error)})"
 
 
 def _running(client, futures: dict) -> int:
