@@ -7,14 +7,22 @@ shows the traceback instead.
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import importlib
+import os
+import signal
 import sys
+import threading
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
+from ciplan._atomic import check_writable
 from ciplan.errors import CiplanError, InputError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
@@ -23,7 +31,33 @@ robot_app = typer.Typer(help="Robot parameter files.", no_args_is_help=True)
 app.add_typer(robot_app, name="robot")
 console = Console()
 error_console = Console(stderr=True)
-_state = {"debug": False}
+_state: dict = {"debug": False, "interrupted": False, "written": []}
+
+
+@contextlib.contextmanager
+def _interruptible():
+    """Ctrl-C during a solve: remember it, and raise KeyboardInterrupt as Python would.
+
+    CasADi catches the KeyboardInterrupt raised inside IPOPT and returns a failed solve
+    ("NonIpopt_Exception_Thrown") instead, so the planner would go on with its next stage;
+    the event lets the plan command stop at the next stage boundary and lets ``main`` tell
+    an interruption from a failed solve.
+    """
+    event = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield event
+        return
+
+    def handler(signum, frame):
+        event.set()
+        _state["interrupted"] = True
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield event
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 @app.callback()
@@ -100,15 +134,25 @@ def plan_command(
 
     if yaw is not None and free_yaw:
         raise InputError("--yaw and --free-yaw contradict each other")
+    # every output path is checked before the (long) solve, not after it
+    check_writable(out, "plan file")
+    if report is not None:
+        if report.suffix.lower() not in (".html", ".htm"):
+            raise InputError(f"--report {report}: expected a file name ending in .html")
+        check_writable(report, "report")
     goal_tuple = (goal[0], goal[1], None if free_yaw else (0.0 if yaw is None else yaw))
     started = time.perf_counter()
-    with console.status("planning") as status:
+    with _interruptible() as interrupted, console.status("planning") as status:
         def progress(message: str) -> None:
+            if interrupted.is_set():  # the solver swallowed the Ctrl-C: stop at the next stage
+                raise KeyboardInterrupt
             status.update(f"[{time.perf_counter() - started:6.1f} s] {message}")
             console.log(message)
 
         result = make_plan(goal_tuple, robot=robot, horizon=horizon, config=config, seed=seed,
                            progress=progress)
+        if interrupted.is_set():
+            raise KeyboardInterrupt
     console.print(_stage_table(result.stages))
     contact = result.contact > 0.5
     console.print("gait (█ stance, · swing):")
@@ -123,6 +167,7 @@ def plan_command(
                            for c in verification.failed())
         if save_infeasible:
             result.save(out)
+            _state["written"].append(str(out))
             error_console.print(f"plan FAILED verification ({failed}); saved anyway to {out}, "
                                 "marked failed_verification")
         else:
@@ -130,11 +175,13 @@ def plan_command(
                                 "(--save-infeasible saves it marked as failed)")
         raise typer.Exit(1)
     result.save(out)
+    _state["written"].append(str(out))
     console.print(f"[green]verified plan written to {out}[/]")
     if report is not None:
         from ciplan.viz.report import write_report
 
         write_report(result, report)
+        _state["written"].append(str(report))
         console.print(f"report written to {report}")
     if simulate:
         from ciplan.sim import simulate as track
@@ -155,21 +202,99 @@ from ciplan.sim.commands import register as _r; _r(app)  # noqa: E402, E702
 from ciplan.batch import register as _r; _r(app)  # noqa: E402, E702
 
 
-def main(argv: Optional[list[str]] = None) -> None:
-    """Entry point: run the app, turning the project's errors into one-line messages.
+def _interrupted_message() -> str:
+    written = _state["written"]
+    if written:
+        return ("interrupted (Ctrl-C): stopped after writing " + ", ".join(written)
+                + "; nothing else was written")
+    return "interrupted (Ctrl-C): no output file was written or changed"
 
-    Usage errors are Typer's own (exit code 2); Ctrl-C ends with exit code 130.
-    """
+
+def _click_exception_types() -> tuple[tuple, tuple, tuple]:
+    """(exit, usage error, abort) exception types of Typer's click (vendored or not)."""
+    exits, usage_errors, aborts = [typer.Exit], [], [getattr(typer, "Abort", KeyboardInterrupt)]
+    for name in ("typer._click.exceptions", "click.exceptions"):
+        try:
+            module = importlib.import_module(name)
+        except ImportError:
+            continue
+        exits += [module.Exit] if hasattr(module, "Exit") else []
+        usage_errors += [module.ClickException] if hasattr(module, "ClickException") else []
+        aborts += [module.Abort] if hasattr(module, "Abort") else []
+    return tuple(exits), tuple(usage_errors), tuple(aborts)
+
+
+def _usage_error(error) -> None:
+    """Typer's own rendering of a usage error (bad option, missing argument)."""
     try:
-        app(args=argv, prog_name="ciplan")
+        from typer import rich_utils
+
+        rich_utils.rich_format_error(error)
+    except Exception:  # older or newer Typer without it: click's plain rendering
+        error.show()
+
+
+def main(argv: Optional[list[str]] = None) -> None:
+    """Entry point: run the app, turning every error into a one-line message and an exit code.
+
+    * the project's errors (:class:`CiplanError`): ``error: <message>``, exit code 2 for bad
+      input (:class:`InputError` and its subclasses), 1 otherwise;
+    * usage errors (unknown option, value of the wrong type): Typer's message, exit code 2;
+    * Ctrl-C (SIGINT): ``interrupted (Ctrl-C): ...``, exit code 130, in every command (Typer
+      and click would turn it into exit code 130 without a word, or "Aborted!" with 1);
+    * an operating-system error no command anticipated (``OSError``): one line, exit code 2;
+    * any other exception is a bug: one line asking to rerun with ``--debug``, exit code 1.
+
+    ``ciplan --debug COMMAND ...`` shows the traceback instead of the one-line message.
+    """
+    exits, usage_errors, aborts = _click_exception_types()
+    _state.update(debug=False, interrupted=False, written=[])
+    args = sys.argv[1:] if argv is None else list(argv)
+    command = typer.main.get_command(app)
+    try:
+        with command.make_context("ciplan", args) as context:
+            command.invoke(context)
+        code = 0
+    except exits as exit_:
+        code = exit_.exit_code
+    except usage_errors as error:
+        _usage_error(error)
+        code = error.exit_code
+    except (KeyboardInterrupt, *aborts):
+        if _state["debug"]:
+            raise
+        error_console.print(_interrupted_message(), highlight=False, soft_wrap=True)
+        code = 130
     except CiplanError as error:
         if _state["debug"]:
             raise
-        error_console.print(f"[bold red]error:[/] {error}", highlight=False, soft_wrap=True)
-        sys.exit(error.exit_code)
-    except KeyboardInterrupt:
-        error_console.print("interrupted: no output file was written or changed")
-        sys.exit(130)
+        if _state["interrupted"]:  # a solve stopped by Ctrl-C, reported as a failed stage
+            error_console.print(_interrupted_message(), highlight=False, soft_wrap=True)
+            code = 130
+        else:
+            error_console.print(f"[bold red]error:[/] {escape(str(error))}", highlight=False,
+                                soft_wrap=True)
+            code = error.exit_code
+    except OSError as error:
+        if _state["debug"]:
+            raise
+        if error.errno == errno.EPIPE:  # output piped into a reader that stopped (e.g. head)
+            sys.stderr = open(os.devnull, "w")
+            sys.exit(1)
+        where = f" {error.filename}" if error.filename else ""
+        error_console.print("[bold red]error:[/] " + escape(
+            f"cannot access{where}: {(error.strerror or str(error)).lower()}"),
+            highlight=False, soft_wrap=True)
+        code = 2
+    except Exception as error:
+        if _state["debug"]:
+            raise
+        text = " ".join(str(error).split())[:300]
+        error_console.print("[bold red]internal error:[/] " + escape(
+            f"{type(error).__name__}: {text} (a bug in ciplan; rerun as 'ciplan --debug ...' "
+            "for the traceback and report it)"), highlight=False, soft_wrap=True)
+        code = 1
+    sys.exit(code)
 
 
 if __name__ == "__main__":

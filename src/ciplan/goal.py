@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from ciplan.errors import InputError
+from ciplan.errors import InputError, validation_message
 
 
 class Goal(BaseModel):
@@ -35,10 +37,15 @@ class Goal(BaseModel):
 
 def make_goal(x: float = 1.0, y: float = 0.0, yaw: float | None = 0.0, horizon: float = 2.0,
               **tolerances) -> Goal:
-    """A validated Goal; bad values raise InputError naming the field."""
+    """A validated Goal; bad values raise InputError naming the field and the value.
+
+    Validation is strict: numbers must be real numbers (an int is fine, a string or a
+    boolean is not), finite, and the horizon and tolerances positive.
+    """
+    values = dict(x=x, y=y, yaw=yaw, horizon=horizon, **tolerances)
+    values = {key: float(value) if isinstance(value, np.floating | np.integer) else value
+              for key, value in values.items()}
     try:
-        return Goal(x=x, y=y, yaw=yaw, horizon=horizon, **tolerances)
+        return Goal.model_validate(values, strict=True)
     except ValidationError as error:
-        first = error.errors()[0]
-        field = ".".join(str(p) for p in first["loc"])
-        raise InputError(f"goal: field '{field}': {first['msg']} (got {first.get('input')!r})") from None
+        raise InputError(validation_message(error, "goal")) from None

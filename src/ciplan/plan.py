@@ -148,44 +148,127 @@ def _json_default(value):
     raise TypeError(f"not JSON serializable: {type(value).__name__}")
 
 
-def load_plan(path: str | Path) -> Plan:
-    """Read a plan file; a truncated, foreign or newer-version file raises PlanFileError."""
-    path = Path(path)
-    if not path.is_file():
-        raise PlanFileError(f"plan file not found: {path}")
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")  # a zip member, or an empty zip archive
+_NPY_MAGIC = b"\x93NUMPY"
+
+# Types of the meta entries (the goal's numbers are checked one by one below).
+_META_TYPES = {"robot": dict, "goal": dict, "terrain": dict, "status": str, "integrator": str,
+               "stages": list, "settings": dict, "software_version": str, "verification": dict}
+_GOAL_NUMBERS = ("x", "y", "yaw", "horizon", "position_tolerance", "yaw_tolerance")
+
+
+def _read_arrays(path: Path) -> dict[str, np.ndarray]:
+    """All arrays of an .npz archive; anything that is not a readable archive raises."""
+    try:
+        with open(path, "rb") as handle:
+            head = handle.read(8)
+    except OSError as error:
+        raise PlanFileError(f"{path}: cannot read the file ({(error.strerror or str(error)).lower()})"
+                            ) from None
+    if not head:
+        raise PlanFileError(f"{path}: not a readable plan file (the file is empty)")
+    if head.startswith(_NPY_MAGIC):
+        raise PlanFileError(f"{path}: not a readable plan file (a single NumPy array, "
+                            ".npy, not an .npz archive)")
+    if not head.startswith(_ZIP_MAGIC):
+        raise PlanFileError(f"{path}: not a readable plan file (not an .npz archive)")
     try:
         with np.load(path, allow_pickle=False) as archive:
-            contents = {name: archive[name] for name in archive.files}
-    except (zipfile.BadZipFile, EOFError, OSError, ValueError) as error:
-        raise PlanFileError(f"{path}: not a readable plan file ({error})") from None
+            return {name: archive[name] for name in archive.files}
+    except ValueError as error:
+        if "pickle" in str(error):
+            raise PlanFileError(f"{path}: not a readable plan file (it holds Python objects, "
+                                "which plan files never do; not loaded, for safety)") from None
+        raise PlanFileError(f"{path}: not a readable plan file (damaged: {_short(error)})") from None
+    except (zipfile.BadZipFile, EOFError):
+        raise PlanFileError(f"{path}: not a readable plan file (damaged or truncated: the "
+                            ".npz archive is incomplete or corrupt)") from None
+    except OSError as error:
+        raise PlanFileError(f"{path}: cannot read the file ({_short(error)})") from None
+    except MemoryError:
+        raise PlanFileError(f"{path}: not a readable plan file (damaged: an array too "
+                            "large to load)") from None
+    except Exception as error:  # zlib.error, struct.error, NotImplementedError, ...: all damage
+        raise PlanFileError(f"{path}: not a readable plan file (damaged: "
+                            f"{type(error).__name__}: {_short(error)})") from None
+
+
+def _short(error: BaseException) -> str:
+    text = " ".join(str(error).split()) or type(error).__name__
+    return text if len(text) <= 120 else text[:117] + "..."
+
+
+def _check_meta(path: Path, meta: dict) -> None:
+    for key, kind in _META_TYPES.items():
+        value = meta.get(key)
+        if value is not None and not isinstance(value, kind):
+            raise PlanFileError(f"{path}: damaged plan file (meta '{key}' should be a "
+                                f"{kind.__name__}, got {type(value).__name__})")
+    for key in _GOAL_NUMBERS:
+        value = (meta.get("goal") or {}).get(key)
+        if value is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
+            raise PlanFileError(f"{path}: damaged plan file (goal '{key}' should be a finite "
+                                f"number, got {value!r:.40})")
+    if any(not isinstance(stage, dict) for stage in meta.get("stages") or []):
+        raise PlanFileError(f"{path}: damaged plan file (meta 'stages' should hold tables)")
+
+
+def _check_arrays(path: Path, contents: dict[str, np.ndarray]) -> None:
+    for name, value in contents.items():
+        if value.dtype.kind not in "biuf":
+            raise PlanFileError(f"{path}: damaged plan file (array '{name}' holds "
+                                f"{value.dtype} values, expected numbers)")
+    if contents["t"].ndim != 1:
+        raise PlanFileError(f"{path}: damaged plan file ('t' has shape {contents['t'].shape}, "
+                            "expected one dimension)")
+
+
+def load_plan(path: str | Path) -> Plan:
+    """Read a plan file; a truncated, foreign or newer-version file raises PlanFileError.
+
+    Only PlanFileError (a CiplanError) leaves this function, whatever the file holds.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise PlanFileError(f"plan file {path}: is a folder, expected a .npz plan file")
+    if not path.is_file():
+        raise PlanFileError(f"plan file not found: {path}")
+    contents = _read_arrays(path)
     if "meta" not in contents:
         raise PlanFileError(f"{path}: not a ciplan plan file (no 'meta' entry)")
     try:
         meta = json.loads(contents.pop("meta").tobytes().decode())
-    except (UnicodeDecodeError, json.JSONDecodeError, ValueError):
+    except (UnicodeDecodeError, json.JSONDecodeError, ValueError, RecursionError):
         raise PlanFileError(f"{path}: the plan's 'meta' entry is not valid JSON") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
         raise PlanFileError(f"{path}: not a ciplan plan file")
     version = meta.get("format_version")
-    if not isinstance(version, int) or version > FORMAT_VERSION or version < 1:
+    if isinstance(version, int) and not isinstance(version, bool) and version > FORMAT_VERSION:
         raise PlanFileError(
-            f"{path}: plan format version {version} is not supported by this ciplan "
-            f"({__version__} reads versions 1..{FORMAT_VERSION}); upgrade ciplan"
+            f"{path}: plan format version {version} is newer than this ciplan ({__version__}) "
+            f"reads (versions 1..{FORMAT_VERSION}); upgrade ciplan"
         )
+    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+        raise PlanFileError(f"{path}: damaged plan file (format version {version!r:.40} is not "
+                            f"a version number; this ciplan reads 1..{FORMAT_VERSION})")
     missing = [name for name in ("t",) + TRAJECTORY_FIELDS if name not in contents]
     if missing:
         raise PlanFileError(f"{path}: plan file lacks the arrays {', '.join(missing)}")
+    _check_meta(path, meta)
+    _check_arrays(path, contents)
     discovery = {name.split("/", 1)[1]: value for name, value in contents.items()
                  if name.startswith("discovery/")} or None
     try:
         return Plan(
             **{name: contents[name] for name in ("t",) + TRAJECTORY_FIELDS},
-            robot=meta.get("robot", {}), goal=meta.get("goal", {}),
-            terrain=meta.get("terrain", {"name": "flat", "ground_height": 0.0}),
-            status=meta.get("status", "unverified"),
-            integrator=meta.get("integrator", "forward_euler"),
-            stages=meta.get("stages", []), settings=meta.get("settings", {}),
-            software_version=meta.get("software_version", "unknown"), discovery=discovery,
+            robot=meta.get("robot") or {}, goal=meta.get("goal") or {},
+            terrain=meta.get("terrain") or {"name": "flat", "ground_height": 0.0},
+            status=meta.get("status") or "unverified",
+            integrator=meta.get("integrator") or "forward_euler",
+            stages=meta.get("stages") or [], settings=meta.get("settings") or {},
+            software_version=meta.get("software_version") or "unknown", discovery=discovery,
             verification=meta.get("verification"),
         )
     except PlanFileError as error:

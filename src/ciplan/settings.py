@@ -20,7 +20,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from ciplan.errors import InputError
+from ciplan.errors import InputError, short_repr, validation_message
 
 _STRICT = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
@@ -112,29 +112,53 @@ class PlannerSettings(BaseModel):
 
 
 def _first_error(error: ValidationError, origin: str) -> InputError:
-    first = error.errors()[0]
-    field = ".".join(str(p) for p in first["loc"]) or "(top level)"
-    value = first.get("input")
-    shown = "" if isinstance(value, dict) else f" (got {value!r})"
-    return InputError(f"{origin}: field '{field}': {first['msg']}{shown}")
+    return InputError(validation_message(error, origin))
+
+
+def _as_tuples(value):
+    """TOML arrays (lists) as tuples, recursively, so that strict validation accepts them."""
+    if isinstance(value, dict):
+        return {key: _as_tuples(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return tuple(_as_tuples(item) for item in value)
+    return value
 
 
 def settings_from_dict(data: dict, origin: str = "config") -> PlannerSettings:
+    """Validated settings from a dict (e.g. a parsed TOML file); raises InputError only.
+
+    Validation is strict: a string, a boolean or a float where an integer is expected is
+    rejected rather than converted (``max_iterations = "3000"``, ``= true`` or ``= 3.5``), as
+    are unknown keys, NaN and infinite numbers and out-of-range values; integers are
+    accepted for real numbers. The message names the first bad field and its value.
+    """
+    if not isinstance(data, dict):
+        raise InputError(f"{origin}: expected a table of settings, got {short_repr(data)}")
     try:
-        return PlannerSettings.model_validate(data)
+        return PlannerSettings.model_validate(_as_tuples(data), strict=True)
     except ValidationError as error:
         raise _first_error(error, origin) from None
+    except (TypeError, ValueError, RecursionError) as error:  # e.g. keys that are not strings
+        raise InputError(f"{origin}: invalid settings ({short_repr(error, 100)})") from None
 
 
 def load_settings(path: str | Path | None) -> PlannerSettings:
-    """Settings from a TOML file (None: the defaults)."""
+    """Settings from a TOML file (None: the defaults); any problem raises InputError."""
     if path is None:
         return PlannerSettings()
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"config file {path}: is a folder, expected a TOML file")
     if not path.is_file():
         raise InputError(f"config file not found: {path}")
     try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+        text = path.read_bytes().decode("utf-8")
+    except OSError as error:
+        raise InputError(f"config file {path}: cannot read it ({error.strerror or error})") from None
+    except UnicodeDecodeError as error:
+        raise InputError(f"{path}: not valid TOML: not UTF-8 text (byte {error.start})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
         raise InputError(f"{path}: not valid TOML: {error}") from None
     return settings_from_dict(data, str(path))
