@@ -61,8 +61,9 @@ def terminal(model: SRBModel, s: DiscoverySettings, x_final, goal) -> ca.MX:
     robot, L = model.robot, LAYOUT
     c, theta = x_final[L.base_position], x_final[L.base_euler]
     feet = x_final[L.foot_position]
-    return s.w_terminal * (
+    return (s.w_terminal * (
         ca.sumsqr(c[:2] - goal[:2]) + (c[2] - robot.nominal_base_height) ** 2
         + goal[3] * (theta[0] - goal[2]) ** 2 + ca.sumsqr(theta[1:])
         + ca.sumsqr(x_final[L.base_linear_velocity]) + ca.sumsqr(x_final[L.base_angular_velocity])
-        + ca.sumsqr(feet[2::3]) + ca.sumsqr(x_final[L.foot_velocity]))
+        + ca.sumsqr(x_final[L.foot_velocity]))
+        + s.w_terminal_foot_height * ca.sumsqr(feet[2::3]))

@@ -32,7 +32,8 @@ class DiscoverySettings(BaseModel):
     knot_interval: float = Field(0.08, gt=0, description="target time between knots, s")
     noise_std: float = Field(1e-3, ge=0, description="std of the Gaussian noise of the initial guess (SI units)")
     init_force_slope: float = Field(
-        1.0e2, gt=0, description="knot slope of the periodic normal-force pattern, in m·g per s")
+        25.0, gt=0, description="knot slope of the periodic normal-force pattern, in m·g per s "
+        "(bulges of h·s/4 = 0.5 m·g per foot at the default knot interval)")
     init_height_slope: float = Field(
         1.5, gt=0, description="knot slope of the periodic foot-height pattern, m/s")
     # --- regularization L_reg (9) and terminal cost L_f (8)
@@ -48,7 +49,10 @@ class DiscoverySettings(BaseModel):
     w_foot_acceleration: float = Field(1e-4, ge=0, description="weight on foot acceleration, s³/m²")
     w_force_rate: float = Field(1e-5, ge=0, description="weight on (ḟ / m·g)², s")
     w_acceleration_rate: float = Field(1e-7, ge=0, description="weight on foot jerk, s⁵/m²")
-    w_terminal: float = Field(100.0, ge=0, description="terminal weight on base pose and velocities and foot heights")
+    w_terminal: float = Field(1e3, ge=0, description="terminal weight on base pose (1/m², 1/rad²) and velocities (s²/m², s²/rad²)")
+    w_terminal_foot_height: float = Field(
+        1e4, ge=0, description="terminal weight on foot heights, 1/m²: without it the discovery "
+        "stage ends with feet in the air, which no stance-at-end refinement can repair")
     # --- contact physics L_CP (10), ground clearance L_GC (11)
     w_contact: tuple[float, ...] = Field(
         (1e3, 1e4, 1e5), min_length=1,
@@ -63,8 +67,9 @@ class DiscoverySettings(BaseModel):
     # --- preliminary sub-stage
     preliminary_limit_factor: float = Field(2.0, ge=1, description="factor on f_N,limit and v_limit in the preliminary sub-stage")
     preliminary_soft_dynamics: bool = Field(
-        False, description="also soften the collocation constraints in the preliminary sub-stage "
-        "(the paper's literal reading; measured to stall IPOPT, see discovery/problem.py)")
+        True, description="also soften the collocation constraints in the preliminary sub-stage "
+        "(the paper's reading; with hard collocation the preliminary solve wandered off, "
+        "base 11 m up, in 500 iterations)")
     preliminary_max_iterations: int = Field(500, gt=0, description="IPOPT iteration cap of the preliminary sub-stage")
     w_soft_constraints: float = Field(1e3, gt=0, description="quadratic penalty weight of the nonlinear constraints in the preliminary sub-stage")
 

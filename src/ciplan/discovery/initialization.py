@@ -27,6 +27,11 @@ from ciplan.transcription.splines import HermiteSpline, Trajectory
 DIAGONAL_PHASE = (0, 1, 1, 0)  # LH, RH, LF, RF: LH-RF in one phase, RH-LF shifted by one knot
 
 
+def knot_count(horizon: float, settings: DiscoverySettings) -> int:
+    """Number of MD intervals: the horizon over the target knot interval, rounded (≥ 2)."""
+    return max(2, int(round(horizon / settings.knot_interval)))
+
+
 def reference_pose(model: SRBModel, x0: np.ndarray, goal: Goal, t: np.ndarray) -> dict:
     """Linear interpolation of the commanded base quantities, and the rates that go with it."""
     horizon = goal.horizon
@@ -81,3 +86,16 @@ def periodic_initial_guess(model: SRBModel, x0: np.ndarray, goal: Goal, knot_tim
     X[0] = x0
     U += settings.noise_std * rng.standard_normal(U.shape)
     return Trajectory(HermiteSpline(knot_times, X, X_slopes), HermiteSpline(knot_times, U, U_slopes))
+
+
+def initial_contact_pattern(model: SRBModel, x0: np.ndarray, goal: Goal, settings: DiscoverySettings,
+                            seed: int, times: np.ndarray, threshold: float) -> np.ndarray:
+    """Contact states (len(times), 4) of the initial guess: normal force > threshold·m·g.
+
+    Used to measure how far the discovered gait moved away from the initialization (the
+    paper reports 27.5 % of foot-time samples differing).
+    """
+    knot_times = np.linspace(0.0, goal.horizon, knot_count(goal.horizon, settings) + 1)
+    guess = periodic_initial_guess(model, x0, goal, knot_times, settings, seed)
+    forces = guess.input(times)[:, LAYOUT.foot_force].reshape(len(times), 4, 3)[..., 2]
+    return forces > threshold * model.robot.weight

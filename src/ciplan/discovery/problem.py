@@ -28,7 +28,7 @@ import numpy as np
 from ciplan.contact import (AXIS_LABELS, FRICTION_LABELS, ContactConditions,
                             relaxed_log_barrier, smooth_step)
 from ciplan.costs import N_REF, goal_vector, reference_columns, regularization, terminal
-from ciplan.discovery.initialization import periodic_initial_guess
+from ciplan.discovery.initialization import knot_count, periodic_initial_guess
 from ciplan.goal import Goal
 from ciplan.model.srb import LAYOUT, SRBModel
 from ciplan.settings import DiscoverySettings, SolverSettings
@@ -67,7 +67,7 @@ class DiscoveryProblem:
         self.model, self.terrain, self.settings = model, terrain, settings
         self.horizon, self.preliminary = horizon, preliminary
         robot = model.robot
-        self.n_intervals = max(2, int(round(horizon / settings.knot_interval)))
+        self.n_intervals = knot_count(horizon, settings)
         builder = NLPBuilder()
         self.builder = builder
         soft = (settings.w_soft_constraints
