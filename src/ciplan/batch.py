@@ -38,9 +38,9 @@ import time
 import tomllib
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, Optional
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -234,7 +234,7 @@ def _grid_values(value: Any, where: str) -> list:
         values = [start + (stop - start) * i / (num - 1) for i in range(num)]
         if all(isinstance(v, int) for v in (start, stop)) and all(
                 abs(v - round(v)) < 1e-9 for v in values):
-            return [int(round(v)) for v in values]
+            return [round(v) for v in values]
         return [round(v, 12) for v in values]
     return [value]
 
@@ -448,6 +448,9 @@ def plan_task(spec: GoalSpec, time_limit: float | None, planner: Planner | None 
     so that the caller replaces this worker process (its solve cannot be interrupted).
     """
     planner = planner or default_planner
+    while _RUNAWAY:  # a timed-out solve of this process that was not stopped by a restart:
+        _RUNAWAY[0].join()  # wait, the cached problems must not be used by two threads
+        _RUNAWAY.pop(0)
     if time_limit is not None and spec.settings.solver.max_wall_time > time_limit:
         solver = spec.settings.solver.model_copy(update={"max_wall_time": float(time_limit)})
         spec = dataclasses.replace(
@@ -467,8 +470,9 @@ def plan_task(spec: GoalSpec, time_limit: float | None, planner: Planner | None 
     thread.start()
     thread.join(time_limit)
     record["wall_time"] = time.perf_counter() - started
-    record["finished_at"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    record["finished_at"] = datetime.now(UTC).isoformat(timespec="seconds")
     if thread.is_alive():
+        _RUNAWAY.append(thread)
         record.update(status="timeout", restart_worker=True,
                       reason=f"still planning after the time limit of {time_limit:g} s")
         return record
@@ -500,6 +504,10 @@ def plan_task(spec: GoalSpec, time_limit: float | None, planner: Planner | None 
     except Exception as error:  # noqa: BLE001 - a bad plan is this goal's failure only
         record.update(status="error", reason="could not record the plan: " + _one_line(error))
     return record
+
+
+_RUNAWAY: list[threading.Thread] = []
+"""Planner threads of this process still running after their goal timed out."""
 
 
 def _worker_address() -> str | None:
@@ -853,9 +861,16 @@ def _running(client, futures: dict) -> int:
 
 
 def _progress_bar(enabled: bool, console):
-    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColumn,
-                               SpinnerColumn, TextColumn, TimeElapsedColumn,
-                               TimeRemainingColumn)
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        ProgressColumn,
+        SpinnerColumn,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
     from rich.text import Text
 
     class RateColumn(ProgressColumn):
@@ -880,13 +895,13 @@ def register(app) -> None:
         goals: Annotated[Path, typer.Argument(
             metavar="GOALS", help="goal list: a CSV file, or a TOML file of goals or of a grid")],
         out: Annotated[Path, typer.Option("--out", help="output folder (plans/, index)")],
-        workers: Annotated[Optional[int], typer.Option(
+        workers: Annotated[int | None, typer.Option(
             help="worker processes of the local cluster (default: cores available)")] = None,
-        scheduler: Annotated[Optional[str], typer.Option(
+        scheduler: Annotated[str | None, typer.Option(
             metavar="ADDRESS", help="use a running Dask cluster, e.g. tcp://host:8786")] = None,
         time_limit: Annotated[float, typer.Option(
             "--time-limit", metavar="S", help="wall-clock limit per goal, s")] = DEFAULT_TIME_LIMIT,
-        config: Annotated[Optional[Path], typer.Option(
+        config: Annotated[Path | None, typer.Option(
             help="planner settings TOML file (rows' overrides apply on top)")] = None,
     ):
         """Plan many goals on a Dask cluster: one plan per goal plus an index; resumable.
