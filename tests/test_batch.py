@@ -19,10 +19,9 @@ import pytest
 
 pytest.importorskip("distributed")
 
-from ciplan.batch import (GoalSpec, load_goals, read_index, run_batch,  # noqa: E402
-                          start_local_cluster)
-from ciplan.errors import InputError, UnreachableGoalError  # noqa: E402
-from ciplan.plan import load_plan  # noqa: E402
+from ciplan.batch import GoalSpec, load_goals, read_index, run_batch, start_local_cluster
+from ciplan.errors import InputError, UnreachableGoalError
+from ciplan.plan import load_plan
 
 CIPLAN = [sys.executable, "-m", "ciplan.cli"]
 
@@ -279,7 +278,7 @@ def test_cli_batch_with_the_real_planner(tmp_path):
     out = tmp_path / "out"
     result = subprocess.run(CIPLAN + ["batch", str(goals), "--out", str(out), "--workers", "1",
                                       "--time-limit", "120"],
-                            capture_output=True, text=True, timeout=240)
+                            capture_output=True, text=True, timeout=240, check=False)
     assert result.returncode == 0, result.stdout + result.stderr
     first, second = sorted(read_index(out), key=lambda row: row["row"])
     assert first["status"] == second["status"] == "verified"
@@ -292,7 +291,7 @@ def test_cli_batch_with_the_real_planner(tmp_path):
     bad = tmp_path / "bad.csv"
     bad.write_text("x,horizon\n0.3,zero\n")
     result = subprocess.run(CIPLAN + ["batch", str(bad), "--out", str(out)],
-                            capture_output=True, text=True, timeout=60)
+                            capture_output=True, text=True, timeout=60, check=False)
     assert result.returncode == 2
     assert "bad.csv row 1: field 'horizon': not a number" in result.stderr
 

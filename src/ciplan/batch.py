@@ -381,8 +381,8 @@ def default_planner(spec: GoalSpec) -> Plan:
         from ciplan.refinement.modes import trot_schedule
         from ciplan.robots import load_robot
 
-        dt = spec.settings.refinement.dt
-        modes = trot_schedule(max(2, round(spec.goal.horizon / dt)), dt, load_robot(spec.robot))
+        n_steps = max(2, round(spec.goal.horizon / spec.settings.refinement.dt))
+        modes = trot_schedule(n_steps, spec.goal.horizon / n_steps, load_robot(spec.robot))
     return plan(spec.goal, robot=spec.robot, config=spec.settings, seed=spec.seed, modes=modes)
 
 
