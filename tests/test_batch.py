@@ -217,6 +217,33 @@ def test_resume_redoes_only_missing_plans(tmp_path, cluster):
     assert third.skipped == 1 and len(read_index(out)) == 3
 
 
+def test_interrupted_batch_keeps_what_it_did(tmp_path, cluster, monkeypatch):
+    import ciplan.batch as batch
+
+    out = tmp_path / "out"
+    planner = StandIn(tmp_path / "calls")
+    goals = rows_for([0.1, 0.2, 0.3, 0.4, 0.5])
+    collect, seen = batch._collect, []
+
+    def collect_then_interrupt(future, spec):
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+        seen.append(spec.id)
+        return collect(future, spec)
+
+    monkeypatch.setattr(batch, "_collect", collect_then_interrupt)
+    with pytest.raises(batch.BatchInterrupted) as interrupt:
+        run_batch(goals, out, scheduler=cluster, planner=planner)
+    assert interrupt.value.summary.counts == {"verified": 2, "pending": 3}
+    statuses = {row["id"]: row["status"] for row in read_index(out)}
+    assert [statuses[goal_id] for goal_id in seen] == ["verified", "verified"]
+    assert sorted(statuses.values()) == ["pending"] * 3 + ["verified"] * 2
+    monkeypatch.setattr(batch, "_collect", collect)
+    again = run_batch(goals, out, scheduler=cluster, planner=planner)
+    assert again.skipped == 2 and again.counts == {"verified": 5}
+    assert all(planner.calls_for(goal_id) == 1 for goal_id in seen)
+
+
 def test_failures_are_recorded_and_redone(tmp_path, cluster):
     out = tmp_path / "out"
     planner = StandIn(tmp_path / "calls", fail_x=0.2, reject_x=0.3)

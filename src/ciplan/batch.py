@@ -775,7 +775,7 @@ def _execute(client, todo: list[GoalSpec], rows: dict[str, dict], out_dir: Path,
     futures: dict[str, tuple[Any, GoalSpec]] = {}
     pending = as_completed()
     bar = _progress_bar(progress, console)
-    failed = done = 0
+    failed = done = unsaved = 0
     last_written = last_polled = 0.0
     running, slots = 0, _threads(client, 1)
     with bar:
@@ -806,10 +806,11 @@ def _execute(client, todo: list[GoalSpec], rows: dict[str, dict], out_dir: Path,
                 rows[spec.id] = {**spec.fields(), **record}
                 done += 1
                 failed += record["status"] != "verified"
+            unsaved += len(batch)
             now = time.monotonic()
-            if batch and now - last_written > 0.5:
+            if unsaved and now - last_written > 0.5:
                 write_index(all_rows(), out_dir)
-                last_written = now
+                last_written, unsaved = now, 0
             if now - last_polled > 1.0:
                 running = _running(client, futures)
                 slots = _threads(client, slots)
