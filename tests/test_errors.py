@@ -401,3 +401,61 @@ def test_load_plan_messages_name_the_file(files):
     for name in ("garbage", "truncated", "empty", "newer", "pickled"):
         with pytest.raises(CiplanError, match=str(files[name].name)):
             load_plan(files[name])
+
+
+# --- atomic writes ----------------------------------------------------------------------------
+
+def test_atomic_write_refuses_folders_and_file_parents(tmp_path):
+    from ciplan._atomic import atomic_path, check_writable, write_text_atomic
+
+    (tmp_path / "a_file").write_text("x")
+    for target, fragment in ((tmp_path, "is a folder"),
+                             (tmp_path / "a_file" / "out.txt", "is not a folder")):
+        with pytest.raises(OutputError, match=fragment):
+            write_text_atomic(target, "data")
+        with pytest.raises(OutputError, match=fragment):
+            check_writable(target)
+    with pytest.raises(OutputError, match="is not a folder"):
+        with atomic_path(tmp_path / "a_file" / "deeper" / "out.txt"):
+            pass
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
+
+
+@pytest.mark.skipif(not Path("/proc/self").exists(), reason="needs Linux /proc")
+def test_special_folder_refusing_files_is_caught_up_front(capsys, no_solves):
+    from ciplan._atomic import check_writable
+
+    with pytest.raises(OutputError, match="cannot write"):
+        check_writable("/proc/plan.npz")
+    code, _, err = run_cli(["plan", "--out", "/proc/plan.npz"], capsys)
+    assert code == 2 and err.startswith("error: cannot write plan file /proc/plan.npz")
+
+
+@pytest.mark.parametrize("failure", [RuntimeError("writer failed"), KeyboardInterrupt()])
+def test_failed_or_interrupted_write_keeps_the_old_file(tmp_path, failure):
+    from ciplan._atomic import atomic_path
+
+    target = tmp_path / "plan.npz"
+    target.write_bytes(b"old")
+    with pytest.raises(type(failure)):
+        with atomic_path(target) as tmp:
+            tmp.write_bytes(b"half of the new")
+            raise failure
+    assert target.read_bytes() == b"old"
+    assert [p.name for p in tmp_path.iterdir()] == ["plan.npz"]
+
+
+def test_atomic_write_keeps_or_sets_usual_permissions(tmp_path):
+    from ciplan._atomic import write_text_atomic
+
+    existing = tmp_path / "kept.html"
+    existing.write_text("old")
+    existing.chmod(0o640)
+    write_text_atomic(existing, "new")
+    assert existing.stat().st_mode & 0o777 == 0o640
+    fresh = tmp_path / "sub" / "fresh.html"
+    write_text_atomic(fresh, "é ünïcode")
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert fresh.stat().st_mode & 0o777 == 0o666 & ~mask
+    assert fresh.read_text(encoding="utf-8") == "é ünïcode"
