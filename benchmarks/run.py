@@ -7,7 +7,8 @@ Per goal and method: strict verifier verdict, wall time per stage and in total, 
 iterations, final objective, the worst value of every verifier check, gait statistics
 (switches per foot, shortest interior swing and stance, fewest feet down), the share of
 foot-time samples whose contact state differs from the periodic initialization and, with
-``--simulate`` and the sim extra (ANYmal C only), the MuJoCo tracking verdict.
+``--simulate`` and the sim extra (ANYmal C only), the MuJoCo tracking verdict of every plan
+that passes the verifier.
 
 Writes ``<out>/<prefix>.md``, ``<prefix>.csv``, ``<prefix>.json`` and ``<prefix>_*.png``
 (prefix "quick" or "full"; ``--prefix`` overrides), rewritten after every run so that an
@@ -160,7 +161,10 @@ def measure(goal_entry: dict, run, settings: PlannerSettings, seed: int, simulat
     loaded = plan.foot_force[..., 2] > threshold * robot.weight
     row["differs_from_init"] = float(np.mean(loaded != pattern))
     if simulate:
-        row.update(simulate_plan(plan, goal_entry["robot"]))
+        if report.passed:
+            row.update(simulate_plan(plan, goal_entry["robot"]))
+        else:
+            row["sim"] = "not run (fails the verifier)"
     return row
 
 
