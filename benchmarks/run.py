@@ -78,6 +78,10 @@ def machine_stamp() -> dict:
     try:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE, text=True,
                                 capture_output=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "src"], cwd=HERE.parent,
+                               text=True, capture_output=True, timeout=10).stdout.strip()
+        if dirty:
+            commit += " + uncommitted changes in src/"
     except (OSError, subprocess.SubprocessError):
         commit = "?"
     try:
