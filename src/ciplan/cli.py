@@ -125,6 +125,8 @@ def plan_command(
     report: Annotated[Optional[Path], typer.Option(help="also write an HTML report here")] = None,
     simulate: Annotated[bool, typer.Option(
         "--simulate", help="track the plan in MuJoCo afterwards (needs the sim extra)")] = False,
+    gait: Annotated[str, typer.Option(
+        help="'discover' (the method) or a fixed gait for MR alone: 'trot'")] = "discover",
 ):
     """Plan a motion to a goal: discovery, refinement, verification; writes the plan file."""
     import time
@@ -150,7 +152,7 @@ def plan_command(
             console.log(message)
 
         result = make_plan(goal_tuple, robot=robot, horizon=horizon, config=config, seed=seed,
-                           progress=progress)
+                           gait=gait, progress=progress)
         if interrupted.is_set():
             raise KeyboardInterrupt
     console.print(_stage_table(result.stages))

@@ -20,6 +20,8 @@ from ciplan.goal import Goal, make_goal
 from ciplan.model.srb import LAYOUT, SRBModel, unpack_input, unpack_state
 from ciplan.plan import Plan
 from ciplan.refinement import refine
+from ciplan.refinement.modes import trot_schedule
+from ciplan.refinement.problem import step_count
 from ciplan.robots import Robot, load_robot
 from ciplan.settings import PlannerSettings, load_settings
 from ciplan.terrain import FlatGround, Terrain
@@ -52,13 +54,26 @@ def check_reachable(robot: Robot, goal: Goal) -> None:
                 f"turn ({turn_bound:.2f} rad at its foot speed limit); lengthen the horizon")
 
 
+FIXED_GAITS = ("trot",)
+
+
+def fixed_gait(name: str, robot: Robot, horizon: float, settings: PlannerSettings) -> np.ndarray:
+    """Modes (N, 4) of a named gait on the refinement grid of ``horizon``."""
+    if name not in FIXED_GAITS:
+        raise InputError(f"unknown gait '{name}'; known: discover, {', '.join(FIXED_GAITS)}")
+    n_steps = step_count(horizon, settings.refinement)
+    return trot_schedule(n_steps, horizon / n_steps, robot)
+
+
 def plan(goal: Goal | tuple = (1.0, 0.0, 0.0), robot: str | Robot = "anymal_c",
          horizon: float | None = None, config: PlannerSettings | str | None = None,
          seed: int = 0, terrain: Terrain | None = None, modes: np.ndarray | None = None,
-         progress: Callable[[str], None] | None = None) -> Plan:
+         gait: str = "discover", progress: Callable[[str], None] | None = None) -> Plan:
     """Plan a motion to ``goal`` = Goal or (x, y[, yaw]) with yaw in rad (None: free yaw).
 
-    ``modes`` (N, 4) fixes the contact schedule on the refinement grid and skips discovery.
+    ``gait`` "discover" runs the method; a named fixed gait ("trot") or explicit ``modes``
+    (N, 4) on the refinement grid fix the contact schedule and skip discovery (MR alone is
+    then a fixed-gait planner).
     """
     robot = load_robot(robot)
     if not isinstance(goal, Goal):
@@ -72,6 +87,8 @@ def plan(goal: Goal | tuple = (1.0, 0.0, 0.0), robot: str | Robot = "anymal_c",
     settings = config if isinstance(config, PlannerSettings) else load_settings(config)
     terrain = terrain or FlatGround()
     check_reachable(robot, goal)
+    if modes is None and gait != "discover":
+        modes = fixed_gait(gait, robot, goal.horizon, settings)
     model = SRBModel(robot)
     x0 = model.nominal_state()
     cache = _PROBLEM_CACHE.setdefault(robot.model_dump_json(), {})

@@ -29,13 +29,18 @@ class DiscoverySettings(BaseModel):
     """Stage MD (paper Sec. V-A): Hermite-Simpson collocation with soft contact physics."""
 
     model_config = _STRICT
-    knot_interval: float = Field(0.08, gt=0, description="target time between knots, s")
+    knot_interval: float = Field(
+        0.2, gt=0, description="target time between knots, s. The discovered gait inherits the "
+        "period of the initial pattern (one phase per knot interval): 0.2 s makes its phases as "
+        "long as the shortest swing that the refinement allows; 0.08 s gave ~6 Hz one-interval "
+        "phases that the refinement could not turn into a valid gait (measured: local "
+        "infeasibility), and 2.5x the problem size")
     noise_std: float = Field(1e-3, ge=0, description="std of the Gaussian noise of the initial guess (SI units)")
-    init_force_slope: float = Field(
-        25.0, gt=0, description="knot slope of the periodic normal-force pattern, in m·g per s "
-        "(bulges of h·s/4 = 0.5 m·g per foot at the default knot interval)")
-    init_height_slope: float = Field(
-        1.5, gt=0, description="knot slope of the periodic foot-height pattern, m/s")
+    init_force_bump: float = Field(
+        0.5, gt=0, description="height of the periodic normal-force bulges of the initial guess, "
+        "in m·g per foot (knot slopes ±4·bump/h)")
+    init_height_bump: float = Field(
+        0.05, gt=0, description="height of the periodic foot-height bulges of the initial guess, m")
     # --- regularization L_reg (9) and terminal cost L_f (8)
     w_base_xy: float = Field(50.0, ge=0, description="weight on base x-y error to the linear reference, 1/(m² s)")
     w_base_height: float = Field(50.0, ge=0, description="weight on CoM height error to nominal, 1/(m² s)")

@@ -6,7 +6,7 @@ Everything is the standing state plus small seeded Gaussian noise, except:
   start to the goal, and the feet keep their nominal stance under that moving base;
 * the normal force and the foot height carry a periodic pattern: zero knot values and knot
   slopes alternating +s, −s, +s, ... so that each interval between knots bulges up or down
-  by h·s/4. The diagonal pairs LH-RF and RH-LF are shifted by one knot. The height pattern
+  by h·s/4 (s is set from the bulge height: settings init_force_bump, init_height_bump). The diagonal pairs LH-RF and RH-LF are shifted by one knot. The height pattern
   is in anti-phase with the force pattern (a foot rises while it is unloaded), as in a trot.
   Negative bulges are clipped by the bounds (f_N ≥ 0, φ ≥ 0), so the guess is a crude 2-beat
   trot with one-interval phases; it violates the contact physics, as the paper's does.
@@ -69,6 +69,9 @@ def periodic_initial_guess(model: SRBModel, x0: np.ndarray, goal: Goal, knot_tim
     U_slopes = np.zeros_like(U)
     weight = model.robot.weight
     knot_sign = np.where(np.arange(n_knots) % 2 == 0, 1.0, -1.0)
+    h = knot_times[1] - knot_times[0]
+    height_slope = 4.0 * settings.init_height_bump / h  # bulge of h·s/4 between two knots
+    force_slope = 4.0 * settings.init_force_bump * weight / h
     for i in range(4):
         position = LAYOUT.foot(i, LAYOUT.foot_position)
         velocity = LAYOUT.foot(i, LAYOUT.foot_velocity)
@@ -79,9 +82,9 @@ def periodic_initial_guess(model: SRBModel, x0: np.ndarray, goal: Goal, knot_tim
         X[:, velocity.start:velocity.start + 2] = ref["velocity_xy"]
         X_slopes[:, position.start:position.start + 2] = ref["velocity_xy"]
         # foot height: slope of the height spline is the vertical foot velocity (a state)
-        X[:, velocity.start + 2] = -settings.init_height_slope * sign
-        X_slopes[:, position.start + 2] = -settings.init_height_slope * sign
-        U_slopes[:, force.start + 2] = settings.init_force_slope * weight * sign
+        X[:, velocity.start + 2] = -height_slope * sign
+        X_slopes[:, position.start + 2] = -height_slope * sign
+        U_slopes[:, force.start + 2] = force_slope * sign
     X += settings.noise_std * rng.standard_normal(X.shape)
     X[0] = x0
     U += settings.noise_std * rng.standard_normal(U.shape)

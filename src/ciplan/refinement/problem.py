@@ -38,6 +38,11 @@ from ciplan.transcription.nlp import NLPBuilder, SolveStats
 from ciplan.transcription.splines import Trajectory
 
 
+def step_count(horizon: float, settings: RefinementSettings) -> int:
+    """Number of MR steps: the horizon over the target step, rounded (≥ 2)."""
+    return max(2, int(round(horizon / settings.dt)))
+
+
 @dataclass
 class RefinementResult:
     times: np.ndarray
@@ -60,7 +65,7 @@ class RefinementProblem:
             raise NotImplementedError("stage MR handles flat terrain only so far")
         self.model, self.settings = model, settings
         robot = model.robot
-        N = max(2, int(round(horizon / settings.dt)))
+        N = step_count(horizon, settings)
         self.n_steps, self.dt = N, horizon / N
         self.times = np.linspace(0.0, horizon, N + 1)
         dt = self.dt
