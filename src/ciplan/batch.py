@@ -659,8 +659,6 @@ def _client(workers: int | None, scheduler: str | None):
         finally:
             client.close()
         return
-    if workers is not None and workers < 1:
-        raise InputError(f"--workers must be at least 1 (got {workers})")
     cluster = start_local_cluster(workers)
     client = Client(cluster)
     try:
@@ -695,7 +693,9 @@ def run_batch(goals: str | Path | Sequence[dict] | Sequence[GoalSpec], out_dir: 
     ``progress``: show a Rich progress bar on ``console``.
     """
     if time_limit is not None and not time_limit > 0:
-        raise InputError(f"the time limit must be positive (got {time_limit!r})")
+        raise InputError(f"--time-limit must be positive (got {time_limit!r})")
+    if scheduler is None and workers is not None and workers < 1:
+        raise InputError(f"--workers must be at least 1 (got {workers})")
     if not isinstance(goals, (str, Path)) and goals \
             and all(isinstance(goal, GoalSpec) for goal in goals):
         specs = list(goals)
@@ -779,8 +779,7 @@ def _execute(client, todo: list[GoalSpec], rows: dict[str, dict], out_dir: Path,
     last_written = last_polled = 0.0
     running, slots = 0, _threads(client, 1)
     with bar:
-        task = bar.add_task(f"planning ({skipped} already done)", total=len(todo), failed=0,
-                            running=0)
+        task = bar.add_task("planning", total=len(todo), failed=0, running=0)
         while queue or futures:
             while queue and len(futures) < slots:
                 spec = queue.popleft()
@@ -867,7 +866,6 @@ def _progress_bar(enabled: bool, console):
         MofNCompleteColumn,
         Progress,
         ProgressColumn,
-        SpinnerColumn,
         TextColumn,
         TimeElapsedColumn,
         TimeRemainingColumn,
@@ -877,10 +875,10 @@ def _progress_bar(enabled: bool, console):
     class RateColumn(ProgressColumn):
         def render(self, task) -> Text:
             if not task.elapsed or not task.completed:
-                return Text("-- plans/min")
-            return Text(f"{task.completed / task.elapsed * 60:.1f} plans/min")
+                return Text("--/min")
+            return Text(f"{task.completed / task.elapsed * 60:.1f}/min")
 
-    return Progress(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(),
+    return Progress(TextColumn("{task.description}"), BarColumn(bar_width=20),
                     MofNCompleteColumn(), TextColumn("failed {task.fields[failed]}"),
                     TextColumn("running {task.fields[running]}"), RateColumn(),
                     TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
