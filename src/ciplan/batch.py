@@ -376,14 +376,8 @@ def default_planner(spec: GoalSpec) -> Plan:
     """The project's pipeline (``ciplan.pipeline.plan``); ``gait = trot`` fixes the schedule."""
     from ciplan.pipeline import plan
 
-    modes = None
-    if spec.gait == "trot":
-        from ciplan.refinement.modes import trot_schedule
-        from ciplan.robots import load_robot
-
-        n_steps = max(2, round(spec.goal.horizon / spec.settings.refinement.dt))
-        modes = trot_schedule(n_steps, spec.goal.horizon / n_steps, load_robot(spec.robot))
-    return plan(spec.goal, robot=spec.robot, config=spec.settings, seed=spec.seed, modes=modes)
+    return plan(spec.goal, robot=spec.robot, config=spec.settings, seed=spec.seed,
+                gait=spec.gait)
 
 
 def _cached_problems() -> int:
