@@ -11,6 +11,7 @@ Prints a Markdown table and writes it with the machine, versions and date.
 from __future__ import annotations
 
 import argparse
+import json
 import platform
 import statistics
 import time
@@ -24,7 +25,7 @@ from ciplan.discovery.initialization import initial_contact_pattern
 from ciplan.goal import make_goal
 from ciplan.model import SRBModel
 from ciplan.robots import load_robot
-from ciplan.settings import PlannerSettings
+from ciplan.settings import PlannerSettings, settings_from_dict
 from ciplan.verify import gait_ascii, gait_statistics, verify
 
 DEFAULT_GOALS = ["1,0,0,2", "1,0.5,0,2", "0,0,1.5708,2", "1,1,1.5708,3"]
@@ -64,14 +65,26 @@ def run_goal(spec: str, seed: int, robot_name: str, settings: PlannerSettings) -
     }
 
 
+def settings_from_overrides(pairs: list[str]) -> PlannerSettings:
+    """PlannerSettings with ``table.key=json_value`` overrides applied."""
+    data: dict = {}
+    for pair in pairs:
+        key, _, value = pair.partition("=")
+        table, _, field = key.partition(".")
+        data.setdefault(table, {})[field] = json.loads(value)
+    return settings_from_dict(data, "--set")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--goals", nargs="*", default=DEFAULT_GOALS, help="x,y,yaw,horizon")
     parser.add_argument("--seeds", nargs="*", type=int, default=[0])
     parser.add_argument("--robot", default="anymal_c")
     parser.add_argument("--out", default="benchmarks/results/pipeline.md")
+    parser.add_argument("--set", nargs="*", default=[], metavar="TABLE.KEY=VALUE",
+                        help="settings overrides, e.g. discovery.knot_interval=0.2 (JSON values)")
     args = parser.parse_args()
-    settings = PlannerSettings()
+    settings = settings_from_overrides(args.set)
     rows = []
     for spec in args.goals:
         for seed in args.seeds:
@@ -81,6 +94,7 @@ def main() -> None:
             print({k: v for k, v in row.items() if k not in ("ascii", "gait")}, flush=True)
     lines = [
         f"# Pipeline benchmark ({args.robot})", "",
+        f"settings overrides: {' '.join(args.set) or 'none (defaults)'}", "",
         f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC · {platform.node()} · "
         f"{platform.processor() or platform.machine()} · Python {platform.python_version()} · "
         f"CasADi {casadi.__version__} · ciplan {ciplan.__version__}", "",

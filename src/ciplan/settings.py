@@ -90,7 +90,11 @@ class RefinementSettings(BaseModel):
         "discovery stage's normal force exceeds mode_init_threshold")
     mode_init_threshold: float = Field(0.05, gt=0, description="normal force threshold of the mode initialization, in m·g")
     epsilons: tuple[float, ...] = Field((1e-3, 1e-6), min_length=1, description="ε continuation of z(1 − z) ≤ ε (31)")
-    fixed_mode_resolve: bool = Field(True, description="round the modes and re-solve the smooth problem that remains")
+    fixed_mode_resolve: Literal["auto", "always", "never"] = Field(
+        "auto", description="round the modes and re-solve the smooth problem that remains: "
+        "'auto' only when the last ε solve failed or left a mode farther than 1e-3 from 0 or 1 "
+        "(at ε = 1e-6 the big-M bounds already hold f_N, φ and slip far inside the verifier's "
+        "tolerances, so the re-solve buys nothing measurable)")
     stance_at_start: bool = Field(True, description="all feet in contact in the first interval")
     stance_at_end: bool = Field(True, description="all feet in contact in the last interval")
     min_feet_in_contact: int = Field(2, ge=0, le=4, description="fewest feet in contact at any step")

@@ -38,6 +38,10 @@ from ciplan.transcription.nlp import NLPBuilder, SolveStats
 from ciplan.transcription.splines import Trajectory
 
 
+BINARY_TOLERANCE = 1e-3
+"""How far from 0 or 1 a relaxed mode may end for the plan to count as having binary modes."""
+
+
 def step_count(horizon: float, settings: RefinementSettings) -> int:
     """Number of MR steps: the horizon over the target step, rounded (≥ 2)."""
     return max(2, int(round(horizon / settings.dt)))
@@ -184,8 +188,8 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
 
     stages: list[SolveStats] = []
     relaxed = problem(False) if given_modes is None else None
-    any_problem = relaxed or problem(True)
-    times = any_problem.times
+    fixed = problem(True) if given_modes is not None else None
+    times = (relaxed or fixed).times
     if discovery is not None:
         X_init = discovery.state(times).T
         U_init = discovery.input(times[:-1]).T
@@ -212,18 +216,23 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
                 f"MR (ε={epsilon:g})", values, multipliers if j > 0 else None, overrides)
             stats.build_time = relaxed.fresh_build_time if j == 0 else 0.0
             stages.append(stats)
-        modes = np.round(values["Z"].T)
-        if not settings.fixed_mode_resolve:
-            return RefinementResult(times, values["X"].T, values["U"].T, values["Z"].T, stages)
+        relaxed_modes = values["Z"].T
+        modes = np.round(relaxed_modes)
+        nearly_binary = np.abs(relaxed_modes - modes).max() <= BINARY_TOLERANCE
+        if settings.fixed_mode_resolve == "never" or (
+                settings.fixed_mode_resolve == "auto" and stages[-1].success and nearly_binary):
+            return RefinementResult(times, values["X"].T, values["U"].T, relaxed_modes, stages)
     else:
         modes = np.asarray(given_modes, dtype=float)
         values["Z"] = modes.T
-    fixed = problem(True)
+    fixed = fixed or problem(True)
     fixed.set_task(x0, goal)
     fixed.fix_modes(modes)
     if progress:
         progress("MR: fixed-mode re-solve")
-    values, stats, _ = fixed.builder.solve("MR (modes fixed)", values)
+    # from a converged relaxed solution: start with a small barrier parameter
+    warm = {"mu_init": 1e-4} if given_modes is None else None
+    values, stats, _ = fixed.builder.solve("MR (modes fixed)", values, ipopt_overrides=warm)
     stats.build_time = fixed.fresh_build_time
     stages.append(stats)
     return RefinementResult(times, values["X"].T, values["U"].T, modes, stages)

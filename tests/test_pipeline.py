@@ -1,0 +1,87 @@
+"""End-to-end: goal → MD → MR → verified plan, and the fixed-gait and unreachable paths.
+
+One full discovery plan runs in the default suite (a few minutes on 2 cores); the yaw goal
+is marked slow.
+"""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import ciplan
+from ciplan.errors import UnreachableGoalError
+from ciplan.robots import load_robot
+from ciplan.verify import complementarity_products, gait_statistics, verify
+
+
+@pytest.fixture(scope="module")
+def forward_plan():
+    return ciplan.plan((1.0, 0.0, 0.0), robot="anymal_c", horizon=2.0, seed=0)
+
+
+def _strict_checks_pass(plan):
+    report = verify(plan)
+    assert report.passed, report.summary_line() + "; " + ", ".join(
+        f"{c.name}={c.value:.3g} at {c.where}" for c in report.failed())
+    return report
+
+
+def test_forward_goal_gives_a_verified_plan(forward_plan):
+    _strict_checks_pass(forward_plan)
+    assert forward_plan.status == "verified"
+    assert abs(forward_plan.base_position[-1, 0] - 1.0) <= 0.05
+    # every solve of the continuation converged (none stopped by a limit), but the capped
+    # preliminary one, whose only job is to give the main sub-stage a start
+    for stage in forward_plan.stages:
+        if "preliminary" not in stage["name"]:
+            assert stage["success"], stage["name"] + ": " + stage["status"]
+
+
+def test_refined_gait_respects_the_mode_constraints(forward_plan):
+    robot = load_robot("anymal_c")
+    contact = forward_plan.contact > 0.5
+    np.testing.assert_array_equal(forward_plan.contact, contact.astype(float))  # binary
+    gait = gait_statistics(contact, forward_plan.t)
+    assert gait["fewest_feet_in_contact"] >= 2
+    assert contact[0].all() and contact[-1].all()  # stance at start and end
+    for foot, stats in gait["feet"].items():
+        if stats["shortest_swing_s"] is not None:
+            assert stats["shortest_swing_s"] >= robot.min_swing_duration - 1e-9, foot
+    assert sum(stats["switches"] for stats in gait["feet"].values()) >= 4  # it does step
+
+
+def test_discovery_solution_violates_the_contact_physics_that_refinement_enforces(forward_plan):
+    """The paper's Fig. 4: soft contact in MD, strict complementarity after MR."""
+    soft = complementarity_products(forward_plan.discovery, forward_plan.robot)
+    hard = complementarity_products(forward_plan, forward_plan.robot)
+    print("max f_N·|v_T|: discovery", soft["force_slip"].max(),
+          "refined", hard["force_slip"].max())
+    assert soft["force_slip"].max() > 1e3 * max(hard["force_slip"].max(), 1e-9)
+    assert hard["force_gap"].max() <= 0.1 * load_robot("anymal_c").weight * 1e-3
+
+
+def test_fixed_trot_plan_passes():
+    plan = ciplan.plan((0.5, 0.0, 0.0), robot="anymal_c", horizon=2.0, gait="trot")
+    _strict_checks_pass(plan)
+    assert plan.discovery is None
+
+
+def test_unreachable_goal_is_rejected_before_solving(tmp_path):
+    with pytest.raises(UnreachableGoalError, match="20 m away|lengthen the horizon"):
+        ciplan.plan((20.0, 0.0, 0.0), horizon=1.0)
+    out = tmp_path / "plan.npz"
+    result = subprocess.run([sys.executable, "-m", "ciplan.cli", "plan", "--goal", "20", "0",
+                             "--horizon", "1", "--out", str(out)], capture_output=True, text=True)
+    assert result.returncode == 2
+    assert "lengthen the horizon" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_turn_in_place_gives_a_verified_plan():
+    plan = ciplan.plan((0.0, 0.0, np.pi / 2), robot="anymal_c", horizon=2.0)
+    _strict_checks_pass(plan)
+    assert abs(plan.base_euler_zyx[-1, 0] - np.pi / 2) <= 0.05
