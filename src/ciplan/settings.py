@@ -99,6 +99,10 @@ class RefinementSettings(BaseModel):
     stance_at_end: bool = Field(True, description="all feet in contact in the last interval")
     min_feet_in_contact: int = Field(2, ge=0, le=4, description="fewest feet in contact at any step")
     min_phase_durations: bool = Field(True, description="enforce the robot's shortest swing and stance durations")
+    swing_clearance_fraction: float = Field(
+        0.08, ge=0, description="mid-swing ground clearance, as a fraction of the nominal base "
+        "height (0: off). Imposed through the modes (see refinement/modes.py): a beyond-the-"
+        "paper constraint against the foot scuffing that contact-implicit plans otherwise show")
     w_mode_switch: float = Field(1.0, ge=0, description="P of the switch cost L_FC (23), per switch")
 
 

@@ -8,6 +8,14 @@ at step k (z(k−1) = 1, z(k) = 0) must last n_swing steps,
 and a stance that starts at k must last n_stance steps,
 
     z(k) − z(k−1) − z(k+j) ≤ 0,   j = 1 .. n_stance − 1.
+
+Mid-swing clearance (beyond the paper, which notes that a contact-implicit formulation cannot
+impose phase-dependent clearance): with a direct handle on the modes it is linear,
+
+    φ(k+1) ≥ h_clear · (1 − z(k−1) − z(k) − z(k+1)),
+
+which binds only where a foot is in swing on three consecutive steps, i.e. away from lift-off
+and touch-down, and is slack (right side ≤ 0) everywhere else.
 """
 
 from __future__ import annotations
@@ -52,6 +60,16 @@ def add_mode_constraints(builder: NLPBuilder, Z: ca.MX, robot: Robot, dt: float,
             expr = Z[:, 1:n_steps - j] - Z[:, 0:n_steps - 1 - j] - Z[:, 1 + j:n_steps]
             builder.constraint(f"min_stance[j={j}]", expr, lb=-np.inf, ub=0.0, grid="step",
                                labels=FOOT_NAMES)
+
+
+def add_swing_clearance(builder: NLPBuilder, Z: ca.MX, gaps_next: ca.MX, clearance: float) -> None:
+    """φ(k+1) ≥ clearance·(1 − z(k−1) − z(k) − z(k+1)) for k = 1 .. N−2 (gaps_next = φ(k+1))."""
+    n_steps = Z.size2()
+    if clearance <= 0 or n_steps < 3:
+        return
+    swing_depth = 1 - Z[:, 0:n_steps - 2] - Z[:, 1:n_steps - 1] - Z[:, 2:n_steps]
+    builder.constraint("swing_clearance", gaps_next[:, 1:n_steps - 1] - clearance * swing_depth,
+                       lb=0.0, ub=np.inf, grid="step", labels=FOOT_NAMES)
 
 
 def trot_schedule(n_steps: int, dt: float, robot: Robot, period: float | None = None) -> np.ndarray:

@@ -30,7 +30,7 @@ from ciplan.costs import N_REF, goal_vector, reference_columns, regularization, 
 from ciplan.discovery.problem import ipopt_options, set_terminal_box
 from ciplan.goal import Goal
 from ciplan.model.srb import LAYOUT, SRBModel
-from ciplan.refinement.modes import add_mode_constraints
+from ciplan.refinement.modes import add_mode_constraints, add_swing_clearance
 from ciplan.robots import FOOT_NAMES
 from ciplan.settings import DiscoverySettings, RefinementSettings, SolverSettings
 from ciplan.terrain import Terrain
@@ -114,6 +114,8 @@ class RefinementProblem:
                            ub=0.0, grid="step", labels=TANGENT_LABELS)
         builder.constraint("contact_stops_slip_neg", -slip - M_v * (1 - Z_tangent), lb=-np.inf,
                            ub=0.0, grid="step", labels=TANGENT_LABELS)
+        add_swing_clearance(builder, Z, gap,
+                            settings.swing_clearance_fraction * robot.nominal_base_height)
         if not fixed_modes:
             builder.constraint("mode_orthogonality", Z * (1 - Z) - self.epsilon, lb=-np.inf,
                                ub=0.0, grid="step", labels=FOOT_NAMES)
