@@ -47,6 +47,13 @@ def short_repr(value, limit: int = 60) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+def _field_part(part) -> str:
+    """A key of the location of a validation error, quoted when it is not a plain name."""
+    if isinstance(part, str) and part and part.isprintable() and part.strip() == part:
+        return part
+    return short_repr(part, 30)
+
+
 def validation_message(error, origin: str) -> str:
     """One line naming the first invalid field of a pydantic ``ValidationError`` and its value.
 
@@ -57,7 +64,7 @@ def validation_message(error, origin: str) -> str:
     if not problems:
         return f"{origin}: invalid ({error.title})"
     first = problems[0]
-    field = ".".join(str(part) for part in first.get("loc", ())) or "(top level)"
+    field = ".".join(_field_part(part) for part in first.get("loc", ())) or "(top level)"
     value = first.get("input")
     shown = "" if isinstance(value, dict) else f" (got {short_repr(value)})"
     more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""

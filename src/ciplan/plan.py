@@ -211,6 +211,14 @@ def _check_meta(path: Path, meta: dict) -> None:
         if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
             raise PlanFileError(f"{path}: damaged plan file (goal '{key}' should be a finite "
                                 f"number, got {value!r:.40})")
+    for key, value in (meta.get("terrain") or {}).items():  # a name and numeric parameters
+        if key == "name":
+            if not isinstance(value, str):
+                raise PlanFileError(f"{path}: damaged plan file (terrain 'name' should be a "
+                                    f"string, got {value!r:.40})")
+        elif isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
+            raise PlanFileError(f"{path}: damaged plan file (terrain '{key}' should be a finite "
+                                f"number, got {value!r:.40})")
     if any(not isinstance(stage, dict) for stage in meta.get("stages") or []):
         raise PlanFileError(f"{path}: damaged plan file (meta 'stages' should hold tables)")
 
