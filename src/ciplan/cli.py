@@ -136,6 +136,8 @@ def plan_command(
 
     if yaw is not None and free_yaw:
         raise InputError("--yaw and --free-yaw contradict each other")
+    if seed < 0:
+        raise InputError(f"--seed must be a non-negative integer, got {seed}")
     # every output path is checked before the (long) solve, not after it
     check_writable(out, "plan file")
     if report is not None:
