@@ -114,6 +114,7 @@ CASES = [
     ("plan-goal-inf", ["plan", "--goal", "0", "-inf"], "field 'y': Input should be a finite number (got -inf)", 2),
     ("plan-yaw-nan", ["plan", "--yaw", "nan"], "field 'yaw': Input should be a finite number (got nan)", 2),
     ("plan-negative-seed", ["plan", "--seed", "-1"], "--seed must be a non-negative integer, got -1", 2),
+    ("plan-unknown-gait", ["plan", "--gait", "gallop"], "unknown gait 'gallop'; known: discover, trot", 2),
     ("plan-yaw-and-free-yaw", ["plan", "--yaw", "1", "--free-yaw"], "--yaw and --free-yaw contradict", 2),
     ("plan-unreachable", ["plan", "--goal", "50", "0", "--horizon", "1"], "lengthen the horizon", 2),
     ("plan-unreachable-turn", ["plan", "--goal", "0", "0", "--yaw", "3", "--horizon", "0.5"], "lengthen the horizon", 2),
