@@ -67,7 +67,7 @@ def test_same_plan_twice_in_one_process(first):
     _assert_same(first, _plan())
 
 
-def _plan_in_subprocess(path, **env) -> "Plan":
+def _plan_in_subprocess(path, **env):
     result = subprocess.run([sys.executable, "-c", SCRIPT, str(path)],
                             env=dict(os.environ, **env), capture_output=True, text=True,
                             timeout=300)

@@ -236,8 +236,9 @@ def test_bad_input_gives_one_line_and_exit_code(argv, fragment, code, files, cap
 
 def test_every_command_is_covered():
     """Each command of the app has at least one bad-input case above."""
-    from ciplan.cli import app
     import typer.main
+
+    from ciplan.cli import app
 
     group = typer.main.get_command(app)
     names = set(group.list_commands(None)) - {"robots"}  # 'robots' takes no input

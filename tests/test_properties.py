@@ -27,7 +27,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from ciplan.errors import CiplanError, InputError, PlanFileError
 from ciplan.plan import load_plan

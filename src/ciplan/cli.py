@@ -234,7 +234,7 @@ def _usage_error(error) -> None:
         from typer import rich_utils
 
         rich_utils.rich_format_error(error)
-    except Exception:  # older or newer Typer without it: click's plain rendering
+    except Exception:  # noqa: BLE001 - a Typer without it: click's plain rendering
         error.show()
 
 
@@ -290,7 +290,7 @@ def main(argv: Optional[list[str]] = None) -> None:
             f"cannot access{where}: {(error.strerror or str(error)).lower()}"),
             highlight=False, soft_wrap=True)
         code = 2
-    except Exception as error:
+    except Exception as error:  # noqa: BLE001 - the last resort: one line, not a traceback
         if _state["debug"]:
             raise
         text = " ".join(str(error).split())[:300]

@@ -41,7 +41,7 @@ def short_repr(value, limit: int = 60) -> str:
     """``repr(value)`` on one line, cut to about ``limit`` characters (for error messages)."""
     try:
         text = repr(value)
-    except Exception:  # a value whose repr fails must not hide the real error
+    except Exception:  # noqa: BLE001 - a failing repr must not hide the real error
         text = f"<{type(value).__name__}>"
     text = " ".join(text.split())
     return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -24,7 +24,6 @@ Arrays (SI units, world frame; N intervals, N+1 time samples; feet LH, RH, LF, R
 
 from __future__ import annotations
 
-import io
 import json
 import zipfile
 from dataclasses import dataclass, field
@@ -163,8 +162,8 @@ def _read_arrays(path: Path) -> dict[str, np.ndarray]:
         with open(path, "rb") as handle:
             head = handle.read(8)
     except OSError as error:
-        raise PlanFileError(f"{path}: cannot read the file ({(error.strerror or str(error)).lower()})"
-                            ) from None
+        reason = (error.strerror or str(error)).lower()
+        raise PlanFileError(f"{path}: cannot read the file ({reason})") from None
     if not head:
         raise PlanFileError(f"{path}: not a readable plan file (the file is empty)")
     if head.startswith(_NPY_MAGIC):
@@ -179,7 +178,8 @@ def _read_arrays(path: Path) -> dict[str, np.ndarray]:
         if "pickle" in str(error):
             raise PlanFileError(f"{path}: not a readable plan file (it holds Python objects, "
                                 "which plan files never do; not loaded, for safety)") from None
-        raise PlanFileError(f"{path}: not a readable plan file (damaged: {_short(error)})") from None
+        raise PlanFileError(f"{path}: not a readable plan file (damaged: {_short(error)})"
+                            ) from None
     except (zipfile.BadZipFile, EOFError):
         raise PlanFileError(f"{path}: not a readable plan file (damaged or truncated: the "
                             ".npz archive is incomplete or corrupt)") from None
@@ -188,7 +188,7 @@ def _read_arrays(path: Path) -> dict[str, np.ndarray]:
     except MemoryError:
         raise PlanFileError(f"{path}: not a readable plan file (damaged: an array too "
                             "large to load)") from None
-    except Exception as error:  # zlib.error, struct.error, NotImplementedError, ...: all damage
+    except Exception as error:  # noqa: BLE001 - zlib.error, struct.error, ...: all damage
         raise PlanFileError(f"{path}: not a readable plan file (damaged: "
                             f"{type(error).__name__}: {_short(error)})") from None
 
@@ -216,7 +216,8 @@ def _check_meta(path: Path, meta: dict) -> None:
             if not isinstance(value, str):
                 raise PlanFileError(f"{path}: damaged plan file (terrain 'name' should be a "
                                     f"string, got {value!r:.40})")
-        elif isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
+        elif (isinstance(value, bool) or not isinstance(value, int | float)
+              or not np.isfinite(value)):
             raise PlanFileError(f"{path}: damaged plan file (terrain '{key}' should be a finite "
                                 f"number, got {value!r:.40})")
     if any(not isinstance(stage, dict) for stage in meta.get("stages") or []):
