@@ -253,8 +253,6 @@ def test_robots_command_runs(capsys):
     assert "anymal_c" in out
 
 
-@pytest.mark.xfail(strict=True, reason="robots/__init__.py (another module's file) does not show "
-                   "the value in its validation messages yet; see docs/errors.md")
 def test_robot_file_error_shows_the_value(files, capsys):
     _, _, err = run_cli(["plan", "--robot", str(files["robot_mu0"])], capsys)
     assert "(got 0.0)" in err

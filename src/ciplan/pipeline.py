@@ -84,6 +84,8 @@ def plan(goal: Goal | tuple = (1.0, 0.0, 0.0), robot: str | Robot = "anymal_c",
                          horizon=2.0 if horizon is None else horizon)
     elif horizon is not None:
         goal = goal.model_copy(update={"horizon": horizon})
+    if not isinstance(seed, int) or seed < 0:
+        raise InputError(f"seed must be a non-negative integer, got {seed!r}")
     settings = config if isinstance(config, PlannerSettings) else load_settings(config)
     terrain = terrain or FlatGround()
     check_reachable(robot, goal)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from ciplan.errors import InputError
+from ciplan.errors import InputError, validation_message
 
 FOOT_NAMES = ("LH", "RH", "LF", "RF")
 """Foot order used everywhere: left hind, right hind, left front, right front."""
@@ -26,7 +26,7 @@ Vector3 = tuple[float, float, float]
 class FootLimits(BaseModel):
     """Kinematic box of one foot in the base frame, relative to the CoM (m)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
     nominal: Vector3 = Field(description="nominal foot position in the base frame, m")
     box_min: Vector3 = Field(description="lower corner of the reachable box, base frame, m")
     box_max: Vector3 = Field(description="upper corner of the reachable box, base frame, m")
@@ -39,7 +39,7 @@ class Robot(BaseModel):
     nominal (standing) configuration; the base frame axes are the base link's.
     """
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     name: str
     description: str = ""
@@ -120,9 +120,7 @@ def robot_from_dict(data: dict, origin: str = "robot") -> Robot:
     try:
         return Robot.model_validate(data)
     except ValidationError as error:
-        first = error.errors()[0]
-        field = ".".join(str(p) for p in first["loc"]) or "(top level)"
-        raise InputError(f"{origin}: field '{field}': {first['msg']}") from None
+        raise InputError(validation_message(error, origin)) from None
 
 
 def load_robot(name_or_path: str | Path | Robot) -> Robot:

@@ -8,6 +8,9 @@ Hermite-Simpson and forward-Euler transcriptions both fill one.
 
 from __future__ import annotations
 
+import contextlib
+import signal
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -59,6 +62,35 @@ class SolveStats:
             "violations": self.violations,
             "max_violation": max((v["value"] for v in self.violations.values()), default=0.0),
         }
+
+
+_SIGINT_SEEN = {"flag": False}
+
+
+@contextlib.contextmanager
+def _watch_sigint():
+    """Record a SIGINT during a solve (IPOPT then stops), chaining to the previous handler."""
+    previous = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or previous is signal.SIG_IGN:
+        yield
+        return
+
+    def handler(signum, frame):
+        _SIGINT_SEEN["flag"] = True
+        if callable(previous):
+            previous(signum, frame)
+
+    _SIGINT_SEEN["flag"] = False
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _interrupted() -> bool:
+    """True once a SIGINT arrived during a solve (see NLPBuilder.solve)."""
+    return _SIGINT_SEEN["flag"]
 
 
 class NLPBuilder:
@@ -199,9 +231,12 @@ class NLPBuilder:
                 self._variants[key] = ca.nlpsol("nlp", "ipopt", self._nlp, options)
             solver = self._variants[key]
         start = time.perf_counter()
-        result = solver(**args)
+        with _watch_sigint():
+            result = solver(**args)
         solve_time = time.perf_counter() - start
         stats = solver.stats()
+        if stats.get("return_status") == "NonIpopt_Exception_Thrown" and _interrupted():
+            raise KeyboardInterrupt  # CasADi swallows Ctrl-C inside IPOPT: re-raise it here
         w = np.asarray(result["x"]).ravel()
         values = self.unpack(w)
         cost_values = np.asarray(self._cost_function(w, p)).ravel()
