@@ -2,7 +2,12 @@
 
 ``plan(goal, robot, ...)`` validates the input, rejects plainly unreachable goals before any
 solve, runs the stages, verifies the result with the independent verifier and returns a
-Plan whose ``status`` is "verified" or "failed_verification". The discovery solution is
+Plan whose ``status`` is "verified" or "failed_verification".
+
+Retry policy: when the plan fails verification, the whole continuation runs again with the
+next seed of the initial-guess noise (the discovered gait is path dependent), at most
+``solver.retries`` times (default 1); the verdict always comes from the verifier, and the
+returned plan is the first verified one or the last attempt. The discovery solution is
 stored in the plan, sampled on the refinement grid, for comparison (the paper's Fig. 4).
 """
 
@@ -92,6 +97,25 @@ def plan(goal: Goal | tuple = (1.0, 0.0, 0.0), robot: str | Robot = "anymal_c",
     if modes is None and gait != "discover":
         modes = fixed_gait(gait, robot, goal.horizon, settings)
     model = SRBModel(robot)
+    started = time.perf_counter()
+    attempts = 1 + (settings.solver.retries if modes is None else 0)
+    for attempt in range(attempts):
+        attempt_seed = seed + attempt
+        if attempt and progress:
+            progress(f"retry {attempt}/{attempts - 1}: the plan failed verification; "
+                     f"new initial-guess noise (seed {attempt_seed})")
+        result = _plan_once(model, goal, settings, attempt_seed, terrain, modes, progress)
+        result.settings["wall_time"] = time.perf_counter() - started
+        result.settings["attempt"] = attempt
+        if result.status == "verified":
+            break
+    return result
+
+
+def _plan_once(model: SRBModel, goal: Goal, settings: PlannerSettings, seed: int,
+               terrain: Terrain, modes: np.ndarray | None, progress) -> Plan:
+    """One run of the continuation, verified (status "verified" or "failed_verification")."""
+    robot = model.robot
     x0 = model.nominal_state()
     cache = _PROBLEM_CACHE.setdefault(robot.model_dump_json(), {})
     started = time.perf_counter()
