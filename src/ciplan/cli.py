@@ -132,6 +132,7 @@ def plan_command(
     import time
 
     from ciplan.pipeline import plan as make_plan
+    from ciplan.transcription.nlp import set_iteration_listener
     from ciplan.verify import gait_ascii
 
     if yaw is not None and free_yaw:
@@ -153,8 +154,16 @@ def plan_command(
             status.update(f"[{time.perf_counter() - started:6.1f} s] {message}")
             console.log(message)
 
-        result = make_plan(goal_tuple, robot=robot, horizon=horizon, config=config, seed=seed,
-                           gait=gait, progress=progress)
+        def iteration(name: str, count: int, objective: float, infeasibility: float) -> None:
+            status.update(f"[{time.perf_counter() - started:6.1f} s] {name}: iteration {count}, "
+                          f"objective {objective:.4g}, infeasibility {infeasibility:.1e}")
+
+        set_iteration_listener(iteration)
+        try:
+            result = make_plan(goal_tuple, robot=robot, horizon=horizon, config=config,
+                               seed=seed, gait=gait, progress=progress)
+        finally:
+            set_iteration_listener(None)
         if interrupted.is_set():
             raise KeyboardInterrupt
     console.print(_stage_table(result.stages))

@@ -93,6 +93,62 @@ def _interrupted() -> bool:
     return _SIGINT_SEEN["flag"]
 
 
+_LISTENER: dict = {"function": None}
+
+
+def set_iteration_listener(function) -> None:
+    """Report IPOPT iterations live: ``function(solve_name, iteration, objective, infeasibility)``.
+
+    None switches reporting off. Calls are throttled to about five per second.
+    """
+    _LISTENER["function"] = function
+
+
+class _IterationCallback(ca.Callback):
+    """IPOPT iteration callback that forwards progress to the listener (no effect on the solve)."""
+
+    def __init__(self, n_variables: int, n_constraints: int, lbg: np.ndarray, ubg: np.ndarray):
+        ca.Callback.__init__(self)
+        self.n_variables, self.n_constraints = n_variables, n_constraints
+        self.lbg, self.ubg = lbg, ubg
+        self.solve_name, self.iteration, self.last_report = "", 0, 0.0
+        self.construct("iteration_progress", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.scalar()
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.n_variables)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.n_constraints)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        self.iteration += 1
+        listener = _LISTENER["function"]
+        now = time.perf_counter()
+        if listener is not None and now - self.last_report > 0.2:
+            self.last_report = now
+            g = np.asarray(arg[ca.nlpsol_out().index("g")]).ravel()
+            infeasibility = float(np.maximum(np.maximum(self.lbg - g, g - self.ubg), 0).max(initial=0))
+            listener(self.solve_name, self.iteration, float(arg[ca.nlpsol_out().index("f")]),
+                     infeasibility)
+        return [0]
+
+
 class NLPBuilder:
     """Collects named variables, parameters, constraints g(w) ∈ [lb, ub] and weighted costs."""
 
@@ -178,13 +234,15 @@ class NLPBuilder:
             else:
                 opts[key] = value
         self._nlp = {"x": w, "p": p, "f": objective, "g": g}
+        self._lbg = np.concatenate(self._glb) if self._glb else np.zeros(0)
+        self._ubg = np.concatenate(self._gub) if self._gub else np.zeros(0)
+        self._callback = _IterationCallback(self._offset, self._g_size, self._lbg, self._ubg)
+        opts["iteration_callback"] = self._callback
         self._options = opts
         self._variants = {}
         self._solver = ca.nlpsol("nlp", "ipopt", self._nlp, opts)
         self._cost_function = ca.Function("costs", [w, p], [ca.vertcat(*self._costs.values())])
         self._g_function = ca.Function("g", [w, p], [g])
-        self._lbg = np.concatenate(self._glb) if self._glb else np.zeros(0)
-        self._ubg = np.concatenate(self._gub) if self._gub else np.zeros(0)
         return time.perf_counter() - start
 
     @property
@@ -230,6 +288,7 @@ class NLPBuilder:
                 options["ipopt"] = {**options["ipopt"], **ipopt_overrides}
                 self._variants[key] = ca.nlpsol("nlp", "ipopt", self._nlp, options)
             solver = self._variants[key]
+        self._callback.solve_name, self._callback.iteration = name, 0
         start = time.perf_counter()
         with _watch_sigint():
             result = solver(**args)
