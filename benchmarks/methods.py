@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 import ciplan
-from ciplan.contact import FRICTION_LABELS, TANGENT_LABELS, AXIS_LABELS, ContactConditions
+from ciplan.contact import AXIS_LABELS, FRICTION_LABELS, TANGENT_LABELS, ContactConditions
 from ciplan.costs import N_REF, goal_vector, reference_columns, regularization, terminal
 from ciplan.discovery.initialization import knot_count, periodic_initial_guess
 from ciplan.discovery.problem import ipopt_options, set_terminal_box

@@ -29,13 +29,14 @@ import subprocess
 import sys
 import time
 import tomllib
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import casadi
 import numpy as np
 
 import ciplan
+from benchmarks.methods import DESCRIPTIONS, METHODS, run_method
 from ciplan._atomic import write_bytes_atomic, write_text_atomic
 from ciplan.discovery.initialization import initial_contact_pattern
 from ciplan.goal import make_goal
@@ -43,8 +44,6 @@ from ciplan.model.srb import SRBModel
 from ciplan.robots import FOOT_NAMES, load_robot
 from ciplan.settings import PlannerSettings, load_settings
 from ciplan.verify import verify
-
-from benchmarks.methods import DESCRIPTIONS, METHODS, run_method
 
 HERE = Path(__file__).resolve().parent
 SIM_ROBOTS = ("anymal_c",)
@@ -77,9 +76,9 @@ def stage_group(stage: dict) -> str:
 def machine_stamp() -> dict:
     try:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE, text=True,
-                                capture_output=True, timeout=10).stdout.strip()
+                                capture_output=True, timeout=10, check=False).stdout.strip()
         dirty = subprocess.run(["git", "status", "--porcelain", "--", "src"], cwd=HERE.parent,
-                               text=True, capture_output=True, timeout=10).stdout.strip()
+                               text=True, capture_output=True, timeout=10, check=False).stdout.strip()
         if dirty:
             commit += " + uncommitted changes in src/"
     except (OSError, subprocess.SubprocessError):
@@ -88,7 +87,7 @@ def machine_stamp() -> dict:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:
         cores = os.cpu_count()
-    return {"date_utc": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M"),
+    return {"date_utc": datetime.now(UTC).strftime("%Y-%m-%d %H:%M"),
             "host": platform.node(), "cpu": platform.processor() or platform.machine(),
             "cores": cores, "python": platform.python_version(), "casadi": casadi.__version__,
             "numpy": np.__version__, "ciplan": ciplan.__version__, "commit": commit}
@@ -189,15 +188,15 @@ def _violation_cell(row: dict) -> str:
 def markdown(rows: list[dict], stamp: dict, title: str, simulate: bool) -> str:
     methods = [m for m in METHODS if any(r["method"] == m for r in rows)]
     lines = [f"# {title}", "",
-             f"{stamp['date_utc']} UTC · {stamp['host']} · {stamp['cpu']}, {stamp['cores']} "
+             (f"{stamp['date_utc']} UTC · {stamp['host']} · {stamp['cpu']}, {stamp['cores']} "
              f"cores (shared with other work) · Python {stamp['python']} · CasADi "
              f"{stamp['casadi']} · NumPy {stamp['numpy']} · ciplan {stamp['ciplan']} "
-             f"(commit {stamp['commit']})", "",
-             "Success = the independent verifier's strict pass. Times are wall-clock seconds, "
+             f"(commit {stamp['commit']})"), "",
+             ("Success = the independent verifier's strict pass. Times are wall-clock seconds, "
              "problem builds included where a run built one (build column); "
              "md_only and mr_no_modes reuse the MD solve of the pipeline run (its time is "
              "counted in theirs). Contact violation = worst gap (m) / slip speed (m/s) of a "
-             "loaded foot (tolerances 1e-3 / 1e-3).", "",
+             "loaded foot (tolerances 1e-3 / 1e-3)."), "",
              "## Summary by method", "",
              "| method | what | strict passes | median total s | median solve s | "
              "median iterations |" + (" MuJoCo successes |" if simulate else ""),
