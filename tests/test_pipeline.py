@@ -42,7 +42,8 @@ def test_forward_goal_gives_a_verified_plan(forward_plan):
 def test_refined_gait_respects_the_mode_constraints(forward_plan):
     robot = load_robot("anymal_c")
     contact = forward_plan.contact > 0.5
-    np.testing.assert_array_equal(forward_plan.contact, contact.astype(float))  # binary
+    # binary within the verifier's 1e-3 (the ε = 1e-6 continuation leaves them ~1e-6 away)
+    assert np.abs(forward_plan.contact - contact).max() <= 1e-3
     gait = gait_statistics(contact, forward_plan.t)
     assert gait["fewest_feet_in_contact"] >= 2
     assert contact[0].all() and contact[-1].all()  # stance at start and end
