@@ -167,15 +167,22 @@ class DiscoveryProblem:
         return values, stats, lam
 
 
+TERMINAL_BOX_SHRINK = 0.99
+
+
 def set_terminal_box(builder: NLPBuilder, name: str, column: int, goal: Goal) -> None:
     """Terminal box (20)/(34) on base x-y (and yaw when commanded) as bounds of one state column."""
     lb, ub = builder.bounds(name)
-    lb[0:2, column] = [goal.x - goal.position_tolerance, goal.y - goal.position_tolerance]
-    ub[0:2, column] = [goal.x + goal.position_tolerance, goal.y + goal.position_tolerance]
+    # the optimizer's box is 1 % inside the goal's tolerance, so that a solution at the box's
+    # edge (within IPOPT's own tolerance) still passes the verifier's goal check
+    position_box = TERMINAL_BOX_SHRINK * goal.position_tolerance
+    yaw_box = TERMINAL_BOX_SHRINK * goal.yaw_tolerance
+    lb[0:2, column] = [goal.x - position_box, goal.y - position_box]
+    ub[0:2, column] = [goal.x + position_box, goal.y + position_box]
     yaw_row = LAYOUT.base_euler.start
     if goal.yaw_commanded:
-        lb[yaw_row, column] = goal.yaw - goal.yaw_tolerance
-        ub[yaw_row, column] = goal.yaw + goal.yaw_tolerance
+        lb[yaw_row, column] = goal.yaw - yaw_box
+        ub[yaw_row, column] = goal.yaw + yaw_box
     else:
         lb[yaw_row, column], ub[yaw_row, column] = -np.inf, np.inf
 
