@@ -175,9 +175,11 @@ def plan_command(
     verification = verify(result)
     console.print(verification.table())
     console.print(f"total wall time {time.perf_counter() - started:.1f} s")
-    if not verification.passed:
-        failed = ", ".join(f"{c.name} ({c.value:.2g} {c.unit} at {c.where})"
-                           for c in verification.failed())
+    if result.status != "verified":
+        failed = ", ".join([f"{c.name} ({c.value:.2g} {c.unit} at {c.where})"
+                            for c in verification.failed()]
+                           + [f"mode constraint: {text}" for text in
+                              result.settings.get("mode_constraint_violations", [])])
         if save_infeasible:
             result.save(out)
             _state["written"].append(str(out))

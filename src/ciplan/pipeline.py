@@ -4,10 +4,11 @@
 solve, runs the stages, verifies the result with the independent verifier and returns a
 Plan whose ``status`` is "verified" or "failed_verification".
 
-Retry policy: when the plan fails verification, the whole continuation runs again with the
-next seed of the initial-guess noise (the discovered gait is path dependent), at most
-``solver.retries`` times (default 1); the verdict always comes from the verifier, and the
-returned plan is the first verified one or the last attempt. The discovery solution is
+Retry policy (``retry_schedule``): when the plan fails verification, the refinement runs
+again from the periodic guess itself (no discovery), then the whole continuation with the
+next seeds of the initial-guess noise (the discovered gait is path dependent), at most
+``solver.retries`` extra attempts (default 1). The verdict always comes from the verifier;
+the plan records which attempt and start produced it (``settings.attempt``/``start``). The discovery solution is
 stored in the plan, sampled on the refinement grid, for comparison (the paper's Fig. 4).
 """
 
@@ -20,6 +21,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ciplan.discovery import discover
+from ciplan.discovery.initialization import knot_count, periodic_initial_guess
 from ciplan.errors import InputError, UnreachableGoalError
 from ciplan.goal import Goal, make_goal
 from ciplan.model.srb import LAYOUT, SRBModel, unpack_input, unpack_state
@@ -98,23 +100,37 @@ def plan(goal: Goal | tuple = (1.0, 0.0, 0.0), robot: str | Robot = "anymal_c",
         modes = fixed_gait(gait, robot, goal.horizon, settings)
     model = SRBModel(robot)
     started = time.perf_counter()
-    attempts = 1 + (settings.solver.retries if modes is None else 0)
-    for attempt in range(attempts):
-        attempt_seed = seed + attempt
+    attempts = retry_schedule(seed, settings.solver.retries if modes is None else 0)
+    for attempt, (start, attempt_seed) in enumerate(attempts):
         if attempt and progress:
-            progress(f"retry {attempt}/{attempts - 1}: the plan failed verification; "
-                     f"new initial-guess noise (seed {attempt_seed})")
-        result = _plan_once(model, goal, settings, attempt_seed, terrain, modes, progress)
-        result.settings["wall_time"] = time.perf_counter() - started
-        result.settings["attempt"] = attempt
+            progress(f"retry {attempt}/{len(attempts) - 1}: the plan failed verification; "
+                     f"now {start} start, seed {attempt_seed}")
+        result = _plan_once(model, goal, settings, attempt_seed, terrain, modes, start, progress)
+        result.settings.update(wall_time=time.perf_counter() - started, attempt=attempt,
+                               start=start)
         if result.status == "verified":
             break
     return result
 
 
+def retry_schedule(seed: int, retries: int) -> list[tuple[str, int]]:
+    """The attempts (start, seed): MD → MR first; then MR from the periodic guess; then MD → MR
+    with the next seeds. The periodic start skips discovery: it is the fallback that measured
+    more robust on goals where MR could not repair the discovered gait (benchmarks/README.md).
+    """
+    schedule = [("discovery", seed)]
+    if retries >= 1:
+        schedule.append(("periodic", seed))
+    schedule += [("discovery", seed + k) for k in range(1, retries)]
+    return schedule
+
+
 def _plan_once(model: SRBModel, goal: Goal, settings: PlannerSettings, seed: int,
-               terrain: Terrain, modes: np.ndarray | None, progress) -> Plan:
-    """One run of the continuation, verified (status "verified" or "failed_verification")."""
+               terrain: Terrain, modes: np.ndarray | None, start: str, progress) -> Plan:
+    """One run of the continuation, verified (status "verified" or "failed_verification").
+
+    ``start`` "discovery": MD → MR (the method); "periodic": MR from the periodic guess.
+    """
     robot = model.robot
     x0 = model.nominal_state()
     cache = _PROBLEM_CACHE.setdefault(robot.model_dump_json(), {})
@@ -122,13 +138,21 @@ def _plan_once(model: SRBModel, goal: Goal, settings: PlannerSettings, seed: int
 
     discovery = None
     stages = []
-    if modes is None:
+    if modes is None and start == "periodic":
+        knots = np.linspace(0.0, goal.horizon, knot_count(goal.horizon, settings.discovery) + 1)
+        initial = periodic_initial_guess(model, x0, goal, knots, settings.discovery, seed)
+        mr = refine(model, terrain, x0, goal, initial, settings.refinement, settings.discovery,
+                    settings.solver, problems=cache, progress=progress)
+    elif modes is None:
         md = discover(model, terrain, x0, goal, settings.discovery, settings.solver, seed,
                       problems=cache, progress=progress)
         discovery = md.trajectory
         stages += [dict(s.to_dict(), stage="MD") for s in md.stages]
-    mr = refine(model, terrain, x0, goal, discovery, settings.refinement, settings.discovery,
-                settings.solver, problems=cache, given_modes=modes, progress=progress)
+        mr = refine(model, terrain, x0, goal, discovery, settings.refinement, settings.discovery,
+                    settings.solver, problems=cache, progress=progress)
+    else:
+        mr = refine(model, terrain, x0, goal, None, settings.refinement, settings.discovery,
+                    settings.solver, problems=cache, given_modes=modes, progress=progress)
     stages += [dict(s.to_dict(), stage="MR") for s in mr.stages]
 
     discovery_arrays = None
@@ -148,6 +172,8 @@ def _plan_once(model: SRBModel, goal: Goal, settings: PlannerSettings, seed: int
     from ciplan.verify import verify
 
     report = verify(result)
-    result.status = "verified" if report.passed else "failed_verification"
+    result.status = ("verified" if report.passed and not mr.mode_violations
+                     else "failed_verification")
     result.verification = report.to_dict()
+    result.settings["mode_constraint_violations"] = mr.mode_violations
     return result

@@ -30,7 +30,8 @@ from ciplan.costs import N_REF, goal_vector, reference_columns, regularization, 
 from ciplan.discovery.problem import ipopt_options, set_terminal_box
 from ciplan.goal import Goal
 from ciplan.model.srb import LAYOUT, SRBModel
-from ciplan.refinement.modes import add_mode_constraints, add_swing_clearance
+from ciplan.refinement.modes import (add_mode_constraints, add_swing_clearance,
+                                     mode_constraint_violations)
 from ciplan.robots import FOOT_NAMES
 from ciplan.settings import DiscoverySettings, RefinementSettings, SolverSettings
 from ciplan.terrain import Terrain
@@ -54,6 +55,7 @@ class RefinementResult:
     inputs: np.ndarray  # (N, 24)
     modes: np.ndarray  # (N, 4)
     stages: list[SolveStats] = field(default_factory=list)
+    mode_violations: list[str] = field(default_factory=list)  # constraints (33) broken
 
     @property
     def success(self) -> bool:
@@ -237,4 +239,6 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
     values, stats, _ = fixed.builder.solve("MR (modes fixed)", values, ipopt_overrides=warm)
     stats.build_time = fixed.fresh_build_time
     stages.append(stats)
-    return RefinementResult(times, values["X"].T, values["U"].T, modes, stages)
+    violations = ([] if given_modes is not None else
+                  mode_constraint_violations(modes, model.robot, fixed.dt, settings))
+    return RefinementResult(times, values["X"].T, values["U"].T, modes, stages, violations)
