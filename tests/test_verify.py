@@ -218,9 +218,11 @@ def test_goal_default_tolerances(standing):
     plan.goal = {"x": 0.04, "y": 0.0, "yaw": 0.04, "horizon": 1.0}  # no tolerance fields
     report = verify(plan)
     assert report.passed
-    assert check(report, "goal_position").tolerance == 0.05
-    assert check(report, "goal_yaw").tolerance == 0.05
+    assert check(report, "goal_position").tolerance == pytest.approx(0.05 + 1e-6)
+    assert check(report, "goal_yaw").tolerance == pytest.approx(0.05 + 1e-6)
     plan.goal = {"x": 0.06, "y": 0.0, "yaw": 0.06}
+    assert failed_names(verify(plan)) == {"goal_position", "goal_yaw"}
+    plan.goal = {"x": 0.05 + 2e-6, "y": 0.0, "yaw": 0.05 + 2e-6}  # just past the margin
     assert failed_names(verify(plan)) == {"goal_position", "goal_yaw"}
 
 

@@ -100,9 +100,11 @@ class RefinementSettings(BaseModel):
     min_feet_in_contact: int = Field(2, ge=0, le=4, description="fewest feet in contact at any step")
     min_phase_durations: bool = Field(True, description="enforce the robot's shortest swing and stance durations")
     swing_clearance_fraction: float = Field(
-        0.08, ge=0, description="mid-swing ground clearance, as a fraction of the nominal base "
-        "height (0: off). Imposed through the modes (see refinement/modes.py): a beyond-the-"
-        "paper constraint against the foot scuffing that contact-implicit plans otherwise show")
+        0.0, ge=0, description="mid-swing ground clearance, as a fraction of the nominal base "
+        "height (0: off, the paper's formulation). Imposed through the modes (see "
+        "refinement/modes.py), against foot scuffing. Measured: 0.08 made a fixed-trot plan "
+        "track in MuJoCo, but made MR from the discovered gait of (1, 0, 0) locally infeasible "
+        "(without it MR converged in 340 iterations), so it is off by default")
     w_mode_switch: float = Field(1.0, ge=0, description="P of the switch cost L_FC (23), per switch")
 
 

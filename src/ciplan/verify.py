@@ -67,6 +67,9 @@ class Tolerances:
             ``position_tolerance`` field, m (0.05).
         default_yaw_tolerance: goal yaw tolerance when the goal has no ``yaw_tolerance``
             field, rad (0.05).
+        goal_margin: allowed excess over the goal's position (m) and yaw (rad) tolerance, as for
+            every other bound (1e-6): a plan on the edge of its terminal box, within the
+            solver's own tolerance, meets the goal.
         mode_integrality: max over modes of min(|z|, |1 − z|) (dimensionless); 1e-3.
         rk4_substeps: RK4 substeps per interval for the (not strict) RK4 defect figure.
     """
@@ -84,6 +87,7 @@ class Tolerances:
     default_position_tolerance: float = 0.05
     default_yaw_tolerance: float = 0.05
     mode_integrality: float = 1e-3
+    goal_margin: float = 1e-6
     rk4_substeps: int = 10
 
     def __post_init__(self):
@@ -485,14 +489,14 @@ def verify(plan: "Plan", tolerances: Tolerances | None = None) -> VerificationRe
     errors = [abs(final[axis] - goal[key]) for axis, key in ((0, "x"), (1, "y"))
               if goal.get(key) is not None]
     if errors:
-        add("goal_position", max(errors), position_tol, "m", f"k={n}")
+        add("goal_position", max(errors), position_tol + tol.goal_margin, "m", f"k={n}")
         if len(errors) == 2:
             info["goal_distance_m"] = float(np.hypot(final[0] - goal["x"], final[1] - goal["y"]))
     else:
         info["goal_position"] = "not commanded"
     if goal.get("yaw") is not None:
-        add("goal_yaw", abs(_wrap_angle(plan.base_euler_zyx[-1, 0] - goal["yaw"])), yaw_tol,
-            "rad", f"k={n}")
+        add("goal_yaw", abs(_wrap_angle(plan.base_euler_zyx[-1, 0] - goal["yaw"])),
+            yaw_tol + tol.goal_margin, "rad", f"k={n}")
     else:
         info["goal_yaw"] = "not commanded"
     if goal.get("horizon") is not None:

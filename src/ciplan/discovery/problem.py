@@ -167,16 +167,10 @@ class DiscoveryProblem:
         return values, stats, lam
 
 
-TERMINAL_BOX_SHRINK = 0.99
-
-
 def set_terminal_box(builder: NLPBuilder, name: str, column: int, goal: Goal) -> None:
     """Terminal box (20)/(34) on base x-y (and yaw when commanded) as bounds of one state column."""
     lb, ub = builder.bounds(name)
-    # the optimizer's box is 1 % inside the goal's tolerance, so that a solution at the box's
-    # edge (within IPOPT's own tolerance) still passes the verifier's goal check
-    position_box = TERMINAL_BOX_SHRINK * goal.position_tolerance
-    yaw_box = TERMINAL_BOX_SHRINK * goal.yaw_tolerance
+    position_box, yaw_box = goal.position_tolerance, goal.yaw_tolerance
     lb[0:2, column] = [goal.x - position_box, goal.y - position_box]
     ub[0:2, column] = [goal.x + position_box, goal.y + position_box]
     yaw_row = LAYOUT.base_euler.start
