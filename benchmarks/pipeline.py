@@ -57,7 +57,8 @@ def run_goal(spec: str, seed: int, robot_name: str, settings: PlannerSettings) -
         iterations[key] = iterations.get(key, 0) + stage["iterations"]
     return {
         "goal": spec, "seed": seed, "total": total, "times": by_stage, "iterations": iterations,
-        "converged": all(s["success"] for s in result.stages),
+        "converged": all(s["success"] for s in result.stages if "preliminary" not in s["name"]),
+        "start": f"{result.settings.get('start', '?')} (attempt {result.settings.get('attempt', 0) + 1})",
         "passed": report.passed,
         "failed": ", ".join(c.name for c in report.failed()) or "-",
         "pattern_difference": float(np.mean(contact != pattern)),
@@ -94,18 +95,22 @@ def main() -> None:
             print({k: v for k, v in row.items() if k not in ("ascii", "gait")}, flush=True)
     lines = [
         f"# Pipeline benchmark ({args.robot})", "",
+        "Times are wall-clock of the attempt that produced the plan (MD prelim is capped in "
+        "iterations by design; 'solves converged' excludes it). 'plan from' says whether the "
+        "plan came from MD → MR ('discovery') or from the retry policy's fallback, MR from the "
+        "periodic guess ('periodic'); the total includes failed earlier attempts.", "",
         f"settings overrides: {' '.join(args.set) or 'none (defaults)'}", "",
         f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC · {platform.node()} · "
         f"{platform.processor() or platform.machine()} · Python {platform.python_version()} · "
         f"CasADi {casadi.__version__} · ciplan {ciplan.__version__}", "",
-        "| goal x,y,yaw,T | seed | MD prelim s (it) | MD main s (it) | MR s (it) | total s | "
-        "all solves converged | verifier | switches/foot | shortest swing s | fewest feet down | "
-        "differs from init |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| goal x,y,yaw,T | seed | plan from | MD prelim s (it) | MD main s (it) | MR s (it) | "
+        "total s | solves converged | verifier | switches/foot | shortest swing s | "
+        "fewest feet down | differs from init |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         if "error" in row:
-            lines.append(f"| {row['goal']} | {row['seed']} | error: {row['error']} |||||||||||")
+            lines.append(f"| {row['goal']} | {row['seed']} | error: {row['error']} ||||||||||||")
             continue
         t, it, gait = row["times"], row["iterations"], row["gait"]
         cell = lambda key: f"{t.get(key, 0):.1f} ({it.get(key, 0)})"  # noqa: E731
@@ -113,7 +118,8 @@ def main() -> None:
                   if f["shortest_swing_s"] is not None]
         switches = [f["switches"] for f in gait["feet"].values()]
         lines.append(
-            f"| {row['goal']} | {row['seed']} | {cell('MD prelim')} | {cell('MD')} | {cell('MR')} | "
+            f"| {row['goal']} | {row['seed']} | {row['start']} | {cell('MD prelim')} | {cell('MD')} | "
+            f"{cell('MR')} | "
             f"{row['total']:.1f} | {'yes' if row['converged'] else 'no'} | "
             f"{'pass' if row['passed'] else 'FAIL: ' + row['failed']} | "
             f"{np.mean(switches):.1f} | "
