@@ -17,8 +17,19 @@ from ciplan.verify import complementarity_products, gait_statistics, verify
 
 
 @pytest.fixture(scope="module")
-def forward_plan():
-    return ciplan.plan((1.0, 0.0, 0.0), robot="anymal_c", horizon=2.0, seed=0)
+def forward_plan(tmp_path_factory):
+    """The quick start's main job, `ciplan plan` on its defaults, run as a user runs it.
+
+    It runs in a fresh process on purpose: the IPOPT path (and so the gait found) depends on
+    the process's numerical libraries, and libraries that other tests load into this process
+    (MuJoCo, pinocchio) measurably change it.
+    """
+    out = tmp_path_factory.mktemp("quick_start") / "plan.npz"
+    result = subprocess.run([sys.executable, "-m", "ciplan.cli", "plan", "--out", str(out)],
+                            capture_output=True, text=True, timeout=1500)
+    print(result.stdout[-3000:], result.stderr[-2000:])
+    assert result.returncode == 0, result.stderr
+    return ciplan.load_plan(out)
 
 
 def _strict_checks_pass(plan):
@@ -31,6 +42,7 @@ def _strict_checks_pass(plan):
 def test_forward_goal_gives_a_verified_plan(forward_plan):
     _strict_checks_pass(forward_plan)
     assert forward_plan.status == "verified"
+    assert forward_plan.settings["start"] == "discovery"  # the method, not the fallback
     assert abs(forward_plan.base_position[-1, 0] - 1.0) <= 0.05
     # every solve of the continuation converged (none stopped by a limit), but the capped
     # preliminary one, whose only job is to give the main sub-stage a start
