@@ -31,7 +31,7 @@ from ciplan.discovery.problem import ipopt_options, set_terminal_box
 from ciplan.goal import Goal
 from ciplan.model.srb import LAYOUT, SRBModel
 from ciplan.refinement.modes import (add_mode_constraints, add_swing_clearance,
-                                     mode_constraint_violations)
+                                     mode_constraint_violations, steps_for)
 from ciplan.robots import FOOT_NAMES
 from ciplan.settings import DiscoverySettings, RefinementSettings, SolverSettings
 from ciplan.terrain import Terrain
@@ -163,8 +163,24 @@ def initial_modes(discovery: Trajectory, times: np.ndarray, robot, settings: Ref
     n = len(times) - 1
     if settings.mode_init == "half":
         return np.full((n, 4), 0.5)
-    forces = discovery.input(times[:-1])[:, LAYOUT.foot_force].reshape(n, 4, 3)[..., 2]
-    return (forces > settings.mode_init_threshold * robot.weight).astype(float)
+    # the force that acts on [t_k, t_k+1), judged at the middle of the interval
+    middles = 0.5 * (times[:-1] + times[1:])
+    forces = discovery.input(middles)[:, LAYOUT.foot_force].reshape(n, 4, 3)[..., 2]
+    contact = forces > settings.mode_init_threshold * robot.weight
+    # A swing cut short by the stance required at either end cannot be lengthened once the
+    # modes are nearly binary (ε-orthogonality keeps them near 0 or 1): drop it from the start.
+    n_swing = steps_for(robot.min_swing_duration, times[1] - times[0])
+    for i in range(4):
+        if settings.stance_at_start:
+            first_stance = int(np.argmax(contact[1:, i])) + 1 if contact[1:, i].any() else n
+            if first_stance - 1 < n_swing:
+                contact[:first_stance, i] = True
+        if settings.stance_at_end:
+            reversed_column = contact[::-1, i]
+            last_stance = int(np.argmax(reversed_column[1:])) + 1 if reversed_column[1:].any() else n
+            if last_stance - 1 < n_swing:
+                contact[n - last_stance:, i] = True
+    return contact.astype(float)
 
 
 def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
