@@ -26,19 +26,19 @@ import time
 import traceback
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 
 import ciplan
-from ciplan.contact import AXIS_LABELS, FRICTION_LABELS, TANGENT_LABELS, ContactConditions
-from ciplan.costs import N_REF, goal_vector, reference_columns, regularization, terminal
+from ciplan.contact import TANGENT_LABELS, ContactConditions
+from ciplan.costs import N_REF
 from ciplan.discovery.initialization import knot_count, periodic_initial_guess
-from ciplan.discovery.problem import ipopt_options, set_terminal_box
+from ciplan.discovery.problem import ipopt_options
 from ciplan.goal import Goal
 from ciplan.model.srb import LAYOUT, SRBModel, unpack_input, unpack_state
 from ciplan.plan import Plan
 from ciplan.refinement import refine
-from ciplan.refinement.problem import step_count
+from ciplan.refinement.problem import (EulerTask, add_dynamics_and_limits,
+                                       add_kinematics_and_costs, step_count)
 from ciplan.robots import FOOT_NAMES, Robot, load_robot
 from ciplan.settings import DiscoverySettings, PlannerSettings, RefinementSettings, SolverSettings
 from ciplan.terrain import FlatGround, Terrain
@@ -122,7 +122,7 @@ def _stage_dicts(stats_list, stage: str) -> list[dict]:
 
 # ---- Posa-style contact-implicit TO ---------------------------------------------------------
 
-class ComplementarityProblem:
+class ComplementarityProblem(EulerTask):
     """The MR transcription (forward Euler, same bounds, constraints and costs) with the
     contact modes replaced by complementarity on the forces (Posa et al. style):
 
@@ -150,21 +150,8 @@ class ComplementarityProblem:
         self.goal_parameter = builder.parameter("goal", 4, 1)
         contact = ContactConditions(robot, terrain)
 
-        # limits: the same bounds as MR
-        ground = terrain.height(0.0, 0.0)
-        velocity_limit = np.tile(robot.foot_velocity_limits, 4)[:, None]
-        builder.set_bounds("X", lb=-velocity_limit, ub=velocity_limit, rows=LAYOUT.foot_velocity)
-        for i in range(4):
-            z_row = LAYOUT.foot(i, LAYOUT.foot_position).start + 2
-            builder.set_bounds("X", lb=ground, ub=ground + contact.max_gap, rows=z_row)
-            builder.set_bounds("U", lb=0.0, ub=robot.max_normal_force,
-                               rows=LAYOUT.foot(i, LAYOUT.foot_force).start + 2)
-
-        x_next = model.f_dt.map(N)(X[:, :-1], U, dt)
-        builder.constraint("dynamics", X[:, 1:] - x_next, grid="step")
-        X_next = X[:, 1:]
-        builder.constraint("friction_pyramid", contact.friction_margin.map(N)(U, X_next),
-                           lb=0.0, ub=np.inf, grid="step", labels=FRICTION_LABELS)
+        # the same limits, dynamics and friction as MR
+        X_next = add_dynamics_and_limits(builder, model, terrain, contact, X, U, dt)
         normal = contact.normal_force.map(N)(U, X_next) / robot.weight
         gap = contact.gap.map(N)(X_next)
         builder.constraint("complementarity_gap", normal * gap - self.epsilon, lb=-np.inf,
@@ -175,25 +162,10 @@ class ComplementarityProblem:
                            lb=-np.inf, ub=0.0, grid="step", labels=TANGENT_LABELS)
         builder.constraint("complementarity_slip_neg", -normal_tangent * slip - self.epsilon,
                            lb=-np.inf, ub=0.0, grid="step", labels=TANGENT_LABELS)
-        feet_in_base = contact.feet_in_base.map(N + 1)(X)
-        builder.constraint("kinematic_box", feet_in_base,
-                           lb=np.tile(contact.box_min[:, None], (1, N + 1)),
-                           ub=np.tile(contact.box_max[:, None], (1, N + 1)),
-                           grid="knot", labels=AXIS_LABELS)
-
-        input_rate = ca.horzcat((U[:, 1:] - U[:, :-1]) / dt, ca.MX.zeros(LAYOUT.nu, 1))
-        stage = regularization(model, costs).map(N)(X[:, :-1], U, input_rate, self.reference)
-        builder.cost("regularization", dt * ca.sum2(stage))
-        builder.cost("terminal", terminal(model, costs, X[:, -1], self.goal_parameter))
+        add_kinematics_and_costs(builder, model, contact, costs, X, U, dt, self.reference,
+                                 self.goal_parameter)
         builder.build(ipopt_options(solver))
         self.build_time = time.perf_counter() - start
-
-    def set_task(self, x0: np.ndarray, goal: Goal) -> None:
-        self.builder.set_bounds("X", lb=x0, ub=x0, cols=0)
-        set_terminal_box(self.builder, "X", self.n_steps, goal)
-        self.builder.set_parameter("reference",
-                                   reference_columns(self.model, x0, goal, self.times[:-1]))
-        self.builder.set_parameter("goal", goal_vector(goal))
 
 
 def solve_posa(model, terrain, x0, goal, guess, settings: PlannerSettings, problems: dict,

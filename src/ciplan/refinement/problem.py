@@ -62,7 +62,57 @@ class RefinementResult:
         return bool(self.stages) and self.stages[-1].success
 
 
-class RefinementProblem:
+def add_dynamics_and_limits(builder: NLPBuilder, model: SRBModel, terrain: Terrain,
+                            contact: ContactConditions, X: ca.MX, U: ca.MX, dt: float) -> ca.MX:
+    """Limits (16)-(18) as bounds on flat ground, forward Euler (24) and friction (26).
+
+    Shared by MR and the baselines built on its transcription; returns X(k+1), k = 0..N−1.
+    """
+    robot, n_steps = model.robot, U.size2()
+    ground = terrain.height(0.0, 0.0)
+    velocity_limit = np.tile(robot.foot_velocity_limits, 4)[:, None]
+    builder.set_bounds("X", lb=-velocity_limit, ub=velocity_limit, rows=LAYOUT.foot_velocity)
+    for i in range(4):
+        z_row = LAYOUT.foot(i, LAYOUT.foot_position).start + 2
+        builder.set_bounds("X", lb=ground, ub=ground + contact.max_gap, rows=z_row)
+        builder.set_bounds("U", lb=0.0, ub=robot.max_normal_force,
+                           rows=LAYOUT.foot(i, LAYOUT.foot_force).start + 2)
+    x_next = model.f_dt.map(n_steps)(X[:, :-1], U, dt)
+    builder.constraint("dynamics", X[:, 1:] - x_next, grid="step")
+    X_next = X[:, 1:]
+    builder.constraint("friction_pyramid", contact.friction_margin.map(n_steps)(U, X_next),
+                       lb=0.0, ub=np.inf, grid="step", labels=FRICTION_LABELS)
+    return X_next
+
+
+def add_kinematics_and_costs(builder: NLPBuilder, model: SRBModel, contact: ContactConditions,
+                             costs: DiscoverySettings, X: ca.MX, U: ca.MX, dt: float,
+                             reference: ca.MX, goal_parameter: ca.MX) -> None:
+    """Kinematic box (32) at every sample, regularization (Euler-integrated) and terminal cost."""
+    n_steps = U.size2()
+    builder.constraint("kinematic_box", contact.feet_in_base.map(n_steps + 1)(X),
+                       lb=np.tile(contact.box_min[:, None], (1, n_steps + 1)),
+                       ub=np.tile(contact.box_max[:, None], (1, n_steps + 1)),
+                       grid="knot", labels=AXIS_LABELS)
+    input_rate = ca.horzcat((U[:, 1:] - U[:, :-1]) / dt, ca.MX.zeros(LAYOUT.nu, 1))
+    stage = regularization(model, costs).map(n_steps)(X[:, :-1], U, input_rate, reference)
+    builder.cost("regularization", dt * ca.sum2(stage))
+    builder.cost("terminal", terminal(model, costs, X[:, -1], goal_parameter))
+
+
+class EulerTask:
+    """``set_task`` of a forward-Euler problem with ``builder``, ``model``, ``times``, ``n_steps``."""
+
+    def set_task(self, x0: np.ndarray, goal: Goal) -> None:
+        """Initial state and goal: bounds and parameters of the built NLP (no rebuild)."""
+        self.builder.set_bounds("X", lb=x0, ub=x0, cols=0)
+        set_terminal_box(self.builder, "X", self.n_steps, goal)
+        self.builder.set_parameter("reference",
+                                   reference_columns(self.model, x0, goal, self.times[:-1]))
+        self.builder.set_parameter("goal", goal_vector(goal))
+
+
+class RefinementProblem(EulerTask):
     def __init__(self, model: SRBModel, terrain: Terrain, horizon: float,
                  settings: RefinementSettings, costs: DiscoverySettings, solver: SolverSettings,
                  fixed_modes: bool = False):
@@ -87,23 +137,10 @@ class RefinementProblem:
         M_f, M_phi, M_v = robot.max_normal_force, contact.max_gap, robot.max_foot_velocity
         self.big_m = {"force": M_f, "gap": M_phi, "velocity": M_v}
 
-        # ---- bounds: limits (16)-(18) on flat ground
-        ground = terrain.height(0.0, 0.0)
-        velocity_limit = np.tile(robot.foot_velocity_limits, 4)[:, None]
-        builder.set_bounds("X", lb=-velocity_limit, ub=velocity_limit, rows=LAYOUT.foot_velocity)
-        for i in range(4):
-            z_row = LAYOUT.foot(i, LAYOUT.foot_position).start + 2
-            builder.set_bounds("X", lb=ground, ub=ground + M_phi, rows=z_row)
-            builder.set_bounds("U", lb=0.0, ub=M_f, rows=LAYOUT.foot(i, LAYOUT.foot_force).start + 2)
+        # ---- limits (16)-(18), dynamics (24), friction (26)
+        X_next = add_dynamics_and_limits(builder, model, terrain, contact, X, U, dt)
 
-        # ---- dynamics (24): forward Euler
-        x_next = model.f_dt.map(N)(X[:, :-1], U, dt)
-        builder.constraint("dynamics", X[:, 1:] - x_next, grid="step")
-
-        # ---- contact: friction (26) and big-M complementarity (27)-(29), orthogonality (31)
-        X_next = X[:, 1:]
-        builder.constraint("friction_pyramid", contact.friction_margin.map(N)(U, X_next),
-                           lb=0.0, ub=np.inf, grid="step", labels=FRICTION_LABELS)
+        # ---- big-M complementarity (27)-(29), orthogonality (31)
         normal = contact.normal_force.map(N)(U, X_next)
         builder.constraint("force_needs_contact", normal - M_f * Z, lb=-np.inf, ub=0.0,
                            grid="step", labels=FOOT_NAMES)
@@ -123,28 +160,12 @@ class RefinementProblem:
                                ub=0.0, grid="step", labels=FOOT_NAMES)
             add_mode_constraints(builder, Z, robot, dt, settings)
 
-        # ---- kinematics (32)
-        feet_in_base = contact.feet_in_base.map(N + 1)(X)
-        builder.constraint("kinematic_box", feet_in_base,
-                           lb=np.tile(contact.box_min[:, None], (1, N + 1)),
-                           ub=np.tile(contact.box_max[:, None], (1, N + 1)),
-                           grid="knot", labels=AXIS_LABELS)
-
-        # ---- costs (21)-(23)
-        input_rate = ca.horzcat((U[:, 1:] - U[:, :-1]) / dt, ca.MX.zeros(LAYOUT.nu, 1))
-        stage = regularization(model, costs).map(N)(X[:, :-1], U, input_rate, self.reference)
-        builder.cost("regularization", dt * ca.sum2(stage))
-        builder.cost("terminal", terminal(model, costs, X[:, -1], self.goal_parameter))
+        # ---- kinematics (32), costs (21)-(23)
+        add_kinematics_and_costs(builder, model, contact, costs, X, U, dt, self.reference,
+                                 self.goal_parameter)
         builder.cost("mode_switches", settings.w_mode_switch * ca.sumsqr(Z[:, 1:] - Z[:, :-1]))
         builder.build(ipopt_options(solver))
         self.build_time = time.perf_counter() - start
-
-    def set_task(self, x0: np.ndarray, goal: Goal) -> None:
-        self.builder.set_bounds("X", lb=x0, ub=x0, cols=0)
-        set_terminal_box(self.builder, "X", self.n_steps, goal)
-        self.builder.set_parameter("reference",
-                                   reference_columns(self.model, x0, goal, self.times[:-1]))
-        self.builder.set_parameter("goal", goal_vector(goal))
 
     def fix_modes(self, modes: np.ndarray | None) -> None:
         """Fix Z to given binary modes (N, 4), or free it again (None)."""
