@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from ciplan.refinement.modes import mode_constraint_violations, steps_for, trot_schedule
+from ciplan.refinement.modes import (closest_valid_schedule, mode_constraint_violations, steps_for,
+                                     trot_schedule)
 from ciplan.robots import load_robot
 from ciplan.settings import RefinementSettings
 
@@ -36,3 +37,29 @@ def test_steps_cover_the_duration():
     assert steps_for(0.2, 0.04) == 5
     assert steps_for(0.21, 0.04) == 6
     assert steps_for(0.01, 0.04) == 1
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_closest_schedule_satisfies_the_mode_constraints(robot, seed):
+    """Random costs (a pattern with swings of any length): the checker finds nothing to fix."""
+    rng = np.random.default_rng(seed)
+    stance_cost, swing_cost = rng.uniform(0, 1, (2, 50, 4))
+    modes = closest_valid_schedule(stance_cost, swing_cost, robot, 0.04, RefinementSettings())
+    assert set(np.unique(modes)) <= {0.0, 1.0}
+    assert mode_constraint_violations(modes, robot, 0.04, RefinementSettings()) == []
+    assert 0 < modes.mean() < 1  # neither all stance nor infeasible
+
+
+def test_closest_schedule_keeps_a_valid_pattern_and_repairs_a_short_swing(robot):
+    trot = trot_schedule(50, 0.04, robot)
+    stance_cost, swing_cost = 1.0 - trot, trot  # the trot itself costs nothing
+    kept = closest_valid_schedule(stance_cost, swing_cost, robot, 0.04, RefinementSettings())
+    np.testing.assert_array_equal(kept, trot)
+    broken = trot.copy()
+    broken[20:22, 0] = 0.0  # a stance of 3 steps between two swings: too short
+    stance_cost, swing_cost = 1.0 - broken, broken
+    repaired = closest_valid_schedule(stance_cost, swing_cost, robot, 0.04, RefinementSettings())
+    assert mode_constraint_violations(repaired, robot, 0.04, RefinementSettings()) == []
+    # the cheapest repair changes at most the 3-step stance, nothing far away
+    changed = np.argwhere(repaired != broken)
+    assert 1 <= len(changed) <= 3 and set(changed[:, 1]) == {0}

@@ -84,10 +84,13 @@ class RefinementSettings(BaseModel):
 
     model_config = _STRICT
     dt: float = Field(0.04, gt=0, description="time step of the direct transcription, s")
-    mode_init: Literal["discovery_forces", "half"] = Field(
-        "discovery_forces",
-        description="'half': Z = 0.5 everywhere (the paper); 'discovery_forces': z = 1 where the "
-        "discovery stage's normal force exceeds mode_init_threshold")
+    mode_init: Literal["discovery_schedule", "discovery_forces", "half"] = Field(
+        "discovery_schedule",
+        description="start of the modes: 'half': Z = 0.5 everywhere (the paper); "
+        "'discovery_forces': z = 1 where the discovery stage's normal force exceeds "
+        "mode_init_threshold; 'discovery_schedule': the binary schedule closest to the "
+        "discovery motion that satisfies the mode constraints (33) (see "
+        "refinement.problem.initial_modes for the measurements behind the default)")
     mode_init_threshold: float = Field(0.05, gt=0, description="normal force threshold of the mode initialization, in m·g")
     epsilons: tuple[float, ...] = Field((1e-3, 1e-6), min_length=1, description="ε continuation of z(1 − z) ≤ ε (31)")
     fixed_mode_resolve: Literal["auto", "always", "never"] = Field(

@@ -16,6 +16,10 @@ impose phase-dependent clearance): with a direct handle on the modes it is linea
 
 which binds only where a foot is in swing on three consecutive steps, i.e. away from lift-off
 and touch-down, and is slack (right side ≤ 0) everywhere else.
+
+``closest_valid_schedule`` writes the same constraints as a small integer program, to turn the
+discovered contact pattern into the nearest binary schedule that satisfies them (the start of
+the refinement; see its docstring for why).
 """
 
 from __future__ import annotations
@@ -24,6 +28,8 @@ import math
 
 import casadi as ca
 import numpy as np
+from scipy.optimize import Bounds, LinearConstraint, milp
+from scipy.sparse import coo_matrix
 
 from ciplan.robots import FOOT_NAMES, Robot
 from ciplan.settings import RefinementSettings
@@ -60,6 +66,60 @@ def add_mode_constraints(builder: NLPBuilder, Z: ca.MX, robot: Robot, dt: float,
             expr = Z[:, 1:n_steps - j] - Z[:, 0:n_steps - 1 - j] - Z[:, 1 + j:n_steps]
             builder.constraint(f"min_stance[j={j}]", expr, lb=-np.inf, ub=0.0, grid="step",
                                labels=FOOT_NAMES)
+
+
+def closest_valid_schedule(stance_cost: np.ndarray, swing_cost: np.ndarray, robot: Robot,
+                           dt: float, settings: RefinementSettings,
+                           time_limit: float = 10.0) -> np.ndarray:
+    """Binary modes (N, 4) that satisfy (33) at the least total cost (an integer program).
+
+    ``stance_cost[k, i]`` is the price of putting foot i in stance on step k, ``swing_cost``
+    the price of a swing there; the schedule minimises Σ z·stance_cost + (1 − z)·swing_cost
+    under the same constraints as ``add_mode_constraints`` (stance at the ends, fewest feet
+    down, shortest swing and stance). Solved by HiGHS through SciPy in well under a second for
+    a few hundred binaries; all-stance is always feasible, so a solution always exists. If
+    HiGHS stops at ``time_limit`` (s) its best schedule is returned.
+    """
+    n_steps = stance_cost.shape[0]
+    index = np.arange(n_steps * 4).reshape(n_steps, 4)
+    rows, cols, values, lower, upper = [], [], [], [], []
+
+    def add(entries: list[tuple[int, float]], lo: float, hi: float) -> None:
+        row = len(lower)
+        for col, value in entries:
+            rows.append(row), cols.append(col), values.append(value)
+        lower.append(lo), upper.append(hi)
+
+    if settings.min_feet_in_contact > 0:
+        for k in range(n_steps):
+            add([(index[k, i], 1.0) for i in range(4)], settings.min_feet_in_contact, 4)
+    if settings.min_phase_durations:
+        n_swing = steps_for(robot.min_swing_duration, dt)
+        n_stance = steps_for(robot.min_stance_duration, dt)
+        for i in range(4):
+            for j in range(1, n_swing):        # z(m) − z(m+1) + z(m+1+j) ≤ 1
+                for m in range(n_steps - 1 - j):
+                    add([(index[m, i], 1.0), (index[m + 1, i], -1.0), (index[m + 1 + j, i], 1.0)],
+                        -np.inf, 1.0)
+            for j in range(1, n_stance):       # z(m+1) − z(m) − z(m+1+j) ≤ 0
+                for m in range(n_steps - 1 - j):
+                    add([(index[m + 1, i], 1.0), (index[m, i], -1.0), (index[m + 1 + j, i], -1.0)],
+                        -np.inf, 0.0)
+    lb, ub = np.zeros((n_steps, 4)), np.ones((n_steps, 4))
+    if settings.stance_at_start:
+        lb[0] = 1.0
+    if settings.stance_at_end:
+        lb[-1] = 1.0
+    constraints = []
+    if lower:
+        matrix = coo_matrix((values, (rows, cols)), shape=(len(lower), 4 * n_steps)).tocsr()
+        constraints.append(LinearConstraint(matrix, lower, upper))
+    result = milp((np.asarray(stance_cost) - np.asarray(swing_cost)).ravel(),
+                  constraints=constraints, integrality=np.ones(4 * n_steps),
+                  bounds=Bounds(lb.ravel(), ub.ravel()), options={"time_limit": time_limit})
+    if result.x is None:
+        raise RuntimeError(f"mode schedule integer program failed: {result.message}")
+    return np.round(result.x).reshape(n_steps, 4)
 
 
 def add_swing_clearance(builder: NLPBuilder, Z: ca.MX, gaps_next: ca.MX, clearance: float) -> None:

@@ -31,7 +31,8 @@ from ciplan.discovery.problem import ipopt_options, set_terminal_box
 from ciplan.goal import Goal
 from ciplan.model.srb import LAYOUT, SRBModel
 from ciplan.refinement.modes import (add_mode_constraints, add_swing_clearance,
-                                     mode_constraint_violations, steps_for)
+                                     closest_valid_schedule, mode_constraint_violations,
+                                     steps_for)
 from ciplan.robots import FOOT_NAMES
 from ciplan.settings import DiscoverySettings, RefinementSettings, SolverSettings
 from ciplan.terrain import Terrain
@@ -179,14 +180,40 @@ class RefinementProblem(EulerTask):
             self.builder.set_bounds("Z", lb=modes.T, ub=modes.T)
 
 
-def initial_modes(discovery: Trajectory, times: np.ndarray, robot, settings: RefinementSettings):
-    """Z for the first MR solve: 0.5 everywhere (the paper) or from the MD normal forces."""
+def initial_modes(discovery: Trajectory, times: np.ndarray, robot, settings: RefinementSettings,
+                  terrain: Terrain, swing_height: float) -> np.ndarray:
+    """Z (N, 4) for the first MR solve, by ``settings.mode_init``.
+
+    - "half": 0.5 everywhere (the paper).
+    - "discovery_forces": z = 1 where the MD normal force in the middle of the step exceeds
+      ``mode_init_threshold``·m·g; swings cut short by the stance required at either end are
+      dropped. The MD pattern breaks (33) (swings of 0.04–0.16 s against the 0.2 s minimum),
+      and ε-orthogonality keeps near-binary modes where they start, so MR from it ended
+      locally infeasible on 3 of the 4 benchmark goals.
+    - "discovery_schedule" (default): the schedule closest to the MD motion that satisfies
+      (33), from ``closest_valid_schedule``. A step costs as stance what the MD foot is doing
+      against it, gap/(h/2) + horizontal speed/(v_limit/2), and as swing the load it carries,
+      f_N/(m·g/2), each capped at 1 (h = the MD swing height). Measured: MR then converged on
+      all 4 benchmark goals in 49–87 iterations (benchmarks/README.md).
+    """
     n = len(times) - 1
     if settings.mode_init == "half":
         return np.full((n, 4), 0.5)
     # the force that acts on [t_k, t_k+1), judged at the middle of the interval
     middles = 0.5 * (times[:-1] + times[1:])
     forces = discovery.input(middles)[:, LAYOUT.foot_force].reshape(n, 4, 3)[..., 2]
+    if settings.mode_init == "discovery_schedule":
+        # the foot at the end of the step, where (28) and (29) act
+        states = discovery.state(times[1:])
+        feet = states[:, LAYOUT.foot_position].reshape(n, 4, 3)
+        velocities = states[:, LAYOUT.foot_velocity].reshape(n, 4, 3)
+        gaps = terrain.gap_numpy(feet)
+        speeds = np.abs(velocities[..., :2]).max(axis=2)
+        stance_cost = np.minimum(1.0, np.clip(gaps, 0.0, None) / (swing_height / 2)
+                                 + speeds / (robot.max_foot_velocity / 2))
+        swing_cost = np.minimum(1.0, np.clip(forces, 0.0, None) / (robot.weight / 2))
+        return closest_valid_schedule(stance_cost, swing_cost, robot, times[1] - times[0],
+                                      settings)
     contact = forces > settings.mode_init_threshold * robot.weight
     # A swing cut short by the stance required at either end cannot be lengthened once the
     # modes are nearly binary (ε-orthogonality keeps them near 0 or 1): drop it from the start.
@@ -240,7 +267,8 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
         U_init[LAYOUT.foot_force.start + 2:LAYOUT.foot_force.stop:3] = model.robot.weight / 4
     values = {"X": X_init, "U": U_init}
     if given_modes is None:
-        modes = (initial_modes(discovery, times, model.robot, settings) if discovery is not None
+        modes = (initial_modes(discovery, times, model.robot, settings, terrain,
+                               costs.swing_height) if discovery is not None
                  else np.full((len(times) - 1, 4), 0.5))
         values["Z"] = modes.T
         relaxed.set_task(x0, goal)
