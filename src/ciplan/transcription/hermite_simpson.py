@@ -65,9 +65,16 @@ class HermiteSimpson:
             builder.constraint("collocation", collocation, grid="interval")
         else:
             # Quadratic penalty form, used by the preliminary sub-stage (rates scaled by h so
-            # that both residuals are in state units).
+            # that both residuals are in state units), written with slack variables:
+            # residual = slack, cost w·‖slack‖². The same problem as w·‖residual‖², but its
+            # derivatives build in 0.7 s instead of 3.9 s (the symbolic Hessian of one big
+            # sum of squares is what cost the time).
+            slack_interp = builder.variable("state_interpolation_slack", nx, K)
+            slack_collocation = builder.variable("collocation_slack", nx, K)
+            builder.constraint("state_interpolation", state_interp - slack_interp, grid="interval")
+            builder.constraint("collocation", h * collocation - slack_collocation, grid="interval")
             builder.cost("dynamics_penalty", soft_dynamics_weight * (
-                ca.sumsqr(state_interp) + ca.sumsqr(h * collocation)))
+                ca.sumsqr(slack_interp) + ca.sumsqr(slack_collocation)))
         Udm = hermite_midpoint_slope(U[:, :-1], U[:, 1:], Ud[:, :-1], Ud[:, 1:], h)
         self.X, self.U, self.Udot, self.Xm, self.Um = X, U, Ud, Xm, Um
         self.knot_derivatives = F
