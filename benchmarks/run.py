@@ -2,6 +2,7 @@
 
     python -m benchmarks.run [--quick] [--methods pipeline posa ...] [--simulate]
                              [--goals NAME ...] [--seed 0] [--out benchmarks/results]
+    python -m benchmarks.run --resimulate [--quick | --prefix full]
 
 Per goal and method: strict verifier verdict, wall time per stage and in total, IPOPT
 iterations, final objective, the worst value of every verifier check, gait statistics
@@ -12,7 +13,9 @@ that passes the verifier.
 
 Writes ``<out>/<prefix>.md``, ``<prefix>.csv``, ``<prefix>.json`` and ``<prefix>_*.png``
 (prefix "quick" or "full"; ``--prefix`` overrides), rewritten after every run so that an
-interrupted suite leaves what it finished.
+interrupted suite leaves what it finished. Every plan is saved to
+``<out>/plans/<prefix>/<goal>__<method>.npz`` (not committed), so that ``--resimulate`` can
+track the saved plans again in MuJoCo, e.g. after a controller change, without re-planning.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ from ciplan._atomic import write_bytes_atomic, write_text_atomic
 from ciplan.discovery.initialization import initial_contact_pattern
 from ciplan.goal import make_goal
 from ciplan.model.srb import SRBModel
+from ciplan.plan import load_plan
 from ciplan.robots import FOOT_NAMES, load_robot
 from ciplan.settings import PlannerSettings, load_settings
 from ciplan.verify import verify
@@ -191,7 +195,9 @@ def markdown(rows: list[dict], stamp: dict, title: str, simulate: bool) -> str:
              (f"{stamp['date_utc']} UTC · {stamp['host']} · {stamp['cpu']}, {stamp['cores']} "
              f"cores (shared with other work) · Python {stamp['python']} · CasADi "
              f"{stamp['casadi']} · NumPy {stamp['numpy']} · ciplan {stamp['ciplan']} "
-             f"(commit {stamp['commit']})"), "",
+             f"(commit {stamp['commit']})"
+             + (f" · MuJoCo tracking re-run {stamp['resimulated']} on the saved plans"
+                if stamp.get("resimulated") else "")), "",
              ("Success = the independent verifier's strict pass. Times are wall-clock seconds, "
              "problem builds included where a run built one (build column); "
              "md_only and mr_no_modes reuse the MD solve of the pipeline run (its time is "
@@ -349,6 +355,34 @@ def write_all(rows, stamp, out: Path, prefix: str, title: str, simulate: bool) -
         write_plots(rows, out, prefix)
 
 
+def plan_path(out: Path, prefix: str, goal_name: str, method: str) -> Path:
+    return out / "plans" / prefix / f"{goal_name}__{method}.npz"
+
+
+def resimulate(out: Path, prefix: str) -> int:
+    """Track every saved plan that passed the verifier again; rewrite the tables."""
+    results = out / f"{prefix}.json"
+    if not results.is_file():
+        print(f"--resimulate: no results at {results}; run the suite first", file=sys.stderr)
+        return 1
+    data = json.loads(results.read_text())
+    rows, stamp = data["rows"], data["stamp"]
+    for row in rows:
+        path = plan_path(out, prefix, row["name"], row["method"])
+        if not row.get("success"):
+            continue
+        if not path.is_file():
+            row["sim"] = "not run (plan file missing)"
+            continue
+        row.update(simulate_plan(load_plan(path), row["robot"]))
+        print(f"{row['name']} · {row['method']}: {row['sim']}", flush=True)
+    stamp["resimulated"] = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
+    title = f"Benchmark suite ({prefix}: {len({r['name'] for r in rows})} goals)"
+    write_all(rows, stamp, out, prefix, title, simulate=True)
+    print(markdown(rows, stamp, title, True).split("## Gaits")[0])
+    return 0
+
+
 def _clean(value):
     if isinstance(value, float):
         return value if math.isfinite(value) else None
@@ -371,7 +405,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--config", help="planner settings TOML (default: the defaults)")
     parser.add_argument("--out", type=Path, default=HERE / "results")
     parser.add_argument("--prefix", help="output file prefix (default: quick or full)")
+    parser.add_argument("--resimulate", action="store_true",
+                        help="no planning: track the saved plans of <prefix>.json in MuJoCo "
+                        "again and rewrite the tables")
     args = parser.parse_args(argv)
+    if args.resimulate:
+        return resimulate(args.out, args.prefix or ("quick" if args.quick else "full"))
 
     goals, quick = load_goals(args.goals_file)
     names = args.goals or (quick if args.quick else [g["name"] for g in goals])
@@ -407,6 +446,8 @@ def main(argv: list[str] | None = None) -> int:
             if method == "pipeline":
                 pipeline_plan = run.plan
             row = measure(entry, run, settings, args.seed, simulate)
+            if run.plan is not None:
+                run.plan.save(plan_path(args.out, prefix, entry["name"], method))
             rows.append(row)
             print(f"    {'pass' if row['success'] else 'FAIL'} in {row['total_s']:.1f} s "
                   f"({row['iterations']} it) {row.get('failed_checks') or row['error']}",

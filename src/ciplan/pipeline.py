@@ -151,7 +151,10 @@ def _plan_once(model: SRBModel, goal: Goal, settings: PlannerSettings, seed: int
         mr = refine(model, terrain, x0, goal, discovery, settings.refinement, settings.discovery,
                     settings.solver, problems=cache, progress=progress)
     else:
-        mr = refine(model, terrain, x0, goal, None, settings.refinement, settings.discovery,
+        # a fixed gait starts from the same periodic guess (base interpolated to the goal)
+        knots = np.linspace(0.0, goal.horizon, knot_count(goal.horizon, settings.discovery) + 1)
+        initial = periodic_initial_guess(model, x0, goal, knots, settings.discovery, seed)
+        mr = refine(model, terrain, x0, goal, initial, settings.refinement, settings.discovery,
                     settings.solver, problems=cache, given_modes=modes, progress=progress)
     stages += [dict(s.to_dict(), stage="MR") for s in mr.stages]
 

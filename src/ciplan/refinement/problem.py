@@ -231,6 +231,22 @@ def initial_modes(discovery: Trajectory, times: np.ndarray, robot, settings: Ref
     return contact.astype(float)
 
 
+def _match_guess_to_modes(X: np.ndarray, U: np.ndarray, modes: np.ndarray, weight: float) -> None:
+    """Make a guess (X (nx, N+1), U (nu, N), in place) agree with given modes (N, 4).
+
+    Stance feet carry the weight in equal shares and stand on the ground at the end of the
+    step; swing feet carry nothing. Measured on the fixed trot of (1, 0, 0): 159 IPOPT
+    iterations from the periodic guess as it is (its force bulges follow another pattern),
+    far fewer from the matched one (benchmarks/README.md).
+    """
+    share = modes / np.maximum(modes.sum(axis=1, keepdims=True), 1.0)
+    for i in range(4):
+        force_z = LAYOUT.foot(i, LAYOUT.foot_force).start + 2
+        U[force_z] = share[:, i] * weight
+        foot_z = LAYOUT.foot(i, LAYOUT.foot_position).start + 2
+        X[foot_z, 1:] = np.where(modes[:, i] > 0.5, 0.0, X[foot_z, 1:])
+
+
 def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
            discovery: Trajectory | None, settings: RefinementSettings, costs: DiscoverySettings,
            solver: SolverSettings, problems: dict | None = None, given_modes: np.ndarray | None = None,
@@ -265,6 +281,9 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
         X_init = np.tile(x0[:, None], (1, len(times)))
         U_init = np.zeros((LAYOUT.nu, len(times) - 1))
         U_init[LAYOUT.foot_force.start + 2:LAYOUT.foot_force.stop:3] = model.robot.weight / 4
+    if given_modes is not None:
+        _match_guess_to_modes(X_init, U_init, np.asarray(given_modes, dtype=float),
+                              model.robot.weight)
     values = {"X": X_init, "U": U_init}
     if given_modes is None:
         modes = (initial_modes(discovery, times, model.robot, settings, terrain,
