@@ -1,7 +1,8 @@
 """End-to-end: goal → MD → MR → verified plan, and the fixed-gait and unreachable paths.
 
-One full discovery plan runs in the default suite (a few minutes on 2 cores); the yaw goal
-is marked slow.
+Two full discovery plans run in the default suite (about 15 s each on 2 cores): the quick
+start's forward goal and a turn in place. Both must come from MD → MR itself, not from the
+retry policy's fallback.
 """
 
 import subprocess
@@ -42,7 +43,7 @@ def _strict_checks_pass(plan):
 def test_forward_goal_gives_a_verified_plan(forward_plan):
     _strict_checks_pass(forward_plan)
     assert forward_plan.status == "verified"
-    print("plan from", forward_plan.settings["start"], "attempt", forward_plan.settings["attempt"])
+    assert (forward_plan.settings["start"], forward_plan.settings["attempt"]) == ("discovery", 0)
     assert abs(forward_plan.base_position[-1, 0] - 1.0) <= 0.05
     # every solve of the continuation converged (none stopped by a limit), but the capped
     # preliminary one, whose only job is to give the main sub-stage a start
@@ -112,8 +113,8 @@ def test_unreachable_goal_is_rejected_before_solving(tmp_path):
     assert not out.exists()
 
 
-@pytest.mark.slow
 def test_turn_in_place_gives_a_verified_plan():
     plan = ciplan.plan((0.0, 0.0, np.pi / 2), robot="anymal_c", horizon=2.0)
     _strict_checks_pass(plan)
+    assert (plan.settings["start"], plan.settings["attempt"]) == ("discovery", 0)
     assert abs(plan.base_euler_zyx[-1, 0] - np.pi / 2) <= 0.05
