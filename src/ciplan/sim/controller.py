@@ -104,6 +104,18 @@ class PlanReference:
         self.euler = plan.base_euler_zyx.copy()
         self.euler[:, 0] = np.unwrap(self.euler[:, 0])
         self.stance = plan.contact > stance_threshold
+        # after the end: the final stance (all feet if the plan ends in flight) carries the
+        # weight with no moment about the CoM (the last interval's forces may be braking)
+        final = self.stance[-1].copy() if np.any(self.stance[-1]) else np.ones(4, bool)
+        self.final_stance = final
+        self.final_forces = np.zeros((4, 3))
+        weight = np.array([0.0, 0.0, float(plan.robot.get("mass", 0.0))
+                           * float(plan.robot.get("gravity", 9.81))])
+        levers = plan.foot_position[-1][final] - plan.base_position[-1]
+        a = np.vstack([np.hstack([np.eye(3)] * len(levers)),
+                       np.hstack([skew(r) for r in levers])])
+        split = np.linalg.lstsq(a, np.concatenate([weight, np.zeros(3)]), rcond=None)[0]
+        self.final_forces[final] = split.reshape(-1, 3)
 
     def _lerp(self, array: np.ndarray, t: float) -> np.ndarray:
         if t <= 0:
@@ -131,7 +143,8 @@ class PlanReference:
             feet=self._lerp(p.foot_position, t),
             feet_velocity=np.zeros((4, 3)) if after else self._lerp(p.foot_velocity, t),
             feet_acceleration=np.zeros((4, 3)) if after else p.foot_acceleration[k].copy(),
-            forces=p.foot_force[k].copy(), stance=self.stance[k].copy(),
+            forces=(self.final_forces if after else p.foot_force[k]).copy(),
+            stance=(self.final_stance if after else self.stance[k]).copy(),
         )
 
 
@@ -314,6 +327,8 @@ class WholeBodyController:
                 joint_acceleration_ref[3 * leg:3 * leg + 3] = damped @ ref.feet_acceleration[leg]
 
         # --- desired wrench about the CoM and its distribution over the stance feet
+        vi = self.models.pin_v_index
+        bias = kin.nle[vi] + kin.mass_matrix[np.ix_(vi, vi)] @ joint_acceleration_ref
         forces = np.zeros((4, 3))
         if np.any(stance):
             plan_forces = np.where(planned[:, None], ref.forces, 0.0)
@@ -329,14 +344,18 @@ class WholeBodyController:
             share = plan_forces[stance]
             if np.any(late):  # the late feet's share goes to the feet that are down
                 share = share + plan_forces[late].sum(axis=0) / np.count_nonzero(stance)
-            forces[stance] = self._distribute(feet[stance] - com, force, moment, share)
+            legs = np.flatnonzero(stance)
+            leg_jacobians = [jac[leg][:, kin.leg_v[leg]] for leg in legs]
+            leg_bias = [bias[3 * leg:3 * leg + 3] for leg in legs]
+            leg_limits = [self.models.effort_limit[3 * leg:3 * leg + 3] for leg in legs]
+            forces[stance] = self._distribute(feet[stance] - com, force, moment, share,
+                                              leg_jacobians, leg_bias, leg_limits)
         self.last_forces = forces
 
-        vi = self.models.pin_v_index
-        tau_ff = kin.nle[vi] + kin.mass_matrix[np.ix_(vi, vi)] @ joint_acceleration_ref
+        tau_ff = bias.copy()
         for leg in range(4):
             if stance[leg]:
-                tau_ff -= jac[leg][:, self.models.pin_v_index].T @ forces[leg]
+                tau_ff[3 * leg:3 * leg + 3] -= jac[leg][:, kin.leg_v[leg]].T @ forces[leg]
         kp_st, kd_st, kp_sw, kd_sw = self._gains
         st = np.repeat(stance, 3)
         return {
@@ -345,8 +364,16 @@ class WholeBodyController:
             "forces": forces, "stance": stance, "planned_stance": planned, "reference": ref,
         }
 
-    def _distribute(self, arms, force, moment, plan_forces) -> np.ndarray:
-        """min ‖A f − w‖²_W + λ‖f − f_plan‖² s.t. friction pyramids and normal bounds."""
+    def _distribute(self, arms, force, moment, plan_forces, jacobians, bias,
+                    limits) -> np.ndarray:
+        """min ‖A f − w‖²_W + λ‖f − f_plan‖² s.t. friction, normal and joint torque bounds.
+
+        Friction: a polygon with ``friction_sides`` sides inscribed in the cone of
+        ``mu · friction_margin`` (MuJoCo's cone is round). Torques: each support leg's
+        feed-forward torque ``bias_i − J_iᵀ f_i`` within ``torque_margin`` times the effort
+        limit, so that the QP moves force to other feet or gives up wrench instead of
+        saturating the drives.
+        """
         from qpsolvers import solve_qp
 
         s = self.settings
@@ -360,26 +387,37 @@ class WholeBodyController:
         reg = s.force_regularization
         hessian = a.T @ (w[:, None] * a) + reg * np.eye(3 * n)
         gradient = -(a.T @ (w * target) + reg * plan_forces.reshape(-1))
-        mu = self.mu
-        rows = []
-        bounds = []
+        sides = max(3, int(s.friction_sides))
+        angles = 2 * np.pi * np.arange(sides) / sides
+        facet = np.zeros((sides, 3))
+        facet[:, 0], facet[:, 1] = np.cos(angles), np.sin(angles)
+        facet[:, 2] = -self.mu * np.cos(np.pi / sides)
+        rows, bounds = [], []
         for i in range(n):
-            for axis in (0, 1):
-                for sign in (1.0, -1.0):
-                    row = np.zeros(3 * n)
-                    row[3 * i + axis] = sign
-                    row[3 * i + 2] = -mu
-                    rows.append(row)
-                    bounds.append(0.0)
-            row = np.zeros(3 * n)
-            row[3 * i + 2] = -1.0
-            rows.append(row)
-            bounds.append(-s.min_normal_force)
-            row = np.zeros(3 * n)
-            row[3 * i + 2] = 1.0
-            rows.append(row)
-            bounds.append(self.max_normal_force)
-        solution = solve_qp(hessian, gradient, np.array(rows), np.array(bounds),
+            block = np.zeros((sides + 2, 3 * n))
+            block[:sides, 3 * i:3 * i + 3] = facet
+            block[sides, 3 * i + 2] = -1.0
+            block[sides + 1, 3 * i + 2] = 1.0
+            rows.append(block)
+            bounds.append(np.concatenate([np.zeros(sides), [-s.min_normal_force,
+                                                            self.max_normal_force]]))
+        friction_rows, friction_bounds = np.vstack(rows), np.concatenate(bounds)
+        torque_rows, torque_bounds = [], []
+        if s.torque_margin > 0:
+            for i in range(n):
+                block = np.zeros((3, 3 * n))
+                block[:, 3 * i:3 * i + 3] = jacobians[i].T
+                limit = s.torque_margin * limits[i]
+                # −τ_max ≤ bias − Jᵀ f ≤ τ_max
+                torque_rows += [block, -block]
+                torque_bounds += [bias[i] + limit, limit - bias[i]]
+        if torque_rows:
+            g = np.vstack([friction_rows] + torque_rows)
+            h = np.concatenate([friction_bounds] + torque_bounds)
+            solution = solve_qp(hessian, gradient, g, h, solver="quadprog")
+            if solution is not None:
+                return solution.reshape(n, 3)
+        solution = solve_qp(hessian, gradient, friction_rows, friction_bounds,
                             solver="quadprog")
         if solution is None:  # infeasible bounds cannot happen; keep the plan's forces
             return plan_forces

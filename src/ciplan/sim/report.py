@@ -67,6 +67,12 @@ class TrackingReport:
     video: str | None = None
     rendering: str = "not requested"
     settings: dict = field(default_factory=dict)
+    timeline: dict | None = None
+    """With ``simulate(..., record=True)``: arrays at the control rate, first axis time:
+    ``t``; ``com``/``com_ref`` (measured / planned CoM); ``euler``/``euler_ref`` (yaw, pitch,
+    roll); ``stance`` (feet carrying force), ``planned_stance``, ``in_contact`` (touching);
+    ``forces``/``forces_ref`` (QP / plan ground forces, (4, 3)); ``tau_ff`` and ``torque``
+    (applied, clipped, at the tick's first physics step), N m, leg order."""
 
     @property
     def success(self) -> bool:

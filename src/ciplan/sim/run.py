@@ -15,18 +15,24 @@ from ciplan.sim.report import Check, TrackingReport
 from ciplan.sim.settings import SimSettings
 
 
+TIMELINE_KEYS = ("t", "com", "com_ref", "euler", "euler_ref", "stance", "planned_stance",
+                 "in_contact", "forces", "forces_ref", "tau_ff", "torque")
+
+
 def _wrap(angle):
     return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
 
 
 def simulate(plan, robot: str = "anymal_c", video: str | Path | None = None,
-             settings: SimSettings | None = None) -> TrackingReport:
+             settings: SimSettings | None = None, record: bool = False) -> TrackingReport:
     """Track `plan` on the full robot in MuJoCo and report how it went.
 
     The robot starts at the plan's initial state on flat ground with the plan's friction
     (``plan.robot['mu']``), the whole-body controller tracks the plan for its horizon plus
     ``settings.settle_time`` (holding the final state), and a video from a tracking camera
-    is written to `video` (``.mp4`` or ``.gif``) when an OpenGL backend works.
+    is written to `video` (``.mp4`` or ``.gif``) when an OpenGL backend works. With
+    `record`, the report's ``timeline`` holds the control-rate time series (see
+    :class:`TrackingReport`).
     """
     from ciplan.sim._gl import import_mujoco, rendering_problem
 
@@ -100,6 +106,7 @@ def simulate(plan, robot: str = "anymal_c", video: str | Path | None = None,
     pin_v = np.zeros(models.pin_model.nv)
     in_contact = np.zeros(4, dtype=bool)
     rot_buffer = np.zeros(9)
+    timeline: dict[str, list] | None = {k: [] for k in TIMELINE_KEYS} if record else None
     step = 0
     for step in range(n_steps):
         t = step * settings.physics_dt
@@ -143,6 +150,12 @@ def simulate(plan, robot: str = "anymal_c", video: str | Path | None = None,
                     slip[i] = max(slip[i], float(np.linalg.norm(xy - anchors[i])))
                 else:
                     anchors[i] = None
+            if timeline is not None:
+                values = (t, com.copy(), ref.com, euler, ref.euler, out["stance"],
+                          out["planned_stance"], in_contact.copy(), out["forces"], ref.forces,
+                          out["tau_ff"])
+                for key, value in zip(TIMELINE_KEYS, values):
+                    timeline[key].append(np.array(value, dtype=float))
             fallen = (min_height < settings.min_height_fraction * nominal_height
                       or max_tilt > settings.max_tilt)
             if fallen or non_foot:
@@ -156,6 +169,8 @@ def simulate(plan, robot: str = "anymal_c", video: str | Path | None = None,
         if np.any(np.abs(tau) > limit):
             saturated_steps += 1
         peak = np.maximum(peak, np.abs(clipped))
+        if timeline is not None and step % per_control == 0:
+            timeline["torque"].append(clipped.copy())
         data.ctrl[models.mj_actuator_index] = clipped
         mujoco.mj_step(model, data)
         if recorder is not None and step % frame_every == 0:
@@ -222,6 +237,7 @@ def simulate(plan, robot: str = "anymal_c", video: str | Path | None = None,
         saturation_time=saturated_steps * settings.physics_dt,
         wall_time=time.perf_counter() - wall_start, video=video_path, rendering=rendering,
         settings=settings.to_dict(),
+        timeline=None if timeline is None else {k: np.array(v) for k, v in timeline.items()},
     )
 
 

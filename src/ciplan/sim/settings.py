@@ -27,8 +27,13 @@ class SimSettings:
     Wrench QP (distribution of the desired base wrench over the stance feet)
         wrench_weights: weights of the force (1/N^2) and moment (1/(N m)^2) residuals.
         force_regularization: weight pulling each foot force to the plan's, 1/N^2.
-        friction_margin: friction pyramid uses mu times this factor (dimensionless, <= 1).
+        friction_margin: the friction polygon is inscribed in the cone of mu times this
+            factor (dimensionless, <= 1).
+        friction_sides: number of sides of that polygon (MuJoCo's cones are round).
         min_normal_force: least normal force of a stance foot, N.
+        torque_margin: each support leg's feed-forward joint torques are kept within this
+            fraction of the effort limits (a QP constraint, linear in the forces; the rest
+            is left to the joint PD); 0 turns the constraint off.
 
     Joint PD (toward the inverse-kinematics references), per joint HAA, HFE, KFE
         kp_stance / kd_stance: stance legs, N m/rad and N m s/rad.
@@ -69,7 +74,9 @@ class SimSettings:
         1.0, 1.0, 1.0, 20.0, 20.0, 20.0)
     force_regularization: float = 1e-3
     friction_margin: float = 0.9
+    friction_sides: int = 8
     min_normal_force: float = 5.0
+    torque_margin: float = 0.85
 
     kp_stance: tuple[float, float, float] = (60.0, 60.0, 60.0)
     kd_stance: tuple[float, float, float] = (2.0, 2.0, 2.0)
