@@ -95,15 +95,37 @@ class Reference:
 
 
 class PlanReference:
-    """Samples a plan at any time; after its end, its final state is held at rest."""
+    """Samples a plan at any time; after its end, its final state is held at rest.
 
-    def __init__(self, plan, stance_threshold: float):
+    Swing feet get ``swing_clearance · sin²(π s)`` added to their planned height, s the
+    phase (0 → 1) of their swing in the plan's contact schedule: the planner's swing feet
+    may skim the ground (its contact model only asks for z ≥ 0), which on the real robot
+    would drag the foot along the ground and leave it short of its foothold.
+    """
+
+    def __init__(self, plan, stance_threshold: float, swing_clearance: float = 0.0):
         self.plan = plan
         self.t = plan.t - plan.t[0]
         self.end = float(self.t[-1])
         self.euler = plan.base_euler_zyx.copy()
         self.euler[:, 0] = np.unwrap(self.euler[:, 0])
         self.stance = plan.contact > stance_threshold
+        self.clearance = float(swing_clearance)
+        n = len(self.stance)
+        self.swing_start = np.full((n, 4), np.nan)
+        self.swing_end = np.full((n, 4), np.nan)
+        for foot in range(4):
+            k = 0
+            while k < n:
+                if self.stance[k, foot]:
+                    k += 1
+                    continue
+                end = k
+                while end < n and not self.stance[end, foot]:
+                    end += 1
+                self.swing_start[k:end, foot] = self.t[k]
+                self.swing_end[k:end, foot] = self.t[end]
+                k = end
         # after the end: the final stance (all feet if the plan ends in flight) carries the
         # weight with no moment about the CoM (the last interval's forces may be braking)
         final = self.stance[-1].copy() if np.any(self.stance[-1]) else np.ones(4, bool)
@@ -135,14 +157,24 @@ class PlanReference:
         k = self.interval(t)
         after = t >= self.end
         euler = self._lerp(self.euler, t)
+        feet = self._lerp(p.foot_position, t)
+        feet_velocity = np.zeros((4, 3)) if after else self._lerp(p.foot_velocity, t)
+        feet_acceleration = np.zeros((4, 3)) if after else p.foot_acceleration[k].copy()
+        if self.clearance > 0 and not after:
+            swing = ~self.stance[k]
+            duration = self.swing_end[k, swing] - self.swing_start[k, swing]
+            phase = np.clip((t - self.swing_start[k, swing]) / duration, 0.0, 1.0)
+            h = self.clearance
+            feet[swing, 2] += h * np.sin(np.pi * phase) ** 2
+            feet_velocity[swing, 2] += h * np.pi / duration * np.sin(2 * np.pi * phase)
+            feet_acceleration[swing, 2] += (2 * h * np.pi ** 2 / duration ** 2
+                                            * np.cos(2 * np.pi * phase))
         return Reference(
             com=self._lerp(p.base_position, t),
             rotation=euler_zyx_matrix(euler), euler=euler,
             com_velocity=np.zeros(3) if after else self._lerp(p.base_linear_velocity, t),
             angular_velocity=np.zeros(3) if after else self._lerp(p.base_angular_velocity, t),
-            feet=self._lerp(p.foot_position, t),
-            feet_velocity=np.zeros((4, 3)) if after else self._lerp(p.foot_velocity, t),
-            feet_acceleration=np.zeros((4, 3)) if after else p.foot_acceleration[k].copy(),
+            feet=feet, feet_velocity=feet_velocity, feet_acceleration=feet_acceleration,
             forces=(self.final_forces if after else p.foot_force[k]).copy(),
             stance=(self.final_stance if after else self.stance[k]).copy(),
         )
@@ -240,7 +272,8 @@ class WholeBodyController:
     def __init__(self, plan, models: RobotModels, settings: SimSettings, mu: float):
         self.models = models
         self.settings = settings
-        self.reference = PlanReference(plan, settings.stance_threshold)
+        self.reference = PlanReference(plan, settings.stance_threshold,
+                                       settings.swing_clearance)
         self.kin = Kinematics(models)
         self.mu = mu * settings.friction_margin
         self.max_normal_force = float(plan.robot.get("max_normal_force", 1e4)) * 1.5
@@ -361,7 +394,7 @@ class WholeBodyController:
         return {
             "tau_ff": tau_ff, "q_ref": joints, "dq_ref": joint_velocity_ref,
             "kp": np.where(st, kp_st, kp_sw), "kd": np.where(st, kd_st, kd_sw),
-            "forces": forces, "stance": stance, "planned_stance": planned, "reference": ref,
+            "forces": forces, "feet_target": targets, "stance": stance, "planned_stance": planned, "reference": ref,
         }
 
     def _distribute(self, arms, force, moment, plan_forces, jacobians, bias,

@@ -71,7 +71,8 @@ class TrackingReport:
     """With ``simulate(..., record=True)``: arrays at the control rate, first axis time:
     ``t``; ``com``/``com_ref`` (measured / planned CoM); ``euler``/``euler_ref`` (yaw, pitch,
     roll); ``stance`` (feet carrying force), ``planned_stance``, ``in_contact`` (touching);
-    ``forces``/``forces_ref`` (QP / plan ground forces, (4, 3)); ``tau_ff`` and ``torque``
+    ``forces``/``forces_ref`` (QP / plan ground forces, (4, 3)); ``feet``/``feet_ref``
+    (measured foot-sphere centres / the controller's targets, (4, 3)); ``tau_ff`` and ``torque``
     (applied, clipped, at the tick's first physics step), N m, leg order."""
 
     @property

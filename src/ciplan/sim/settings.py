@@ -39,6 +39,8 @@ class SimSettings:
         kp_stance / kd_stance: stance legs, N m/rad and N m s/rad.
         kp_swing / kd_swing: swing legs, N m/rad and N m s/rad.
         stance_threshold: a foot is in planned stance when its mode z > this.
+        swing_clearance: height added at mid-swing to the plan's swing-foot height
+            (sin² of the swing phase from the plan's schedule), m.
         touchdown_height: a foot in planned stance carries force once it touches the
             ground or its lowest point is below this height, m.
         touchdown_depth: a late foot (planned stance, not yet down) aims this far below
@@ -83,6 +85,7 @@ class SimSettings:
     kp_swing: tuple[float, float, float] = (150.0, 150.0, 150.0)
     kd_swing: tuple[float, float, float] = (4.0, 4.0, 4.0)
     stance_threshold: float = 0.5
+    swing_clearance: float = 0.05
     touchdown_height: float = 0.005
     touchdown_depth: float = 0.02
     touchdown_speed: float = 0.2
