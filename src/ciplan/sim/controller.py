@@ -34,6 +34,8 @@ from ciplan.sim.model import RobotModels
 from ciplan.sim.settings import SimSettings
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
+KNEE_MIN_BEND = 0.1
+"""Least knee flexion (rad) the leg inverse kinematics may ask for."""
 
 
 def euler_zyx_matrix(euler: np.ndarray) -> np.ndarray:
@@ -193,6 +195,19 @@ class Kinematics:
         self.mass = float(pin.computeTotalMass(self.model))
         self.leg_q = models.pin_q_index.reshape(4, 3)
         self.leg_v = models.pin_v_index.reshape(4, 3)
+        # IK joint limits: the URDF's, narrowed to ±π/2 around the standing posture for the
+        # joints that can turn several times (the flexion joints), and each knee kept bent
+        # the way it is when standing (never through straight, where the leg is singular):
+        # IK never flips a knee.
+        standing = models.standing_q
+        lower = np.maximum(models.position_lower, standing - np.pi / 2)
+        upper = np.minimum(models.position_upper, standing + np.pi / 2)
+        for knee in range(2, 12, 3):
+            if standing[knee] < 0:
+                upper[knee] = min(upper[knee], -KNEE_MIN_BEND)
+            else:
+                lower[knee] = max(lower[knee], KNEE_MIN_BEND)
+        self.ik_lower, self.ik_upper = lower, upper
 
     def configuration(self, base_position, base_rotation, joints) -> np.ndarray:
         pin = self.pin
@@ -245,10 +260,7 @@ class Kinematics:
         legs = list(legs)
         if not legs:
             return joints
-        # Joint limits, narrowed to half a turn around the standing posture for the joints
-        # that can turn several times (the flexion joints): IK never flips a knee.
-        lower = np.maximum(self.models.position_lower, self.models.standing_q - np.pi / 2)
-        upper = np.minimum(self.models.position_upper, self.models.standing_q + np.pi / 2)
+        lower, upper = self.ik_lower, self.ik_upper
         for _ in range(iterations):
             q = self.configuration(base_position, base_rotation, joints)
             pin.computeJointJacobians(self.model, self.data, q)
@@ -343,6 +355,9 @@ class WholeBodyController:
                             legs=np.flatnonzero(stance))
         joints = kin.leg_ik(base, rot, targets, joints, iterations=3,
                             legs=np.flatnonzero(~stance))
+        if s.max_joint_speed > 0:  # no jumps of the references (IK branch or target jumps)
+            step = s.max_joint_speed / s.control_rate
+            joints = self.joint_ref + np.clip(joints - self.joint_ref, -step, step)
         self.joint_ref = joints
         kin.update(q, v)  # restore the measured state's kinematics
         joint_velocity_ref = np.zeros(12)

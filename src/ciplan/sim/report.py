@@ -72,7 +72,8 @@ class TrackingReport:
     ``t``; ``com``/``com_ref`` (measured / planned CoM); ``euler``/``euler_ref`` (yaw, pitch,
     roll); ``stance`` (feet carrying force), ``planned_stance``, ``in_contact`` (touching);
     ``forces``/``forces_ref`` (QP / plan ground forces, (4, 3)); ``feet``/``feet_ref``
-    (measured foot-sphere centres / the controller's targets, (4, 3)); ``tau_ff`` and ``torque``
+    (measured foot-sphere centres / the controller's targets, (4, 3)); ``q``/``q_ref``
+    (joint angles / their references, leg order); ``tau_ff`` and ``torque``
     (applied, clipped, at the tick's first physics step), N m, leg order."""
 
     @property

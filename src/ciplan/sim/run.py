@@ -16,7 +16,7 @@ from ciplan.sim.settings import SimSettings
 
 
 TIMELINE_KEYS = ("t", "com", "com_ref", "euler", "euler_ref", "stance", "planned_stance",
-                 "in_contact", "forces", "forces_ref", "feet", "feet_ref", "tau_ff", "torque")
+                 "in_contact", "forces", "forces_ref", "feet", "feet_ref", "q", "q_ref", "tau_ff", "torque")
 
 
 def _wrap(angle):
@@ -154,7 +154,7 @@ def simulate(plan, robot: str = "anymal_c", video: str | Path | None = None,
                 values = (t, com.copy(), ref.com, euler, ref.euler, out["stance"],
                           out["planned_stance"], in_contact.copy(), out["forces"], ref.forces,
                           data.site_xpos[models.foot_site_ids], out["feet_target"],
-                          out["tau_ff"])
+                          data.qpos[models.mj_qpos_index], out["q_ref"], out["tau_ff"])
                 for key, value in zip(TIMELINE_KEYS, values):
                     timeline[key].append(np.array(value, dtype=float))
             fallen = (min_height < settings.min_height_fraction * nominal_height

@@ -38,6 +38,8 @@ class SimSettings:
     Joint PD (toward the inverse-kinematics references), per joint HAA, HFE, KFE
         kp_stance / kd_stance: stance legs, N m/rad and N m s/rad.
         kp_swing / kd_swing: swing legs, N m/rad and N m s/rad.
+        max_joint_speed: the joint position references move at most this fast (the URDF's
+            velocity limit is 7.5), rad/s; 0 for no limit.
         stance_threshold: a foot is in planned stance when its mode z > this.
         swing_clearance: height added at mid-swing to the plan's swing-foot height
             (sin² of the swing phase from the plan's schedule), m.
@@ -84,6 +86,7 @@ class SimSettings:
     kd_stance: tuple[float, float, float] = (2.0, 2.0, 2.0)
     kp_swing: tuple[float, float, float] = (150.0, 150.0, 150.0)
     kd_swing: tuple[float, float, float] = (4.0, 4.0, 4.0)
+    max_joint_speed: float = 7.5
     stance_threshold: float = 0.5
     swing_clearance: float = 0.05
     touchdown_height: float = 0.005
