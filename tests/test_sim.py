@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -34,6 +36,9 @@ from sim_plans import sway_plan, trot_plan  # noqa: E402
 
 STANDING_DRIFT_TOLERANCE = 0.005
 """Largest CoM drift (m) allowed while standing for 2 s."""
+PIPELINE_GOAL_DISTANCE = 0.05
+"""Largest distance (m) between the simulated robot's final CoM (xy) and the goal when it
+tracks a plan of the pipeline (the report's own bound is the goal's tolerance + 0.05 m)."""
 
 
 @pytest.fixture(scope="module")
@@ -230,3 +235,47 @@ def test_settings_are_validated():
         SimSettings.from_dict({"no_such_gain": 1.0})
     assert SimSettings.from_dict({"kp_com": [1, 2, 3]}).kp_com == (1, 2, 3)
     assert SimSettings().physics_steps_per_control == 4
+
+
+def _pipeline_plan(tmp_path, *args):
+    """`ciplan plan ARGS` in a fresh process, as a user runs it (the solver's path depends on
+    the numerical libraries loaded in the process, and this one has MuJoCo and pinocchio)."""
+    from ciplan.plan import load_plan
+
+    out = tmp_path / "plan.npz"
+    result = subprocess.run([sys.executable, "-m", "ciplan.cli", "plan", *args, "--out", str(out)],
+                            capture_output=True, text=True, timeout=1500)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-2000:]
+    return load_plan(out)
+
+
+def _assert_tracks(report):
+    summary = (f"failed {report.failed_checks}; goal error {report.goal_position_error}, max CoM "
+               f"error {report.max_position_error:.3f} m, tilt {report.max_tilt:.2f} rad, peak "
+               f"torque {np.max(report.peak_torque):.0f} N m, saturated "
+               f"{report.saturation_time:.3f} s, simulated {report.simulated_time:.2f} s")
+    assert report.success, summary
+    assert not report.terminated_early and report.non_foot_contacts == [], summary
+    assert report.goal_position_error < PIPELINE_GOAL_DISTANCE, summary
+
+
+def test_pipeline_plan_for_the_default_goal_tracks(tmp_path):
+    """The quick start's plan (1 m forward in 2 s, MD → MR) tracks on the full robot: no fall,
+    only the feet touch, and the robot ends within PIPELINE_GOAL_DISTANCE of the goal."""
+    plan = _pipeline_plan(tmp_path)
+    assert plan.goal["x"] == pytest.approx(1.0) and plan.goal["y"] == pytest.approx(0.0)
+    report = simulate(plan)
+    _assert_tracks(report)
+    assert report.goal_yaw_error < 0.1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("args", [
+    ("--goal", "1", "0.5"),
+    ("--goal", "0", "0", "--yaw", "1.5708"),
+    ("--goal", "1", "1", "--yaw", "1.5708", "--horizon", "3"),
+    ("--goal", "-0.5", "0"),
+], ids=["forward-left", "turn", "diagonal-turn", "backward"])
+def test_pipeline_plans_for_other_goals_track(tmp_path, args):
+    """Benchmark goals whose plans track today (docs/simulation.md lists the results)."""
+    _assert_tracks(simulate(_pipeline_plan(tmp_path, *args)))
