@@ -80,7 +80,7 @@ class SimSettings:
     friction_margin: float = 0.9
     friction_sides: int = 8
     min_normal_force: float = 5.0
-    torque_margin: float = 0.85
+    torque_margin: float = 0.7
 
     kp_stance: tuple[float, float, float] = (60.0, 60.0, 60.0)
     kd_stance: tuple[float, float, float] = (2.0, 2.0, 2.0)
