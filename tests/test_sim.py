@@ -244,7 +244,7 @@ def _pipeline_plan(tmp_path, *args):
 
     out = tmp_path / "plan.npz"
     result = subprocess.run([sys.executable, "-m", "ciplan.cli", "plan", *args, "--out", str(out)],
-                            capture_output=True, text=True, timeout=1500)
+                            capture_output=True, text=True, timeout=1500, check=False)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-2000:]
     return load_plan(out)
 

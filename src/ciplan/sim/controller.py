@@ -5,7 +5,8 @@ Per control tick (``SimSettings.control_rate``):
 1. **Reference**: the plan sampled at t (states linearly interpolated, forces and contact modes
    held over their interval); the plan's base position is the CoM, so the base link's
    reference is ``p = c − R · c_B`` with ``c_B`` the CoM in the base frame at the standing
-   configuration.
+   configuration. Swing feet get a clearance bump over their planned height; after the
+   plan's end the final stance carries the weight.
 2. **Inverse kinematics** of each leg (damped Newton on the 3 joints, warm-started): the
    foot-sphere centre (plan foot point + radius · e_z) relative to the base. Stance legs use
    the reference base pose (so their PD pushes the base toward the plan); swing legs use the
@@ -13,7 +14,8 @@ Per control tick (``SimSettings.control_rate``):
 3. **Wrench QP** over the stance feet: the plan's net force and moment about the CoM plus a
    PD correction (CoM position/velocity, orientation/angular velocity) scaled by the
    robot's mass and centroidal inertia, distributed with friction pyramids and normal force
-   bounds, staying close to the plan's forces (quadprog through qpsolvers).
+   bounds and each support leg's joint torques within a margin of the effort limits,
+   staying close to the plan's forces (quadprog through qpsolvers).
 4. **Feed-forward torques**: ``τ_ff = h_j(q, v) + M_jj q̈_ref − Σ_stance J_iᵀ f_i``, with
    ``h`` the nonlinear effects (gravity and Coriolis) of the floating-base model, ``M_jj``
    the joint block of its mass matrix, ``q̈_ref`` the swing legs' joint accelerations for
