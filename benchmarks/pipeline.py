@@ -1,6 +1,6 @@
 """Benchmark of the pipeline stages on the goals of the discovery and refinement issues.
 
-    python -m benchmarks.pipeline [--goals 1,0,0,2 ...] [--seeds 0 1] [--out benchmarks/results/pipeline.md]
+    python -m benchmarks.pipeline [--goals 1,0,0,2 ...] [--goals=-0.5,0,0,2] [--seeds 0 1] [--out benchmarks/results/pipeline.md]
 
 For each goal and seed: wall time per stage (problem build included), IPOPT iterations,
 final status, verifier verdict with the worst checks, the gait found and how much it differs
@@ -78,7 +78,9 @@ def settings_from_overrides(pairs: list[str]) -> PlannerSettings:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--goals", nargs="*", default=DEFAULT_GOALS, help="x,y,yaw,horizon")
+    parser.add_argument("--goals", nargs="+", action="extend", metavar="X,Y,YAW,T",
+                        help="goals (default: the issues' four); a goal with a negative x "
+                        "goes as --goals=-0.5,0,0,2")
     parser.add_argument("--seeds", nargs="*", type=int, default=[0])
     parser.add_argument("--robot", default="anymal_c")
     parser.add_argument("--out", default="benchmarks/results/pipeline.md")
@@ -86,6 +88,7 @@ def main() -> None:
                         help="settings overrides, e.g. discovery.knot_interval=0.2 (JSON values)")
     args = parser.parse_args()
     settings = settings_from_overrides(args.set)
+    args.goals = args.goals or DEFAULT_GOALS
     rows = []
     for spec in args.goals:
         for seed in args.seeds:

@@ -141,6 +141,7 @@ def measure(goal_entry: dict, run, settings: PlannerSettings, seed: int, simulat
         row["success"] = False
         return row
     plan = run.plan
+    row["plan_from"] = plan.settings.get("start", "")  # pipeline: discovery or the fallback
     report = verify(plan)
     row["success"] = report.passed
     row["failed_checks"] = " ".join(c.name for c in report.failed())
@@ -219,6 +220,13 @@ def markdown(rows: list[dict], stamp: dict, title: str, simulate: bool) -> str:
             sims = [r for r in sel if "sim_success" in r]
             line += f" {sum(r['sim_success'] for r in sims)}/{len(sims)} |"
         lines.append(line)
+    pipeline_passes = [r for r in rows if r["method"] == "pipeline" and r.get("success")]
+    if pipeline_passes:
+        fallback = [r["name"] for r in pipeline_passes if r.get("plan_from") == "periodic"]
+        lines += ["", f"Pipeline passes that came from MD → MR itself: "
+                  f"{len(pipeline_passes) - len(fallback)}/{len(pipeline_passes)}; from the retry "
+                  f"policy's fallback (MR from the periodic guess, marked 'pass*' below): "
+                  f"{len(fallback)}" + (f" ({', '.join(fallback)})" if fallback else "") + "."]
     lines += ["", "## Per goal", "",
               "| goal | robot | method | strict | total s (build) | MD prelim / main s | "
               "MR relaxed / fixed s | Posa s | iterations | objective | contact violation | "
@@ -228,6 +236,8 @@ def markdown(rows: list[dict], stamp: dict, title: str, simulate: bool) -> str:
               + ("---|" if simulate else "")]
     for r in rows:
         strict = "pass" if r.get("success") else ("error" if r["error"] else "FAIL")
+        if r.get("success") and r.get("plan_from") == "periodic":
+            strict = "pass*"
         failed = r.get("failed_checks", "") or ("–" if not r["error"] else r["error"][:80])
         line = (f"| {r['name']} | {r['robot']} | {r['method']} | {strict} | "
                 f"{r['total_s']:.1f} ({r['build_s']:.1f}) | "
@@ -374,7 +384,9 @@ def resimulate(out: Path, prefix: str) -> int:
         if not path.is_file():
             row["sim"] = "not run (plan file missing)"
             continue
-        row.update(simulate_plan(load_plan(path), row["robot"]))
+        plan = load_plan(path)
+        row["plan_from"] = plan.settings.get("start", "")
+        row.update(simulate_plan(plan, row["robot"]))
         print(f"{row['name']} · {row['method']}: {row['sim']}", flush=True)
     stamp["resimulated"] = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
     title = f"Benchmark suite ({prefix}: {len({r['name'] for r in rows})} goals)"

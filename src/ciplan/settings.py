@@ -76,7 +76,14 @@ class DiscoverySettings(BaseModel):
         "(the paper's reading; with hard collocation the preliminary solve wandered off, "
         "base 11 m up, in 500 iterations)")
     preliminary_max_iterations: int = Field(500, gt=0, description="IPOPT iteration cap of the preliminary sub-stage")
-    w_soft_constraints: float = Field(1e3, gt=0, description="quadratic penalty weight of the nonlinear constraints in the preliminary sub-stage")
+    w_soft_constraints: float = Field(1e3, gt=0, description="quadratic penalty weight of the collocation constraints in the preliminary sub-stage")
+    w_soft_kinematics: float = Field(
+        3e3, gt=0, description="quadratic penalty weight of the kinematic box in the "
+        "preliminary sub-stage, 1/m². Measured on the 19 goals of benchmarks/goals.toml "
+        "(every plan strict either way): 1e3 left feet ~5 cm outside the box on a backward "
+        "walk, after which the main sub-stage was infeasible; MD → MR itself planned 15/19 "
+        "goals with 1e3, 16/19 with 3e3, 18/19 with 1e4 (but not the default goal), the "
+        "rest via the retry policy")
 
 
 class RefinementSettings(BaseModel):
@@ -109,6 +116,11 @@ class RefinementSettings(BaseModel):
         "track in MuJoCo, but made MR from the discovered gait of (1, 0, 0) locally infeasible "
         "(without it MR converged in 340 iterations), so it is off by default")
     w_mode_switch: float = Field(1.0, ge=0, description="P of the switch cost L_FC (23), per switch")
+    max_iterations: int = Field(
+        400, gt=0, description="IPOPT iteration cap of each MR solve (and solver.max_iterations "
+        "if lower). Measured: every MR solve that converged took at most 140 iterations; "
+        "those that ended infeasible ran 270-1760 iterations (up to 270 s) before saying so, "
+        "so the cap hands a hopeless start to the retry policy sooner")
 
 
 class SolverSettings(BaseModel):

@@ -109,7 +109,7 @@ class DiscoveryProblem:
         box_max = np.tile(contact.box_max[:, None], (1, n_points))
         if preliminary:
             excess = ca.fmax(box_min - feet_in_base, 0) + ca.fmax(feet_in_base - box_max, 0)
-            builder.cost("kinematic_penalty", settings.w_soft_constraints * ca.sumsqr(excess))
+            builder.cost("kinematic_penalty", settings.w_soft_kinematics * ca.sumsqr(excess))
         else:
             builder.constraint("kinematic_box", feet_in_base, lb=box_min, ub=box_max,
                                grid="point", labels=AXIS_LABELS)

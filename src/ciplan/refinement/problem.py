@@ -165,7 +165,8 @@ class RefinementProblem(EulerTask):
         add_kinematics_and_costs(builder, model, contact, costs, X, U, dt, self.reference,
                                  self.goal_parameter)
         builder.cost("mode_switches", settings.w_mode_switch * ca.sumsqr(Z[:, 1:] - Z[:, :-1]))
-        builder.build(ipopt_options(solver))
+        builder.build(ipopt_options(solver, max_iter=min(solver.max_iterations,
+                                                         settings.max_iterations)))
         self.build_time = time.perf_counter() - start
 
     def fix_modes(self, modes: np.ndarray | None) -> None:
@@ -304,6 +305,12 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
                 f"MR (ε={epsilon:g})", values, multipliers if j > 0 else None, overrides)
             stats.build_time = relaxed.fresh_build_time if j == 0 else 0.0
             stages.append(stats)
+            if not stats.success:
+                # Measured on every such case so far: after a failed ε solve the tighter ones
+                # and the fixed-mode re-solve of the same schedule failed too (20-40 s more),
+                # so the continuation stops here and the caller's retry policy takes over.
+                return RefinementResult(times, values["X"].T, values["U"].T, values["Z"].T,
+                                        stages)
         relaxed_modes = values["Z"].T
         modes = np.round(relaxed_modes)
         nearly_binary = np.abs(relaxed_modes - modes).max() <= BINARY_TOLERANCE
