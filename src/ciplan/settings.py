@@ -112,9 +112,10 @@ class RefinementSettings(BaseModel):
     swing_clearance_fraction: float = Field(
         0.0, ge=0, description="mid-swing ground clearance, as a fraction of the nominal base "
         "height (0: off, the paper's formulation). Imposed through the modes (see "
-        "refinement/modes.py), against foot scuffing. Measured: 0.08 made a fixed-trot plan "
-        "track in MuJoCo, but made MR from the discovered gait of (1, 0, 0) locally infeasible "
-        "(without it MR converged in 340 iterations), so it is off by default")
+        "refinement/modes.py), against foot scuffing. Measured on the 19-goal suite with 0.08: "
+        "MD → MR planned the same 16/19 goals, but fewer plans tracked in MuJoCo (8/13 "
+        "against 11/13; the tracking controller lifts swing feet by its own bump), so it is "
+        "off by default")
     w_mode_switch: float = Field(1.0, ge=0, description="P of the switch cost L_FC (23), per switch")
     max_iterations: int = Field(
         400, gt=0, description="IPOPT iteration cap of each MR solve (and solver.max_iterations "
