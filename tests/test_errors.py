@@ -118,6 +118,8 @@ CASES = [
     ("plan-yaw-and-free-yaw", ["plan", "--yaw", "1", "--free-yaw"], "--yaw and --free-yaw contradict", 2),
     ("plan-unreachable", ["plan", "--goal", "50", "0", "--horizon", "1"], "lengthen the horizon", 2),
     ("plan-unreachable-turn", ["plan", "--goal", "0", "0", "--yaw", "3", "--horizon", "0.5"], "lengthen the horizon", 2),
+    ("plan-yaw-twice", ["plan", "--goal", "0", "0", "1.5", "--yaw", "1"], "the yaw is given twice", 2),
+    ("plan-unreachable-turn-goal-yaw", ["plan", "--goal", "0", "0", "3", "--horizon", "0.5"], "lengthen the horizon", 2),
     # --- plan: robots
     ("plan-unknown-robot", ["plan", "--robot", "spot"], "unknown robot 'spot'; known robots: " + ", ".join(shipped_robots()), 2),
     ("plan-robot-missing-file", ["plan", "--robot", "{tmp}/nope.toml"], "robot file not found", 2),
@@ -340,11 +342,12 @@ def test_ctrl_c_swallowed_by_the_solver_still_stops_the_plan(monkeypatch, tmp_pa
         raise SolveError("MD main: did not converge")
 
     monkeypatch.setattr(ciplan.pipeline, "plan", plan_with_swallowing_solver)
+    handler_before = signal.getsignal(signal.SIGINT)  # not the default under `nohup ... &`
     code, _, err = run_cli(["plan", "--out", str(tmp_path / "plan.npz")], capsys)
     assert code == 130, err
     assert stages_started == ["MD preliminary"]
     assert err.strip() == "interrupted (Ctrl-C): no output file was written or changed"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored
+    assert signal.getsignal(signal.SIGINT) is handler_before  # handler restored
 
 
 def test_ctrl_c_in_other_commands_exits_130(monkeypatch, files, capsys):
@@ -460,3 +463,13 @@ def test_atomic_write_keeps_or_sets_usual_permissions(tmp_path):
     os.umask(mask)
     assert fresh.stat().st_mode & 0o777 == 0o666 & ~mask
     assert fresh.read_text(encoding="utf-8") == "é ünïcode"
+
+
+def test_goal_takes_an_optional_yaw():
+    """`--goal X Y YAW` is `--goal X Y --yaw YAW` (a yaw given both ways: see CASES)."""
+    from ciplan.cli import _goal_yaw_as_option
+
+    assert _goal_yaw_as_option(["plan", "--goal", "1", "-0.5", "-1.2", "--horizon", "2"]) == [
+        "plan", "--goal", "1", "-0.5", "--yaw", "-1.2", "--horizon", "2"]
+    assert _goal_yaw_as_option(["plan", "--goal", "1", "0", "--horizon", "2"]) == [
+        "plan", "--goal", "1", "0", "--horizon", "2"]

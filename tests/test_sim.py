@@ -36,9 +36,10 @@ from sim_plans import sway_plan, trot_plan  # noqa: E402
 
 STANDING_DRIFT_TOLERANCE = 0.005
 """Largest CoM drift (m) allowed while standing for 2 s."""
-PIPELINE_GOAL_DISTANCE = 0.05
-"""Largest distance (m) between the simulated robot's final CoM (xy) and the goal when it
-tracks a plan of the pipeline (the report's own bound is the goal's tolerance + 0.05 m)."""
+PIPELINE_END_DISTANCE = 0.05
+"""Largest distance (m) between the simulated robot's final CoM (xy) and the plan's final CoM
+when it tracks a plan of the pipeline. The plan itself may end anywhere in the goal's box
+(±5 cm), often on its edge; the report's own goal check allows the goal's tolerance + 0.05 m."""
 
 
 @pytest.fixture(scope="module")
@@ -249,23 +250,26 @@ def _pipeline_plan(tmp_path, *args):
     return load_plan(out)
 
 
-def _assert_tracks(report):
-    summary = (f"failed {report.failed_checks}; goal error {report.goal_position_error}, max CoM "
+def _assert_tracks(report, plan):
+    end_distance = float(np.hypot(*(report.final_base_position[:2] - plan.base_position[-1, :2])))
+    summary = (f"failed {report.failed_checks}; goal error {report.goal_position_error}, "
+               f"distance to the plan's end {end_distance:.3f} m, max CoM "
                f"error {report.max_position_error:.3f} m, tilt {report.max_tilt:.2f} rad, peak "
                f"torque {np.max(report.peak_torque):.0f} N m, saturated "
                f"{report.saturation_time:.3f} s, simulated {report.simulated_time:.2f} s")
     assert report.success, summary
     assert not report.terminated_early and report.non_foot_contacts == [], summary
-    assert report.goal_position_error < PIPELINE_GOAL_DISTANCE, summary
+    assert end_distance < PIPELINE_END_DISTANCE, summary
 
 
 def test_pipeline_plan_for_the_default_goal_tracks(tmp_path):
     """The quick start's plan (1 m forward in 2 s, MD → MR) tracks on the full robot: no fall,
-    only the feet touch, and the robot ends within PIPELINE_GOAL_DISTANCE of the goal."""
+    only the feet touch, it reaches the goal (the report's check) and ends within
+    PIPELINE_END_DISTANCE of where the plan ends."""
     plan = _pipeline_plan(tmp_path)
     assert plan.goal["x"] == pytest.approx(1.0) and plan.goal["y"] == pytest.approx(0.0)
     report = simulate(plan)
-    _assert_tracks(report)
+    _assert_tracks(report, plan)
     assert report.goal_yaw_error < 0.1
 
 
@@ -278,4 +282,5 @@ def test_pipeline_plan_for_the_default_goal_tracks(tmp_path):
 ], ids=["forward-left", "turn", "diagonal-turn", "backward"])
 def test_pipeline_plans_for_other_goals_track(tmp_path, args):
     """Benchmark goals whose plans track today (docs/simulation.md lists the results)."""
-    _assert_tracks(simulate(_pipeline_plan(tmp_path, *args)))
+    plan = _pipeline_plan(tmp_path, *args)
+    _assert_tracks(simulate(plan), plan)

@@ -111,7 +111,8 @@ def _stage_table(stages: list[dict]) -> Table:
 @app.command("plan")
 def plan_command(
     goal: Annotated[tuple[float, float], typer.Option(
-        "--goal", metavar="X Y", help="goal base position at the end of the horizon, m")] = (1.0, 0.0),
+        "--goal", metavar="X Y [YAW]", help="goal base position at the end of the horizon, m, "
+        "and optionally the yaw, rad (the same as --yaw)")] = (1.0, 0.0),
     yaw: Annotated[Optional[float], typer.Option(
         help="goal yaw, rad (default 0; use --free-yaw to leave it free)")] = None,
     free_yaw: Annotated[bool, typer.Option("--free-yaw", help="do not command the yaw")] = False,
@@ -249,6 +250,29 @@ def _usage_error(error) -> None:
         error.show()
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _goal_yaw_as_option(args: list[str]) -> list[str]:
+    """Accept ``--goal X Y YAW`` as well as ``--goal X Y --yaw YAW`` (click options take a
+    fixed number of values, so a third number after ``--goal`` becomes ``--yaw``)."""
+    if "--goal" not in args:
+        return args
+    i = args.index("--goal")
+    values = args[i + 1:i + 4]
+    if len(values) == 3 and all(_is_number(v) for v in values):
+        if "--yaw" in args or "--free-yaw" in args:
+            raise InputError("the yaw is given twice: as the third number of --goal and by "
+                             "--yaw/--free-yaw")
+        return args[:i + 3] + ["--yaw"] + args[i + 3:]
+    return args
+
+
 def main(argv: Optional[list[str]] = None) -> None:
     """Entry point: run the app, turning every error into a one-line message and an exit code.
 
@@ -267,6 +291,7 @@ def main(argv: Optional[list[str]] = None) -> None:
     args = sys.argv[1:] if argv is None else list(argv)
     command = typer.main.get_command(app)
     try:
+        args = _goal_yaw_as_option(args)
         with command.make_context("ciplan", args) as context:
             command.invoke(context)
         code = 0

@@ -167,10 +167,17 @@ class DiscoveryProblem:
         return values, stats, lam
 
 
+TERMINAL_BOX_MARGIN = 1e-4
+"""How far inside the goal's tolerances (m, rad) the optimizer's terminal box lies: plans often
+end on the box's edge, and IPOPT meets bounds only to its constraint tolerance (1e-8), so
+without the margin a plan could end a few nm outside the tolerance the user asked for."""
+
+
 def set_terminal_box(builder: NLPBuilder, name: str, column: int, goal: Goal) -> None:
     """Terminal box (20)/(34) on base x-y (and yaw when commanded) as bounds of one state column."""
     lb, ub = builder.bounds(name)
-    position_box, yaw_box = goal.position_tolerance, goal.yaw_tolerance
+    position_box = max(goal.position_tolerance - TERMINAL_BOX_MARGIN, 0.5 * goal.position_tolerance)
+    yaw_box = max(goal.yaw_tolerance - TERMINAL_BOX_MARGIN, 0.5 * goal.yaw_tolerance)
     lb[0:2, column] = [goal.x - position_box, goal.y - position_box]
     ub[0:2, column] = [goal.x + position_box, goal.y + position_box]
     yaw_row = LAYOUT.base_euler.start
