@@ -3,6 +3,7 @@
     python -m benchmarks.run [--quick] [--methods pipeline posa ...] [--simulate]
                              [--goals NAME ...] [--seed 0] [--out benchmarks/results]
     python -m benchmarks.run --resimulate [--quick | --prefix full]
+    python -m benchmarks.run --merge full_a full_b --prefix full
 
 Per goal and method: strict verifier verdict, wall time per stage and in total, IPOPT
 iterations, final objective, the worst value of every verifier check, gait statistics
@@ -16,6 +17,9 @@ Writes ``<out>/<prefix>.md``, ``<prefix>.csv``, ``<prefix>.json`` and ``<prefix>
 interrupted suite leaves what it finished. Every plan is saved to
 ``<out>/plans/<prefix>/<goal>__<method>.npz`` (not committed), so that ``--resimulate`` can
 track the saved plans again in MuJoCo, e.g. after a controller change, without re-planning.
+Each process is single-threaded (one BLAS thread), so on a multi-core machine the goals can
+be split over several runs with their own ``--prefix`` and ``--goals``, and ``--merge`` then
+joins their results (rows and plans) under ``--prefix``.
 """
 
 from __future__ import annotations
@@ -198,7 +202,9 @@ def markdown(rows: list[dict], stamp: dict, title: str, simulate: bool) -> str:
              f"{stamp['casadi']} · NumPy {stamp['numpy']} · ciplan {stamp['ciplan']} "
              f"(commit {stamp['commit']})"
              + (f" · MuJoCo tracking re-run {stamp['resimulated']} on the saved plans"
-                if stamp.get("resimulated") else "")), "",
+                if stamp.get("resimulated") else "")
+             + (f" · merged from {stamp['merged_from']}" if stamp.get("merged_from") else "")),
+             "",
              ("Success = the independent verifier's strict pass. Times are wall-clock seconds, "
              "problem builds included where a run built one (build column); "
              "md_only and mr_no_modes reuse the MD solve of the pipeline run (its time is "
@@ -369,6 +375,32 @@ def plan_path(out: Path, prefix: str, goal_name: str, method: str) -> Path:
     return out / "plans" / prefix / f"{goal_name}__{method}.npz"
 
 
+def merge(out: Path, prefixes: list[str], prefix: str) -> int:
+    """Join the rows and saved plans of runs with ``prefixes`` into ``prefix``."""
+    rows, stamps = [], []
+    for part in prefixes:
+        results = out / f"{part}.json"
+        if not results.is_file():
+            print(f"--merge: no results at {results}", file=sys.stderr)
+            return 1
+        data = json.loads(results.read_text())
+        rows += data["rows"]
+        stamps.append(data["stamp"])
+        if part != prefix:
+            for plan_file in (out / "plans" / part).glob("*.npz"):
+                target = out / "plans" / prefix / plan_file.name
+                target.parent.mkdir(parents=True, exist_ok=True)
+                plan_file.replace(target)
+    stamp = dict(stamps[0])
+    stamp["suite_wall_s"] = max(s.get("suite_wall_s", 0.0) for s in stamps)
+    stamp["merged_from"] = f"{len(prefixes)} runs in parallel ({', '.join(prefixes)})"
+    simulate = any("sim" in row for row in rows)
+    title = f"Benchmark suite ({prefix}: {len({r['name'] for r in rows})} goals)"
+    write_all(rows, stamp, out, prefix, title, simulate)
+    print(markdown(rows, stamp, title, simulate).split("## Gaits")[0])
+    return 0
+
+
 def resimulate(out: Path, prefix: str) -> int:
     """Track every saved plan that passed the verifier again; rewrite the tables."""
     results = out / f"{prefix}.json"
@@ -420,7 +452,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resimulate", action="store_true",
                         help="no planning: track the saved plans of <prefix>.json in MuJoCo "
                         "again and rewrite the tables")
+    parser.add_argument("--merge", nargs="+", metavar="PREFIX",
+                        help="no planning: join the results of runs with these prefixes")
     args = parser.parse_args(argv)
+    if args.merge:
+        return merge(args.out, args.merge, args.prefix or "full")
     if args.resimulate:
         return resimulate(args.out, args.prefix or ("quick" if args.quick else "full"))
 
