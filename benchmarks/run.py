@@ -376,7 +376,8 @@ def plan_path(out: Path, prefix: str, goal_name: str, method: str) -> Path:
 
 
 def merge(out: Path, prefixes: list[str], prefix: str) -> int:
-    """Join the rows and saved plans of runs with ``prefixes`` into ``prefix``."""
+    """Join the rows and saved plans of runs with ``prefixes`` into ``prefix`` (a goal and
+    method in several runs: the last run's row is kept)."""
     rows, stamps = [], []
     for part in prefixes:
         results = out / f"{part}.json"
@@ -391,6 +392,7 @@ def merge(out: Path, prefixes: list[str], prefix: str) -> int:
                 target = out / "plans" / prefix / plan_file.name
                 target.parent.mkdir(parents=True, exist_ok=True)
                 plan_file.replace(target)
+    rows = list({(row["name"], row["method"]): row for row in rows}.values())  # later wins
     stamp = dict(stamps[0])
     stamp["suite_wall_s"] = max(s.get("suite_wall_s", 0.0) for s in stamps)
     stamp["merged_from"] = f"{len(prefixes)} runs in parallel ({', '.join(prefixes)})"
