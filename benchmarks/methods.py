@@ -31,6 +31,7 @@ import numpy as np
 import ciplan
 from ciplan.contact import TANGENT_LABELS, ContactConditions
 from ciplan.costs import N_REF
+from ciplan.discovery import discover
 from ciplan.discovery.initialization import knot_count, periodic_initial_guess
 from ciplan.discovery.problem import ipopt_options
 from ciplan.goal import Goal
@@ -108,6 +109,22 @@ def discovery_of(plan: Plan) -> SampledTrajectory:
     inputs = np.concatenate([np.asarray(d[name]).reshape(n1 - 1, -1)
                              for name in ("foot_force", "foot_acceleration")], axis=1)
     return SampledTrajectory(plan.t, states, inputs)
+
+
+def _discovery_for(goal, robot, model, x0, terrain, settings: PlannerSettings, seed: int,
+                   pipeline_plan: Plan | None):
+    """MD stages, solution, contact pattern and MR grid: the pipeline run's when its plan came
+    from MD → MR, else a fresh MD solve (a plan from the retry policy's fallback has none)."""
+    if pipeline_plan is not None and pipeline_plan.discovery is not None:
+        md_stages = [s for s in pipeline_plan.stages if s["stage"] == "MD"]
+        return (md_stages, discovery_of(pipeline_plan), pipeline_plan.discovery["contact"],
+                pipeline_plan.t)
+    md = discover(model, terrain, x0, goal, settings.discovery, settings.solver, seed,
+                  problems=_problems(robot))
+    times = np.linspace(0.0, goal.horizon, step_count(goal.horizon, settings.refinement) + 1)
+    forces = md.trajectory.input(times[:-1])[:, LAYOUT.foot_force].reshape(-1, 4, 3)[..., 2]
+    contact = (forces > settings.refinement.mode_init_threshold * robot.weight).astype(float)
+    return _stage_dicts(md.stages, "MD"), md.trajectory, contact, times
 
 
 def periodic_guess(model: SRBModel, x0: np.ndarray, goal: Goal, settings: PlannerSettings, seed: int):
@@ -238,16 +255,12 @@ def _run(method, goal, robot_name, settings, seed, pipeline_plan) -> MethodRun:
         plan = ciplan.plan(goal, robot=robot, config=settings, seed=seed, gait="trot")
         return MethodRun(method, plan, list(plan.stages))
     if method in ("md_only", "mr_no_modes"):
-        if pipeline_plan is None or pipeline_plan.discovery is None:
-            pipeline_plan = ciplan.plan(goal, robot=robot, config=settings, seed=seed)
-        md_stages = [s for s in pipeline_plan.stages if s["stage"] == "MD"]
+        md_stages, discovery, md_contact, times = _discovery_for(
+            goal, robot, model, x0, terrain, settings, seed, pipeline_plan)
         md_time = sum(s["build_time"] + s["solve_time"] for s in md_stages)
-        discovery = discovery_of(pipeline_plan)
         if method == "md_only":
-            d = pipeline_plan.discovery
-            plan = _plan_from_arrays(
-                pipeline_plan.t, discovery.states, discovery.inputs, d["contact"], robot, goal,
-                terrain, md_stages, meta)
+            plan = _plan_from_arrays(times, discovery.state(times), discovery.input(times[:-1]),
+                                     md_contact, robot, goal, terrain, md_stages, meta)
             return MethodRun(method, plan, md_stages, wall_time=md_time,
                              note="MD solution of the pipeline run, sampled on the MR grid")
         variant = no_mode_constraints(settings)
