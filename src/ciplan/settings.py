@@ -78,13 +78,14 @@ class DiscoverySettings(BaseModel):
     preliminary_max_iterations: int = Field(500, gt=0, description="IPOPT iteration cap of the preliminary sub-stage")
     w_soft_constraints: float = Field(1e3, gt=0, description="quadratic penalty weight of the collocation constraints in the preliminary sub-stage")
     w_soft_kinematics: float = Field(
-        1e3, gt=0, description="quadratic penalty weight of the kinematic box in the "
+        3e3, gt=0, description="quadratic penalty weight of the kinematic box in the "
         "preliminary sub-stage, 1/m². Measured on the 19 goals of benchmarks/goals.toml "
         "(every plan strict either way): 1e3 left feet ~5 cm outside the box on a backward "
         "walk, after which the main sub-stage was infeasible; MD → MR itself planned 15/19 "
         "goals with 1e3, 16/19 with 3e3, 18/19 with 1e4 (but not the default goal), the "
-        "rest via the retry policy; on the four goals of the issues, with the final code, 1e3 "
-        "planned all four by MD → MR in a median of 14 s, 3e3 only three (median 42 s)")
+        "rest via the retry policy. On the four goals of the issues 1e3 planned all four by "
+        "MD → MR (median 14 s), 3e3 three (median 42 s), but with 1e3 the default goal's plan "
+        "fell in MuJoCo and with 3e3 it tracks: 3e3 is the default")
 
 
 class RefinementSettings(BaseModel):
