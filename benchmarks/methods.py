@@ -32,7 +32,7 @@ import ciplan
 from ciplan.contact import TANGENT_LABELS, ContactConditions
 from ciplan.costs import N_REF
 from ciplan.discovery import discover
-from ciplan.discovery.initialization import knot_count, periodic_initial_guess
+from ciplan.discovery.initialization import periodic_guess
 from ciplan.discovery.problem import ipopt_options
 from ciplan.goal import Goal
 from ciplan.model.srb import LAYOUT, SRBModel, unpack_input, unpack_state
@@ -125,12 +125,6 @@ def _discovery_for(goal, robot, model, x0, terrain, settings: PlannerSettings, s
     forces = md.trajectory.input(times[:-1])[:, LAYOUT.foot_force].reshape(-1, 4, 3)[..., 2]
     contact = (forces > settings.refinement.mode_init_threshold * robot.weight).astype(float)
     return _stage_dicts(md.stages, "MD"), md.trajectory, contact, times
-
-
-def periodic_guess(model: SRBModel, x0: np.ndarray, goal: Goal, settings: PlannerSettings, seed: int):
-    """The periodic initial guess of MD (splines on the MD knots), as every method starts from."""
-    knots = np.linspace(0.0, goal.horizon, knot_count(goal.horizon, settings.discovery) + 1)
-    return periodic_initial_guess(model, x0, goal, knots, settings.discovery, seed)
 
 
 def _stage_dicts(stats_list, stage: str) -> list[dict]:
@@ -271,7 +265,7 @@ def _run(method, goal, robot_name, settings, seed, pipeline_plan) -> MethodRun:
                                  stages, meta)
         return MethodRun(method, plan, stages, wall_time=md_time,
                          note="MD of the pipeline run (its time included)")
-    guess = periodic_guess(model, x0, goal, settings, seed)
+    guess = periodic_guess(model, x0, goal, settings.discovery, seed)
     if method == "mr_periodic":
         mr = refine(model, terrain, x0, goal, guess, settings.refinement, settings.discovery,
                     settings.solver, problems=_problems(robot))

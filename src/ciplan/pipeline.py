@@ -21,7 +21,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ciplan.discovery import discover
-from ciplan.discovery.initialization import knot_count, periodic_initial_guess
+from ciplan.discovery.initialization import periodic_guess
 from ciplan.errors import InputError, UnreachableGoalError
 from ciplan.goal import Goal, make_goal
 from ciplan.model.srb import LAYOUT, SRBModel, unpack_input, unpack_state
@@ -138,24 +138,17 @@ def _plan_once(model: SRBModel, goal: Goal, settings: PlannerSettings, seed: int
 
     discovery = None
     stages = []
-    if modes is None and start == "periodic":
-        knots = np.linspace(0.0, goal.horizon, knot_count(goal.horizon, settings.discovery) + 1)
-        initial = periodic_initial_guess(model, x0, goal, knots, settings.discovery, seed)
-        mr = refine(model, terrain, x0, goal, initial, settings.refinement, settings.discovery,
-                    settings.solver, problems=cache, progress=progress)
-    elif modes is None:
+    if modes is None and start == "discovery":
         md = discover(model, terrain, x0, goal, settings.discovery, settings.solver, seed,
                       problems=cache, progress=progress)
         discovery = md.trajectory
         stages += [dict(s.to_dict(), stage="MD") for s in md.stages]
-        mr = refine(model, terrain, x0, goal, discovery, settings.refinement, settings.discovery,
-                    settings.solver, problems=cache, progress=progress)
-    else:
-        # a fixed gait starts from the same periodic guess (base interpolated to the goal)
-        knots = np.linspace(0.0, goal.horizon, knot_count(goal.horizon, settings.discovery) + 1)
-        initial = periodic_initial_guess(model, x0, goal, knots, settings.discovery, seed)
-        mr = refine(model, terrain, x0, goal, initial, settings.refinement, settings.discovery,
-                    settings.solver, problems=cache, given_modes=modes, progress=progress)
+        start_trajectory = discovery
+    else:  # the periodic fallback and a fixed gait (base interpolated to the goal)
+        start_trajectory = periodic_guess(model, x0, goal, settings.discovery, seed)
+    mr = refine(model, terrain, x0, goal, start_trajectory, settings.refinement,
+                settings.discovery, settings.solver, problems=cache, given_modes=modes,
+                progress=progress)
     stages += [dict(s.to_dict(), stage="MR") for s in mr.stages]
 
     discovery_arrays = None

@@ -32,6 +32,13 @@ def knot_count(horizon: float, settings: DiscoverySettings) -> int:
     return max(2, int(round(horizon / settings.knot_interval)))
 
 
+def periodic_guess(model: SRBModel, x0: np.ndarray, goal: Goal, settings: DiscoverySettings,
+                   seed: int) -> Trajectory:
+    """``periodic_initial_guess`` on the MD knots of the goal's horizon (every start uses it)."""
+    knots = np.linspace(0.0, goal.horizon, knot_count(goal.horizon, settings) + 1)
+    return periodic_initial_guess(model, x0, goal, knots, settings, seed)
+
+
 def reference_pose(model: SRBModel, x0: np.ndarray, goal: Goal, t: np.ndarray) -> dict:
     """Linear interpolation of the commanded base quantities, and the rates that go with it."""
     horizon = goal.horizon
