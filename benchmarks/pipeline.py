@@ -55,8 +55,11 @@ def run_goal(spec: str, seed: int, robot_name: str, settings: PlannerSettings) -
         key = stage["stage"] + (" prelim" if "preliminary" in stage["name"] else "")
         by_stage[key] = by_stage.get(key, 0.0) + stage["build_time"] + stage["solve_time"]
         iterations[key] = iterations.get(key, 0) + stage["iterations"]
+    end = result.base_position[-1, :2]
     return {
-        "goal": spec, "seed": seed, "total": total, "times": by_stage, "iterations": iterations,
+        "goal": spec, "seed": seed, "total": total,
+        "end_error": float(np.hypot(end[0] - goal.x, end[1] - goal.y)),
+        "times": by_stage, "iterations": iterations,
         "converged": all(s["success"] for s in result.stages if "preliminary" not in s["name"]),
         "start": f"{result.settings.get('start', '?')} (attempt {result.settings.get('attempt', 0) + 1})",
         "passed": report.passed,
@@ -64,6 +67,11 @@ def run_goal(spec: str, seed: int, robot_name: str, settings: PlannerSettings) -
         "pattern_difference": float(np.mean(contact != pattern)),
         "gait": gait, "ascii": gait_ascii(contact, result.t),
     }
+
+
+def discovery_time(row: dict) -> float:
+    """Both MD sub-stages of the attempt that produced the plan, problem builds included, s."""
+    return row["times"].get("MD prelim", 0.0) + row["times"].get("MD", 0.0)
 
 
 def settings_from_overrides(pairs: list[str]) -> PlannerSettings:
@@ -106,14 +114,14 @@ def main() -> None:
         f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC · {platform.node()} · "
         f"{platform.processor() or platform.machine()} · Python {platform.python_version()} · "
         f"CasADi {casadi.__version__} · ciplan {ciplan.__version__}", "",
-        "| goal x,y,yaw,T | seed | plan from | MD prelim s (it) | MD main s (it) | MR s (it) | "
-        "total s | solves converged | verifier | switches/foot | shortest swing s | "
-        "fewest feet down | differs from init |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| goal x,y,yaw,T | seed | plan from | MD prelim s (it) | MD main s (it) | MD s | MR s (it) | "
+        "total s | solves converged | verifier | end to goal cm | switches/foot | "
+        "shortest swing s | fewest feet down | differs from init |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         if "error" in row:
-            lines.append(f"| {row['goal']} | {row['seed']} | error: {row['error']} ||||||||||||")
+            lines.append(f"| {row['goal']} | {row['seed']} | error: {row['error']} ||||||||||||||")
             continue
         t, it, gait = row["times"], row["iterations"], row["gait"]
         cell = lambda key: f"{t.get(key, 0):.1f} ({it.get(key, 0)})"  # noqa: E731
@@ -122,16 +130,22 @@ def main() -> None:
         switches = [f["switches"] for f in gait["feet"].values()]
         lines.append(
             f"| {row['goal']} | {row['seed']} | {row['start']} | {cell('MD prelim')} | {cell('MD')} | "
-            f"{cell('MR')} | "
+            f"{discovery_time(row):.1f} | {cell('MR')} | "
             f"{row['total']:.1f} | {'yes' if row['converged'] else 'no'} | "
             f"{'pass' if row['passed'] else 'FAIL: ' + row['failed']} | "
+            f"{100 * row['end_error']:.1f} | "
             f"{np.mean(switches):.1f} | "
             f"{min(swings) if swings else float('nan'):.2f} | {gait['fewest_feet_in_contact']} | "
             f"{100 * row['pattern_difference']:.1f} % |")
     totals = [row["total"] for row in rows if "error" not in row]
     if totals:
+        discovered = [row for row in rows if row.get("start", "").startswith("discovery")]
         lines += ["", f"median total: {statistics.median(totals):.1f} s over {len(totals)} runs; "
-                  f"strict passes: {sum(r.get('passed', False) for r in rows)}/{len(rows)}"]
+                  f"strict passes: {sum(r.get('passed', False) for r in rows)}/{len(rows)}; "
+                  f"plans by MD → MR itself: {len(discovered)}/{len(rows)}"]
+        if discovered:
+            lines.append(f"median MD (both sub-stages, builds included) over those: "
+                         f"{statistics.median(discovery_time(r) for r in discovered):.1f} s")
     text = "\n".join(lines) + "\n"
     print(text)
     from ciplan._atomic import write_text_atomic
