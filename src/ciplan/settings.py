@@ -86,13 +86,12 @@ class DiscoverySettings(BaseModel):
         "3e4 11.5 / 9.2 s, 1e5 22.1 s")
     w_soft_kinematics: float = Field(
         3e3, gt=0, description="quadratic penalty weight of the kinematic box in the "
-        "preliminary sub-stage, 1/m². Measured on the 19 goals of benchmarks/goals.toml "
-        "(every plan strict either way): 1e3 left feet ~5 cm outside the box on a backward "
-        "walk, after which the main sub-stage was infeasible; MD → MR itself planned 15/19 "
-        "goals with 1e3, 16/19 with 3e3, 18/19 with 1e4 (but not the default goal), the "
-        "rest via the retry policy. On the four goals of the issues 1e3 planned all four by "
-        "MD → MR (median 14 s), 3e3 three (median 42 s), but with 1e3 the default goal's plan "
-        "fell in MuJoCo and with 3e3 it tracks: 3e3 is the default")
+        "preliminary sub-stage, 1/m². Measured with the earlier collocation penalty of 1e3 "
+        "on the 19 goals of benchmarks/goals.toml (every plan strict either way): 1e3 left "
+        "feet ~5 cm outside the box on a backward walk, after which the main sub-stage was "
+        "infeasible; MD → MR itself planned 15/19 goals with 1e3, 16/19 with 3e3, 18/19 with "
+        "1e4 (but not the default goal). With the collocation penalty at 3e4, 3e3 planned "
+        "18/19 by MD → MR")
 
 
 class RefinementSettings(BaseModel):
