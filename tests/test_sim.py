@@ -279,7 +279,8 @@ def test_pipeline_plan_for_the_default_goal_tracks(tmp_path):
     ("--goal", "0", "0", "--yaw", "1.5708"),
     ("--goal", "1", "1", "--yaw", "1.5708", "--horizon", "3"),
     ("--goal", "-0.5", "0"),
-], ids=["forward-left", "turn", "diagonal-turn", "backward"])
+    ("--goal", "0", "0.5"),
+], ids=["forward-left", "turn", "diagonal-turn", "backward", "sideways"])
 def test_pipeline_plans_for_other_goals_track(tmp_path, args):
     """Benchmark goals whose plans track today (docs/simulation.md lists the results)."""
     plan = _pipeline_plan(tmp_path, *args)
