@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+from rich import box
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
@@ -93,18 +94,27 @@ def robots_command():
     console.print("sources:\n  " + "\n  ".join(sources), highlight=False, soft_wrap=True)
 
 
+_SHORT_STATUS = {
+    "Solve_Succeeded": "converged", "Solved_To_Acceptable_Level": "acceptable",
+    "Maximum_Iterations_Exceeded": "iteration cap", "Maximum_WallTime_Exceeded": "time cap",
+    "Infeasible_Problem_Detected": "infeasible", "Restoration_Failed": "restoration failed",
+}
+"""IPOPT return statuses as short words for the terminal (the plan file keeps IPOPT's own)."""
+
+
 def _stage_table(stages: list[dict]) -> Table:
-    table = Table(title="stages")
-    for column in ("stage", "solve", "status", "iter", "build s", "solve s", "objective",
-                   "worst violation"):
-        table.add_column(column)
+    table = Table(title="stages (times in s)", box=box.SIMPLE_HEAD, collapse_padding=True,
+                  pad_edge=False)
+    for column in ("solve", "status", "it", "build", "solve", "objective"):
+        table.add_column(column, no_wrap=True)
+    table.add_column("worst violation [where]")
     for stage in stages:
         worst = max(stage["violations"].items(), key=lambda item: item[1]["value"],
                     default=("-", {"value": 0.0, "where": ""}))
-        table.add_row(stage["stage"], stage["name"], stage["status"], str(stage["iterations"]),
-                      f"{stage['build_time']:.1f}", f"{stage['solve_time']:.1f}",
-                      f"{stage['objective']:.4g}",
-                      f"{worst[1]['value']:.1e} {worst[0]} [{worst[1]['where']}]")
+        table.add_row(stage["name"], _SHORT_STATUS.get(stage["status"], stage["status"]),
+                      str(stage["iterations"]), f"{stage['build_time']:.1f}",
+                      f"{stage['solve_time']:.1f}", f"{stage['objective']:.4g}",
+                      f"{worst[1]['value']:.1e} {escape(worst[0])} [{escape(worst[1]['where'])}]")
     return table
 
 
