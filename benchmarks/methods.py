@@ -36,6 +36,7 @@ from ciplan.discovery.initialization import periodic_guess
 from ciplan.discovery.problem import ipopt_options
 from ciplan.goal import Goal
 from ciplan.model.srb import LAYOUT, SRBModel, unpack_input, unpack_state
+from ciplan.pipeline import discovery_contact
 from ciplan.plan import Plan
 from ciplan.refinement import refine
 from ciplan.refinement.problem import (EulerTask, add_dynamics_and_limits,
@@ -122,9 +123,8 @@ def _discovery_for(goal, robot, model, x0, terrain, settings: PlannerSettings, s
     md = discover(model, terrain, x0, goal, settings.discovery, settings.solver, seed,
                   problems=_problems(robot))
     times = np.linspace(0.0, goal.horizon, step_count(goal.horizon, settings.refinement) + 1)
-    forces = md.trajectory.input(times[:-1])[:, LAYOUT.foot_force].reshape(-1, 4, 3)[..., 2]
-    contact = (forces > settings.refinement.mode_init_threshold * robot.weight).astype(float)
-    return _stage_dicts(md.stages, "MD"), md.trajectory, contact, times
+    return (_stage_dicts(md.stages, "MD"), md.trajectory,
+            discovery_contact(md.trajectory, times, robot, settings), times)
 
 
 def _stage_dicts(stats_list, stage: str) -> list[dict]:

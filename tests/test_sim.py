@@ -39,7 +39,7 @@ STANDING_DRIFT_TOLERANCE = 0.005
 PIPELINE_END_DISTANCE = 0.05
 """Largest distance (m) between the simulated robot's final CoM (xy) and the plan's final CoM
 when it tracks a plan of the pipeline. The plan itself may end anywhere in the goal's box
-(±5 cm), often on its edge; the report's own goal check allows the goal's tolerance + 0.05 m."""
+(±5 cm); the report's own goal check allows the goal's tolerance + 0.05 m."""
 
 
 @pytest.fixture(scope="module")

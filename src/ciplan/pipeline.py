@@ -125,6 +125,14 @@ def retry_schedule(seed: int, retries: int) -> list[tuple[str, int]]:
     return schedule
 
 
+def discovery_contact(discovery, times: np.ndarray, robot: Robot,
+                      settings: PlannerSettings) -> np.ndarray:
+    """The MD contact pattern (N, 4) on the grid ``times``: 1 where the normal force at the
+    start of an interval exceeds ``refinement.mode_init_threshold``·m·g, else 0."""
+    forces = discovery.input(times[:-1])[:, LAYOUT.foot_force].reshape(-1, 4, 3)[..., 2]
+    return (forces > settings.refinement.mode_init_threshold * robot.weight).astype(float)
+
+
 def _plan_once(model: SRBModel, goal: Goal, settings: PlannerSettings, seed: int,
                terrain: Terrain, modes: np.ndarray | None, start: str, progress) -> Plan:
     """One run of the continuation, verified (status "verified" or "failed_verification").
@@ -153,12 +161,9 @@ def _plan_once(model: SRBModel, goal: Goal, settings: PlannerSettings, seed: int
 
     discovery_arrays = None
     if discovery is not None:
-        states = discovery.state(mr.times)
-        inputs = discovery.input(mr.times[:-1])
-        forces = inputs[:, LAYOUT.foot_force].reshape(-1, 4, 3)[..., 2]
-        discovery_arrays = {**unpack_state(states), **unpack_input(inputs),
-                            "contact": (forces > settings.refinement.mode_init_threshold
-                                        * robot.weight).astype(float)}
+        discovery_arrays = {**unpack_state(discovery.state(mr.times)),
+                            **unpack_input(discovery.input(mr.times[:-1])),
+                            "contact": discovery_contact(discovery, mr.times, robot, settings)}
     result = Plan(
         t=mr.times, **unpack_state(mr.states), **unpack_input(mr.inputs), contact=mr.modes,
         robot=robot.summary(), goal=goal.model_dump(), terrain=terrain.describe(),

@@ -154,8 +154,9 @@ def mode_constraint_violations(modes: np.ndarray, robot: Robot, dt: float,
                                settings: RefinementSettings) -> list[str]:
     """The constraints (33) that binary modes (N, 4) break, in words (empty: all hold).
 
-    Checked on the rounded modes that the fixed-mode re-solve uses, because that re-solve
-    no longer carries the mode constraints itself.
+    Checked on every schedule that refinement returns (modes read as stance above 0.5), by
+    code apart from the NLP's: the fixed-mode re-solve no longer carries the constraints, and
+    a relaxed solve that stopped early need not satisfy them.
     """
     contact = np.asarray(modes) > 0.5
     problems = []

@@ -275,6 +275,14 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
     relaxed = problem(False) if given_modes is None else None
     fixed = problem(True) if given_modes is not None else None
     times = (relaxed or fixed).times
+
+    def result(values: dict, modes: np.ndarray) -> RefinementResult:
+        """The plan of the last solve, with the constraints (33) that its modes break (checked
+        independently of the NLP; a user's given modes are taken as they are)."""
+        violations = ([] if given_modes is not None else
+                      mode_constraint_violations(modes, model.robot, (relaxed or fixed).dt,
+                                                 settings))
+        return RefinementResult(times, values["X"].T, values["U"].T, modes, stages, violations)
     if discovery is not None:
         X_init = discovery.state(times).T
         U_init = discovery.input(times[:-1]).T
@@ -309,14 +317,13 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
                 # Measured on every such case so far: after a failed ε solve the tighter ones
                 # and the fixed-mode re-solve of the same schedule failed too (20-40 s more),
                 # so the continuation stops here and the caller's retry policy takes over.
-                return RefinementResult(times, values["X"].T, values["U"].T, values["Z"].T,
-                                        stages)
+                return result(values, values["Z"].T)
         relaxed_modes = values["Z"].T
         modes = np.round(relaxed_modes)
         nearly_binary = np.abs(relaxed_modes - modes).max() <= BINARY_TOLERANCE
         if settings.fixed_mode_resolve == "never" or (
                 settings.fixed_mode_resolve == "auto" and stages[-1].success and nearly_binary):
-            return RefinementResult(times, values["X"].T, values["U"].T, relaxed_modes, stages)
+            return result(values, relaxed_modes)
     else:
         modes = np.asarray(given_modes, dtype=float)
         values["Z"] = modes.T
@@ -330,6 +337,4 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
     values, stats, _ = fixed.builder.solve("MR (modes fixed)", values, ipopt_overrides=warm)
     stats.build_time = fixed.fresh_build_time
     stages.append(stats)
-    violations = ([] if given_modes is not None else
-                  mode_constraint_violations(modes, model.robot, fixed.dt, settings))
-    return RefinementResult(times, values["X"].T, values["U"].T, modes, stages, violations)
+    return result(values, modes)
