@@ -82,7 +82,7 @@ class DiscoverySettings(BaseModel):
         "1/(state unit)². A stiffer penalty leaves the preliminary solution closer to the "
         "dynamics, so the main sub-stage starts nearer its feasible set. Measured on the "
         "four goals of the issues (seed 0 / seed 1, MD median): 1e3 27.4 s (two preliminary "
-        "solves at the 500 cap, one main solve of 911 iterations), 1e4 13.5 / 12.1 s, "
+        "solves at the 500 cap, one main sub-stage of 911 iterations), 1e4 13.5 / 12.1 s, "
         "3e4 11.5 / 9.2 s, 1e5 22.1 s")
     w_soft_kinematics: float = Field(
         3e3, gt=0, description="quadratic penalty weight of the kinematic box in the "
