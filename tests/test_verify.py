@@ -502,19 +502,10 @@ def test_example_script_writes_a_passing_plan(tmp_path):
 
 
 def test_complementarity_products_on_a_sloped_terrain():
-    """The generic Terrain path (no NumPy shortcuts): a plane rising along x with slope 1."""
-    import casadi as ca
+    """A plane rising along x with slope 1 (a ramp primitive): the contact frame is tilted."""
+    from ciplan.terrain import Ramp, Terrain
 
-    from ciplan.terrain import Terrain
-
-    class Ramp(Terrain):
-        name = "ramp"
-
-        def height(self, x, y):
-            return x
-
-        def normal(self, x, y):
-            return ca.DM([-1.0, 0.0, 1.0]) / np.sqrt(2.0)
+    ramp = Terrain((Ramp(x=(-10.0, 10.0), height=(-10.0, 10.0)),), "ramp")
 
     n = 3
     positions = np.zeros((n + 1, 4, 3))
@@ -527,7 +518,7 @@ def test_complementarity_products_on_a_sloped_terrain():
     forces[..., 2] = 10.0 * np.sqrt(2.0)          # normal component 10 N
     products = complementarity_products(
         {"foot_position": positions, "foot_velocity": velocities, "foot_force": forces},
-        "anymal_c", Ramp())
+        "anymal_c", ramp)
     np.testing.assert_allclose(products["gap"], 0.05)
     np.testing.assert_allclose(products["normal_force"], 10.0)
     np.testing.assert_allclose(products["tangential_speed"], np.sqrt(2.0))

@@ -60,7 +60,7 @@ class Plan:
     contact: np.ndarray
     robot: dict
     goal: dict
-    terrain: dict = field(default_factory=lambda: {"name": "flat", "ground_height": 0.0})
+    terrain: dict = field(default_factory=lambda: {"name": "flat"})
     status: str = "unverified"
     integrator: str = "forward_euler"
     stages: list = field(default_factory=list)
@@ -211,15 +211,14 @@ def _check_meta(path: Path, meta: dict) -> None:
         if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
             raise PlanFileError(f"{path}: damaged plan file (goal '{key}' should be a finite "
                                 f"number, got {value!r:.40})")
-    for key, value in (meta.get("terrain") or {}).items():  # a name and numeric parameters
-        if key == "name":
-            if not isinstance(value, str):
-                raise PlanFileError(f"{path}: damaged plan file (terrain 'name' should be a "
-                                    f"string, got {value!r:.40})")
-        elif (isinstance(value, bool) or not isinstance(value, int | float)
-              or not np.isfinite(value)):
-            raise PlanFileError(f"{path}: damaged plan file (terrain '{key}' should be a finite "
-                                f"number, got {value!r:.40})")
+    if meta.get("terrain"):
+        from ciplan.errors import InputError
+        from ciplan.terrain import terrain_from_description
+
+        try:
+            terrain_from_description(meta["terrain"])
+        except InputError as error:
+            raise PlanFileError(f"{path}: damaged plan file ({error})") from None
     if any(not isinstance(stage, dict) for stage in meta.get("stages") or []):
         raise PlanFileError(f"{path}: damaged plan file (meta 'stages' should hold tables)")
 
@@ -273,7 +272,7 @@ def load_plan(path: str | Path) -> Plan:
         return Plan(
             **{name: contents[name] for name in ("t",) + TRAJECTORY_FIELDS},
             robot=meta.get("robot") or {}, goal=meta.get("goal") or {},
-            terrain=meta.get("terrain") or {"name": "flat", "ground_height": 0.0},
+            terrain=meta.get("terrain") or {"name": "flat"},
             status=meta.get("status") or "unverified",
             integrator=meta.get("integrator") or "forward_euler",
             stages=meta.get("stages") or [], settings=meta.get("settings") or {},

@@ -60,6 +60,6 @@ def standing_plan(robot: str | Robot = "anymal_c", horizon: float = 1.0, dt: flo
             "horizon": float(horizon), "position_tolerance": 0.05, "yaw_tolerance": 0.05}
     return plan_from_trajectories(
         np.linspace(0.0, horizon, n + 1), states, inputs, np.ones((n, 4)),
-        robot=robot.summary(), goal=goal, terrain={"name": "flat", "ground_height": 0.0},
+        robot=robot.summary(), goal=goal, terrain={"name": "flat"},
         status="unverified", settings={"source": "ciplan.testing.standing_plan"},
     )

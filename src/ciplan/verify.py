@@ -198,27 +198,18 @@ def resolve_terrain(terrain: "Terrain | Mapping | None") -> "Terrain":
 
 
 def _gap(terrain, positions: np.ndarray) -> np.ndarray:
-    """φ at foot positions (..., 3) -> (...), m."""
-    if hasattr(terrain, "gap_numpy"):
-        return np.asarray(terrain.gap_numpy(positions), dtype=float)
-    flat = positions.reshape(-1, 3)
-    return np.array([float(terrain.gap(p)) for p in flat]).reshape(positions.shape[:-1])
+    """Vertical gap φ = r_z − h(r_x, r_y) at foot positions (..., 3) -> (...), m."""
+    positions = np.asarray(positions, dtype=float)
+    return positions[..., 2] - terrain.height(positions[..., 0], positions[..., 1])
 
 
 def _decompose(terrain, positions: np.ndarray, vectors: np.ndarray):
-    """(normal (...), tangential (..., 2)) components of vectors (..., 3) at positions."""
-    if hasattr(terrain, "decompose_numpy"):
-        normal, tangential = terrain.decompose_numpy(positions, vectors)
-        return np.asarray(normal, dtype=float), np.asarray(tangential, dtype=float)
-    import casadi as ca
-
-    lead = vectors.shape[:-1]
-    normal, tangential = [], []
-    for p, v in zip(positions.reshape(-1, 3), vectors.reshape(-1, 3)):
-        n, t = terrain.decompose(ca.DM(p), ca.DM(v))
-        normal.append(float(n))
-        tangential.append(np.asarray(ca.DM(t)).ravel())
-    return np.array(normal).reshape(lead), np.array(tangential).reshape(lead + (2,))
+    """(normal (...), tangential (..., 2)) components of vectors (..., 3) at positions, in the
+    terrain's contact frame (rows t1, t2, n)."""
+    positions, vectors = np.asarray(positions, dtype=float), np.asarray(vectors, dtype=float)
+    local = np.einsum("...ij,...j->...i", terrain.frame(positions[..., 0], positions[..., 1]),
+                      vectors)
+    return local[..., 2], local[..., :2]
 
 
 def _rotation(euler_zyx: np.ndarray) -> np.ndarray:

@@ -208,7 +208,7 @@ def initial_modes(discovery: Trajectory, times: np.ndarray, robot, settings: Ref
         states = discovery.state(times[1:])
         feet = states[:, LAYOUT.foot_position].reshape(n, 4, 3)
         velocities = states[:, LAYOUT.foot_velocity].reshape(n, 4, 3)
-        gaps = terrain.gap_numpy(feet)
+        gaps = terrain.gap(feet)
         speeds = np.abs(velocities[..., :2]).max(axis=2)
         stance_cost = np.minimum(1.0, np.clip(gaps, 0.0, None) / (swing_height / 2)
                                  + speeds / (robot.max_foot_velocity / 2))

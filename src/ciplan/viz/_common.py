@@ -53,26 +53,13 @@ def terrain_of(plan):
 
 def ground_height(plan, xy: np.ndarray) -> np.ndarray:
     """Terrain height (m) under points (..., 2)."""
-    terrain = terrain_of(plan)
     xy = np.asarray(xy, dtype=float)
-    if getattr(terrain, "is_flat", False):
-        return np.full(xy.shape[:-1], float(getattr(terrain, "ground_height", 0.0)))
-    height = np.vectorize(lambda x, y: float(terrain.height(x, y)))
-    return height(xy[..., 0], xy[..., 1])
+    return terrain_of(plan).height(xy[..., 0], xy[..., 1])
 
 
 def normal_tangential(plan, foot_position: np.ndarray, force: np.ndarray):
     """Normal component (...,) and tangential components (..., 2) of foot forces, N."""
-    terrain = terrain_of(plan)
-    if hasattr(terrain, "decompose_numpy"):
-        return terrain.decompose_numpy(foot_position, force)
-    normal = np.zeros(force.shape[:-1])
-    tangential = np.zeros(force.shape[:-1] + (2,))
-    for index in np.ndindex(*force.shape[:-1]):
-        fn, ft = terrain.decompose(foot_position[index], force[index])
-        normal[index] = float(fn)
-        tangential[index] = np.asarray(ft, dtype=float).reshape(2)
-    return normal, tangential
+    return terrain_of(plan).decompose(foot_position, force)
 
 
 def contact_runs(t: np.ndarray, contact: np.ndarray) -> list[list[tuple[float, float]]]:

@@ -1,0 +1,177 @@
+"""Terrain primitives, named terrains and terrain files: heights and frames against hand
+values and finite differences; bad files give one-line errors."""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from ciplan.errors import InputError
+from ciplan.terrain import (BUILTINS, Box, FlatGround, Grid, Ramp, Terrain, builtin_terrain,
+                            gap, load_terrain, terrain_from_description, terrain_from_file)
+
+
+def test_box_edges_ramp_linearly_inside_the_footprint():
+    box = Terrain((Box(x=(1.0, 2.0), height=0.3, edge=0.1),))
+    x = np.array([0.99, 1.0, 1.05, 1.1, 1.5, 1.9, 1.95, 2.0, 2.01])
+    np.testing.assert_allclose(box.height(x, 0 * x),
+                               [0, 0, 0.15, 0.3, 0.3, 0.3, 0.15, 0, 0], atol=1e-12)
+
+
+def test_box_bounded_in_y_and_a_pit():
+    pit = Terrain((Box(x=(0.0, 1.0), y=(-0.5, 0.5), height=-0.2, edge=0.0),))
+    assert pit.height(0.5, 0.0) == pytest.approx(-0.2)
+    assert pit.height(0.5, 0.6) == 0.0
+    assert pit.height(1.0, 0.0) == 0.0  # half-open: max excluded
+    assert pit.height(0.0, 0.0) == pytest.approx(-0.2)  # min included
+
+
+def test_gap_is_a_box_1_5_m_deep():
+    terrain = Terrain((gap(x=(1.0, 1.5), edge=0.03),))
+    assert terrain.height(1.25, 3.0) == pytest.approx(-1.5)
+    assert terrain.height(0.9, 0.0) == 0.0
+
+
+def test_ramp_plane_and_zero_outside():
+    terrain = Terrain((Ramp(x=(1.0, 2.0), height=(0.0, 0.7)),))
+    np.testing.assert_allclose(terrain.height(np.array([0.5, 1.0, 1.5, 1.999, 2.0]), 0.0),
+                               [0, 0, 0.35, 0.6993, 0], atol=1e-12)
+    along_y = Terrain((Ramp(x=(0.0, 1.0), y=(-1.0, 1.0), along="y", height=(-1.0, 1.0)),))
+    assert along_y.height(0.5, 0.5) == pytest.approx(0.5)
+
+
+def test_primitives_add_up_named_stairs():
+    stairs = builtin_terrain("stairs")
+    np.testing.assert_allclose(stairs.height(np.array([0.5, 1.2, 1.8, 2.5]), 0.0),
+                               [0, 0.2, 0.4, 0], atol=1e-12)
+
+
+def test_grid_bilinear_inside_zero_outside():
+    heights = np.array([[0.0, 1.0], [2.0, 3.0]])  # rows along y, columns along x
+    terrain = Terrain((Grid(heights, resolution=0.5, origin=(1.0, 2.0)),))
+    assert terrain.needs_mx
+    assert terrain.height(1.25, 2.0) == pytest.approx(0.5)      # between columns
+    assert terrain.height(1.0, 2.25) == pytest.approx(1.0)      # between rows
+    assert terrain.height(1.25, 2.25) == pytest.approx(1.5)     # bilinear centre
+    assert terrain.height(0.5, 2.0) == 0.0
+    x, y = ca.MX.sym("x"), ca.MX.sym("y")
+    assert float(ca.Function("h", [x, y], [terrain.height(x, y)])(1.5, 2.5)) == pytest.approx(3.0)
+
+
+@pytest.mark.parametrize("name", sorted(BUILTINS))
+def test_normal_against_finite_differences(name):
+    terrain = builtin_terrain(name)
+    rng = np.random.default_rng(3)
+    points = rng.uniform([-0.5, -1.0], [3.5, 1.0], size=(200, 2))
+    step = 1e-6
+    x, y = points[:, 0], points[:, 1]
+    h_x = (terrain.height(x + step, y) - terrain.height(x - step, y)) / (2 * step)
+    h_y = (terrain.height(x, y + step) - terrain.height(x, y - step)) / (2 * step)
+    # away from kinks the central difference is the derivative
+    smooth = ((np.abs(h_x - (terrain.height(x + step, y) - terrain.height(x, y)) / step) < 1e-4)
+              & (np.abs(h_y - (terrain.height(x, y + step) - terrain.height(x, y)) / step) < 1e-4))
+    expected = np.stack([-h_x, -h_y, np.ones_like(h_x)], axis=1)
+    expected /= np.linalg.norm(expected, axis=1, keepdims=True)
+    np.testing.assert_allclose(terrain.normal(x, y)[smooth], expected[smooth], atol=1e-6)
+    frame = terrain.frame(x, y)
+    np.testing.assert_allclose(frame @ frame.transpose(0, 2, 1), np.broadcast_to(np.eye(3), frame.shape),
+                               atol=1e-12)
+
+
+def test_slope_frame_hand_values():
+    terrain = builtin_terrain("slope")
+    angle = math.atan(0.7)
+    frame = terrain.frame(1.5, 0.0)
+    np.testing.assert_allclose(frame[2], [-math.sin(angle), 0, math.cos(angle)], atol=1e-12)
+    np.testing.assert_allclose(frame[0], [math.cos(angle), 0, math.sin(angle)], atol=1e-12)
+    np.testing.assert_allclose(frame[1], [0, 1, 0], atol=1e-12)
+    # a force straight up of 100 N on the slope: normal 100 cos α, along-slope 100 sin α
+    normal, tangential = terrain.decompose(np.array([1.5, 0.0, 0.35]), np.array([0, 0, 100.0]))
+    assert normal == pytest.approx(100 * math.cos(angle))
+    np.testing.assert_allclose(tangential, [100 * math.sin(angle), 0], atol=1e-10)
+
+
+def test_symbolic_and_numeric_agree():
+    terrain = builtin_terrain("stairs").smoothed(0.02)
+    r = ca.SX.sym("r", 3)
+    gap_fn = ca.Function("gap", [r], [terrain.gap(r)])
+    for point in ([1.01, 0.0, 0.3], [1.4, 0.2, 0.1], [0.0, 0.0, 0.0]):
+        assert float(gap_fn(point)) == pytest.approx(float(terrain.gap(np.array(point))))
+
+
+def test_smoothing_converges_to_the_terrain_as_written():
+    exact = builtin_terrain("block")
+    x = np.linspace(0.5, 1.0, 101)
+    errors = [np.abs(exact.smoothed(s).height(x, 0.0) - exact.height(x, 0.0)).max()
+              for s in (0.05, 0.01, 0.001)]
+    assert errors[0] > errors[1] > errors[2]
+    # the softplus corner lies σ·ln 2 off the ramp's kink, times the ramp's slope (0.5 / 0.03)
+    assert errors[2] == pytest.approx(0.001 * math.log(2) * 0.5 / 0.03, rel=0.05)
+
+
+def test_level_terrains():
+    assert FlatGround().is_flat and FlatGround().is_level
+    raised = FlatGround(0.1)
+    assert raised.is_level and not raised.is_flat and raised.level_height == pytest.approx(0.1)
+    assert not builtin_terrain("block").is_level
+
+
+@pytest.mark.parametrize("name", sorted(BUILTINS))
+def test_description_round_trip(name):
+    terrain = builtin_terrain(name)
+    again = terrain_from_description(terrain.describe())
+    x = np.linspace(-1, 4, 57)
+    y = np.linspace(-1, 1, 57)
+    np.testing.assert_array_equal(again.height(x, y), terrain.height(x, y))
+
+
+def test_old_plan_descriptions_load_as_flat():
+    assert terrain_from_description({"name": "flat", "ground_height": 0.0}).is_flat
+    assert terrain_from_description(None).is_flat
+
+
+def test_terrain_file_with_every_primitive(tmp_path):
+    np.save(tmp_path / "map.npy", np.full((3, 4), 0.05))
+    (tmp_path / "t.toml").write_text(
+        'name = "mix"\nedge = 0.02\n'
+        '[[box]]\nx = [0.7, inf]\ny = [-inf, 1.0]\nheight = 0.1\n'
+        '[[gap]]\nx = [3.0, 3.4]\n'
+        '[[ramp]]\nx = [5.0, 6.0]\nalong = "x"\nheight = [0.0, 0.2]\n'
+        '[grid]\nfile = "map.npy"\nresolution = 0.1\norigin = [-1.0, -1.0]\n')
+    terrain = terrain_from_file(tmp_path / "t.toml")
+    assert terrain.name == "mix"
+    assert terrain.height(1.0, 0.0) == pytest.approx(0.1)
+    assert terrain.height(3.2, 0.0) == pytest.approx(-1.4)
+    assert terrain.height(5.5, 0.0) == pytest.approx(0.1 + 0.1)  # box + ramp
+    assert terrain.height(-0.9, -0.9) == pytest.approx(0.05)
+    again = terrain_from_description(terrain.describe())
+    assert again.height(-0.9, -0.9) == pytest.approx(0.05)
+
+
+@pytest.mark.parametrize("text, message", [
+    ('[[wall]]\nx = [0, 1]\n', "unknown terrain entry 'wall'"),
+    ('[[box]]\nx = [2.0, 1.0]\nheight = 0.2\n', "inverted"),
+    ('[[box]]\nx = [0.0, 1.0]\nheight = nan\n', "height"),
+    ('[grid]\nfile = "missing.npy"\nresolution = 0.1\n', "file not found"),
+    ('[[ramp]]\nx = [-inf, 1.0]\nheight = [0, 1]\n', "must be finite"),
+    ('[[box]]\nx = [0.0, 1.0]\n', "needs height"),
+    ('[[box]]\nx = [0, 1]\nheight = 0.1\ncolour = "red"\n', "unknown key 'colour'"),
+    ('[[box]\n', "not valid TOML"),
+])
+def test_bad_terrain_files_one_line(tmp_path, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(InputError) as error:
+        terrain_from_file(path)
+    assert message in str(error.value)
+    assert "\n" not in str(error.value)
+
+
+def test_load_terrain_names_and_unknown_names():
+    assert load_terrain("gap").name == "gap"
+    assert load_terrain(None).is_flat
+    with pytest.raises(InputError, match="unknown terrain 'moon'"):
+        load_terrain("moon")
