@@ -30,7 +30,7 @@ import numpy as np
 
 import ciplan
 from ciplan.contact import TANGENT_LABELS, ContactConditions
-from ciplan.costs import N_REF
+from ciplan.costs import N_GOAL, N_REF
 from ciplan.discovery import discover
 from ciplan.discovery.initialization import periodic_guess
 from ciplan.discovery.problem import ipopt_options
@@ -147,7 +147,7 @@ class ComplementarityProblem(EulerTask):
                  settings: RefinementSettings, costs: DiscoverySettings, solver: SolverSettings):
         start = time.perf_counter()
         robot = model.robot
-        self.model = model
+        self.model, self.terrain = model, terrain
         N = step_count(horizon, settings)
         self.n_steps, self.dt = N, horizon / N
         self.times = np.linspace(0.0, horizon, N + 1)
@@ -158,7 +158,7 @@ class ComplementarityProblem(EulerTask):
         U = builder.variable("U", LAYOUT.nu, N)
         self.epsilon = builder.parameter("epsilon", 1, 1, POSA_EPSILONS[0])
         self.reference = builder.parameter("reference", N_REF, N)
-        self.goal_parameter = builder.parameter("goal", 4, 1)
+        self.goal_parameter = builder.parameter("goal", N_GOAL, 1)
         contact = ContactConditions(robot, terrain)
 
         # the same limits, dynamics and friction as MR

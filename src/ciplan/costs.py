@@ -1,9 +1,9 @@
 """Cost terms shared by both stages: regularization L_reg (9) and terminal cost L_f (8).
 
 The reference x_ref is the linear interpolation of the commanded quantities (base x, y and
-yaw) from the start to the goal, standing height and level attitude, and the nominal stance
-under that reference base. It is one column per time point of ``N_REF`` rows:
-[base x, y, yaw, base v_x, v_y, yaw rate, foot x-y of LH, RH, LF, RF].
+yaw) from the start to the goal, level attitude, the nominal stance under that reference base
+and the standing height above the terrain under it. It is one column per time point of
+``N_REF`` rows: [base x, y, yaw, base v_x, v_y, yaw rate, foot x-y of LH, RH, LF, RF, base z].
 """
 
 from __future__ import annotations
@@ -15,20 +15,27 @@ from ciplan.discovery.initialization import reference_pose
 from ciplan.goal import Goal
 from ciplan.model.srb import LAYOUT, SRBModel
 from ciplan.settings import DiscoverySettings
+from ciplan.terrain import Terrain
 
-N_REF = 14
+N_REF = 15
+N_GOAL = 5
 
 
-def reference_columns(model: SRBModel, x0: np.ndarray, goal: Goal, times: np.ndarray) -> np.ndarray:
+def reference_columns(model: SRBModel, x0: np.ndarray, goal: Goal, times: np.ndarray,
+                      terrain: Terrain | None = None) -> np.ndarray:
     """The reference (N_REF, len(times)) for a task."""
-    ref = reference_pose(model, x0, goal, times)
+    ref = reference_pose(model, x0, goal, times, terrain)
     return np.concatenate([ref["xy"], ref["yaw"][:, None], ref["velocity_xy"],
-                           ref["yaw_rate"][:, None], ref["feet_xy"].reshape(-1, 8)], axis=1).T
+                           ref["yaw_rate"][:, None], ref["feet_xy"].reshape(-1, 8),
+                           ref["base_z"][:, None]], axis=1).T
 
 
-def goal_vector(goal: Goal) -> list[float]:
-    """The goal as a parameter column: x, y, yaw, yaw commanded (0 or 1)."""
-    return [goal.x, goal.y, goal.yaw or 0.0, float(goal.yaw_commanded)]
+def goal_vector(model: SRBModel, x0: np.ndarray, goal: Goal,
+                terrain: Terrain | None = None) -> list[float]:
+    """The goal as a parameter column: x, y, yaw, yaw commanded (0 or 1), and the standing
+    base height at the goal (m, above the terrain under the nominal stance there)."""
+    base_z = reference_pose(model, x0, goal, np.array([goal.horizon]), terrain)["base_z"][0]
+    return [goal.x, goal.y, goal.yaw or 0.0, float(goal.yaw_commanded), float(base_z)]
 
 
 def regularization(model: SRBModel, s: DiscoverySettings) -> ca.Function:
@@ -41,7 +48,7 @@ def regularization(model: SRBModel, s: DiscoverySettings) -> ca.Function:
     feet, feet_v = x[L.foot_position], x[L.foot_velocity]
     weight = robot.weight
     cost = (s.w_base_xy * ca.sumsqr(c[:2] - ref[0:2])
-            + s.w_base_height * (c[2] - robot.nominal_base_height) ** 2
+            + s.w_base_height * (c[2] - ref[14]) ** 2
             + s.w_yaw * (theta[0] - ref[2]) ** 2
             + s.w_roll_pitch * ca.sumsqr(theta[1:])
             + s.w_base_velocity * (ca.sumsqr(v[:2] - ref[3:5]) + v[2] ** 2)
@@ -56,14 +63,14 @@ def regularization(model: SRBModel, s: DiscoverySettings) -> ca.Function:
     return ca.Function("L_reg", [x, u, ud, ref], [cost])
 
 
-def terminal(model: SRBModel, s: DiscoverySettings, x_final, goal) -> ca.MX:
-    """L_f (eq. 8): base pose and velocities to the goal at rest, feet on the ground and still."""
-    robot, L = model.robot, LAYOUT
+def terminal(model: SRBModel, s: DiscoverySettings, x_final, goal, gap: ca.Function) -> ca.MX:
+    """L_f (eq. 8): base pose and velocities to the goal at rest, feet on the ground (gap φ,
+    a Function of the state) and still."""
+    L = LAYOUT
     c, theta = x_final[L.base_position], x_final[L.base_euler]
-    feet = x_final[L.foot_position]
     return (s.w_terminal * (
-        ca.sumsqr(c[:2] - goal[:2]) + (c[2] - robot.nominal_base_height) ** 2
+        ca.sumsqr(c[:2] - goal[:2]) + (c[2] - goal[4]) ** 2
         + goal[3] * (theta[0] - goal[2]) ** 2 + ca.sumsqr(theta[1:])
         + ca.sumsqr(x_final[L.base_linear_velocity]) + ca.sumsqr(x_final[L.base_angular_velocity])
         + ca.sumsqr(x_final[L.foot_velocity]))
-        + s.w_terminal_foot_height * ca.sumsqr(feet[2::3]))
+        + s.w_terminal_foot_height * ca.sumsqr(gap(x_final)))

@@ -31,7 +31,7 @@ from ciplan.refinement.modes import trot_schedule
 from ciplan.refinement.problem import step_count
 from ciplan.robots import Robot, load_robot
 from ciplan.settings import PlannerSettings, load_settings
-from ciplan.terrain import FlatGround, Terrain
+from ciplan.terrain import Terrain, load_terrain
 
 _PROBLEM_CACHE: dict = {}
 """Built CasADi problems by (robot, structure) key, reused across calls in one process."""
@@ -74,13 +74,14 @@ def fixed_gait(name: str, robot: Robot, horizon: float, settings: PlannerSetting
 
 def plan(goal: Goal | tuple = (1.0, 0.0, 0.0), robot: str | Robot = "anymal_c",
          horizon: float | None = None, config: PlannerSettings | str | None = None,
-         seed: int = 0, terrain: Terrain | None = None, modes: np.ndarray | None = None,
+         seed: int = 0, terrain: Terrain | str | None = None, modes: np.ndarray | None = None,
          gait: str = "discover", progress: Callable[[str], None] | None = None) -> Plan:
     """Plan a motion to ``goal`` = Goal or (x, y[, yaw]) with yaw in rad (None: free yaw).
 
     ``gait`` "discover" runs the method; a named fixed gait ("trot") or explicit ``modes``
     (N, 4) on the refinement grid fix the contact schedule and skip discovery (MR alone is
-    then a fixed-gait planner).
+    then a fixed-gait planner). ``terrain`` is a Terrain, a built-in name or a TOML file
+    (None: flat ground); the robot starts standing on it at the origin, facing +x.
     """
     robot = load_robot(robot)
     if not isinstance(goal, Goal):
@@ -94,7 +95,7 @@ def plan(goal: Goal | tuple = (1.0, 0.0, 0.0), robot: str | Robot = "anymal_c",
     if not isinstance(seed, int) or seed < 0:
         raise InputError(f"seed must be a non-negative integer, got {seed!r}")
     settings = config if isinstance(config, PlannerSettings) else load_settings(config)
-    terrain = terrain or FlatGround()
+    terrain = load_terrain(terrain)
     check_reachable(robot, goal)
     if modes is None and gait != "discover":
         modes = fixed_gait(gait, robot, goal.horizon, settings)
@@ -140,7 +141,7 @@ def _plan_once(model: SRBModel, goal: Goal, settings: PlannerSettings, seed: int
     ``start`` "discovery": MD → MR (the method); "periodic": MR from the periodic guess.
     """
     robot = model.robot
-    x0 = model.nominal_state()
+    x0 = model.nominal_state(terrain=terrain)
     cache = _PROBLEM_CACHE.setdefault(robot.model_dump_json(), {})
     started = time.perf_counter()
 
@@ -153,7 +154,7 @@ def _plan_once(model: SRBModel, goal: Goal, settings: PlannerSettings, seed: int
         stages += [dict(s.to_dict(), stage="MD") for s in md.stages]
         start_trajectory = discovery
     else:  # the periodic fallback and a fixed gait (base interpolated to the goal)
-        start_trajectory = periodic_guess(model, x0, goal, settings.discovery, seed)
+        start_trajectory = periodic_guess(model, x0, goal, settings.discovery, seed, terrain)
     mr = refine(model, terrain, x0, goal, start_trajectory, settings.refinement,
                 settings.discovery, settings.solver, problems=cache, given_modes=modes,
                 progress=progress)

@@ -22,6 +22,7 @@ from ciplan.goal import Goal
 from ciplan.model.rotations import rotation_matrix
 from ciplan.model.srb import LAYOUT, SRBModel
 from ciplan.settings import DiscoverySettings
+from ciplan.terrain import Terrain
 from ciplan.transcription.splines import HermiteSpline, Trajectory
 
 DIAGONAL_PHASE = (0, 1, 1, 0)  # LH, RH, LF, RF: LH-RF in one phase, RH-LF shifted by one knot
@@ -33,14 +34,21 @@ def knot_count(horizon: float, settings: DiscoverySettings) -> int:
 
 
 def periodic_guess(model: SRBModel, x0: np.ndarray, goal: Goal, settings: DiscoverySettings,
-                   seed: int) -> Trajectory:
+                   seed: int, terrain: Terrain | None = None) -> Trajectory:
     """``periodic_initial_guess`` on the MD knots of the goal's horizon (every start uses it)."""
     knots = np.linspace(0.0, goal.horizon, knot_count(goal.horizon, settings) + 1)
-    return periodic_initial_guess(model, x0, goal, knots, settings, seed)
+    return periodic_initial_guess(model, x0, goal, knots, settings, seed, terrain)
 
 
-def reference_pose(model: SRBModel, x0: np.ndarray, goal: Goal, t: np.ndarray) -> dict:
-    """Linear interpolation of the commanded base quantities, and the rates that go with it."""
+def reference_pose(model: SRBModel, x0: np.ndarray, goal: Goal, t: np.ndarray,
+                   terrain: Terrain | None = None) -> dict:
+    """Linear interpolation of the commanded base quantities, and the rates that go with it.
+
+    The feet keep their nominal stance under the moving base, standing on the terrain; the
+    base height is the nominal height above the mean terrain height under those feet (None:
+    flat ground at height 0), so the reference follows steps and slopes without any
+    task-specific knowledge.
+    """
     horizon = goal.horizon
     s = np.clip(t / horizon, 0.0, 1.0)[:, None]
     start_xy = x0[LAYOUT.base_position][:2]
@@ -54,19 +62,29 @@ def reference_pose(model: SRBModel, x0: np.ndarray, goal: Goal, t: np.ndarray) -
     for j, angle in enumerate(yaw):
         rotation = np.asarray(rotation_matrix([angle, 0.0, 0.0]))
         feet_xy[j] = xy[j] + (model.robot.nominal_feet @ rotation.T)[:, :2]
+    feet_z = (np.zeros(feet_xy.shape[:2]) if terrain is None
+              else terrain.height(feet_xy[..., 0], feet_xy[..., 1]))
     return {"xy": xy, "yaw": yaw, "velocity_xy": velocity_xy, "yaw_rate": yaw_rate,
-            "feet_xy": feet_xy}
+            "feet_xy": feet_xy, "feet_z": feet_z,
+            "base_z": model.robot.nominal_base_height + feet_z.mean(axis=1)}
 
 
 def periodic_initial_guess(model: SRBModel, x0: np.ndarray, goal: Goal, knot_times: np.ndarray,
-                           settings: DiscoverySettings, seed: int) -> Trajectory:
-    """The initial trajectory (splines on the MD knots)."""
+                           settings: DiscoverySettings, seed: int,
+                           terrain: Terrain | None = None) -> Trajectory:
+    """The initial trajectory (splines on the MD knots).
+
+    On terrain the pattern is lifted onto it, and nothing else: feet stand on the terrain
+    under their nominal stance along the straight base line and the base follows the
+    reference height above them (``reference_pose``); the same scheme serves every task.
+    """
     rng = np.random.default_rng(seed)
     n_knots = len(knot_times)
-    ref = reference_pose(model, x0, goal, knot_times)
+    ref = reference_pose(model, x0, goal, knot_times, terrain)
     X = np.tile(x0, (n_knots, 1))
     X_slopes = np.zeros_like(X)
     X[:, 0:2] = ref["xy"]
+    X[:, 2] = ref["base_z"]
     X[:, 3] = ref["yaw"]
     X[:, 6:8] = ref["velocity_xy"]
     X[:, 11] = ref["yaw_rate"]  # ω_z = yaw rate at zero roll and pitch
@@ -85,7 +103,7 @@ def periodic_initial_guess(model: SRBModel, x0: np.ndarray, goal: Goal, knot_tim
         force = LAYOUT.foot(i, LAYOUT.foot_force)
         sign = knot_sign * (1.0 if DIAGONAL_PHASE[i] == 0 else -1.0)
         X[:, position.start:position.start + 2] = ref["feet_xy"][:, i]
-        X[:, position.start + 2] = 0.0
+        X[:, position.start + 2] = ref["feet_z"][:, i]
         X[:, velocity.start:velocity.start + 2] = ref["velocity_xy"]
         X_slopes[:, position.start:position.start + 2] = ref["velocity_xy"]
         # foot height: slope of the height spline is the vertical foot velocity (a state)

@@ -27,10 +27,11 @@ import numpy as np
 
 from ciplan.contact import (AXIS_LABELS, FRICTION_LABELS, ContactConditions,
                             relaxed_log_barrier, smooth_step)
-from ciplan.costs import N_REF, goal_vector, reference_columns, regularization, terminal
+from ciplan.costs import N_GOAL, N_REF, goal_vector, reference_columns, regularization, terminal
 from ciplan.discovery.initialization import knot_count, periodic_initial_guess
 from ciplan.goal import Goal
 from ciplan.model.srb import LAYOUT, SRBModel
+from ciplan.robots import FOOT_NAMES
 from ciplan.settings import DiscoverySettings, SolverSettings
 from ciplan.terrain import Terrain
 from ciplan.transcription.hermite_simpson import HermiteSimpson
@@ -77,30 +78,41 @@ class DiscoveryProblem:
         self.transcription = hs
         n_points = 2 * self.n_intervals + 1
         self.reference = builder.parameter("reference", N_REF, n_points)
-        self.goal_parameter = builder.parameter("goal", 4, 1)  # x, y, yaw, yaw commanded (0/1)
+        self.goal_parameter = builder.parameter("goal", N_GOAL, 1)
         self.contact_weight = builder.parameter("contact_weight", 1, 1, settings.w_contact[0])
-        contact = ContactConditions(robot, terrain)
+        # the terrain continuation: discovery sees the terrain smoothed, sharper in the main
+        # sub-stage; refinement sees it as written
+        smoothing = settings.terrain_smoothing[0 if preliminary else 1]
+        self.stage_terrain = terrain if terrain.is_level else terrain.smoothed(smoothing)
+        contact = ContactConditions(robot, self.stage_terrain)
         self.contact = contact
         factor = settings.preliminary_limit_factor if preliminary else 1.0
         force_limit = factor * robot.max_normal_force
         velocity_limit = np.tile(factor * robot.foot_velocity_limits, 4)
 
-        # ---- limits as bounds (flat ground: normal force = f_z, gap = z − ground height)
-        if not terrain.is_flat:
-            raise NotImplementedError("stage MD handles flat terrain only so far")
+        # ---- limits (16)-(18): on level ground the normal force is f_z and the gap z − h,
+        # so they are variable bounds; elsewhere they are constraints at knots and midpoints
+        points = hs.points
         for name in ("X", "Xm"):
             builder.set_bounds(name, lb=-velocity_limit[:, None], ub=velocity_limit[:, None],
                                rows=LAYOUT.foot_velocity)
-            for i in range(4):
-                z_row = LAYOUT.foot(i, LAYOUT.foot_position).start + 2
-                builder.set_bounds(name, lb=terrain.height(0.0, 0.0), rows=z_row)
-        for name in ("U", "Um"):
-            for i in range(4):
-                fz_row = LAYOUT.foot(i, LAYOUT.foot_force).start + 2
-                builder.set_bounds(name, lb=0.0, ub=force_limit, rows=fz_row)
+        if terrain.is_level:
+            for name in ("X", "Xm"):
+                for i in range(4):
+                    z_row = LAYOUT.foot(i, LAYOUT.foot_position).start + 2
+                    builder.set_bounds(name, lb=terrain.level_height, rows=z_row)
+            for name in ("U", "Um"):
+                for i in range(4):
+                    fz_row = LAYOUT.foot(i, LAYOUT.foot_force).start + 2
+                    builder.set_bounds(name, lb=0.0, ub=force_limit, rows=fz_row)
+        else:
+            builder.constraint("no_penetration", contact.gap.map(n_points)(points.states),
+                               lb=0.0, ub=np.inf, grid="point", labels=FOOT_NAMES)
+            builder.constraint("normal_force_limit",
+                               contact.normal_force.map(n_points)(points.inputs, points.states),
+                               lb=0.0, ub=force_limit, grid="point", labels=FOOT_NAMES)
 
         # ---- path constraints at knots and midpoints
-        points = hs.points
         friction = contact.friction_margin.map(n_points)(points.inputs, points.states)
         builder.constraint("friction_pyramid", friction, lb=0.0, ub=np.inf, grid="point",
                            labels=FRICTION_LABELS)
@@ -119,7 +131,8 @@ class DiscoveryProblem:
         contact_cost, clearance_cost = self._contact_terms()
         builder.cost("contact_physics", self.contact_weight * hs.integral(contact_cost))
         builder.cost("ground_clearance", settings.w_clearance * hs.integral(clearance_cost))
-        builder.cost("terminal", terminal(model, settings, hs.X[:, -1], self.goal_parameter))
+        builder.cost("terminal", terminal(model, settings, hs.X[:, -1], self.goal_parameter,
+                                          contact.gap))
         cap = {"max_iter": settings.preliminary_max_iterations} if preliminary else {}
         builder.build(ipopt_options(solver, **cap))
         self.build_time = time.perf_counter() - start
@@ -150,8 +163,10 @@ class DiscoveryProblem:
         K = self.n_intervals
         builder.set_bounds("X", lb=x0, ub=x0, cols=0)
         set_terminal_box(builder, "X", K, goal)
-        builder.set_parameter("reference", reference_columns(self.model, x0, goal, hs.points.times))
-        builder.set_parameter("goal", goal_vector(goal))
+        terrain = self.stage_terrain
+        builder.set_parameter("reference", reference_columns(self.model, x0, goal,
+                                                             hs.points.times, terrain))
+        builder.set_parameter("goal", goal_vector(self.model, x0, goal, terrain))
 
     def initial_values(self, trajectory: Trajectory) -> dict[str, np.ndarray]:
         return self.transcription.initial_guess(trajectory)
@@ -199,7 +214,7 @@ def discover(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
     stages: list[SolveStats] = []
 
     def problem(preliminary: bool) -> DiscoveryProblem:
-        key = ("MD", preliminary, goal.horizon, settings, solver)
+        key = ("MD", preliminary, goal.horizon, terrain.fingerprint(), settings, solver)
         if key not in problems:
             if progress:
                 progress(f"building MD {'preliminary' if preliminary else 'main'} problem")
@@ -213,7 +228,7 @@ def discover(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
     preliminary = problem(True)
     preliminary.set_task(x0, goal)
     guess = periodic_initial_guess(model, x0, goal, preliminary.transcription.knot_times,
-                                   settings, seed)
+                                   settings, seed, preliminary.stage_terrain)
     if progress:
         progress("MD preliminary: solving")
     values, stats, _ = preliminary.solve("MD preliminary", preliminary.initial_values(guess),

@@ -124,12 +124,14 @@ class SRBModel:
         theta_dot = euler_rate_matrix(theta) @ omega
         return ca.vertcat(c_dot, theta_dot, c_ddot, omega_dot, foot_velocity, foot_acceleration)
 
-    def nominal_state(self, position_xy=(0.0, 0.0), yaw: float = 0.0) -> np.ndarray:
-        """Standing at rest on flat ground at height 0, feet at their nominal stance."""
+    def nominal_state(self, position_xy=(0.0, 0.0), yaw: float = 0.0, terrain=None) -> np.ndarray:
+        """Standing at rest, feet at their nominal stance on the terrain (None: flat ground at
+        height 0) and the base at the nominal height above the mean height under the feet."""
         robot = self.robot
         base = np.array([position_xy[0], position_xy[1], robot.nominal_base_height])
         rotation = np.asarray(rotation_matrix([yaw, 0.0, 0.0]))
         feet = base + robot.nominal_feet @ rotation.T
-        feet[:, 2] = 0.0
+        feet[:, 2] = 0.0 if terrain is None else terrain.height(feet[:, 0], feet[:, 1])
+        base[2] += feet[:, 2].mean()
         return pack_state(base, np.array([yaw, 0.0, 0.0]), np.zeros(3), np.zeros(3),
                           feet, np.zeros((4, 3)))

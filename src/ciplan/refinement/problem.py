@@ -26,7 +26,7 @@ import casadi as ca
 import numpy as np
 
 from ciplan.contact import AXIS_LABELS, FRICTION_LABELS, TANGENT_LABELS, ContactConditions
-from ciplan.costs import N_REF, goal_vector, reference_columns, regularization, terminal
+from ciplan.costs import N_GOAL, N_REF, goal_vector, reference_columns, regularization, terminal
 from ciplan.discovery.problem import ipopt_options, set_terminal_box
 from ciplan.goal import Goal
 from ciplan.model.srb import LAYOUT, SRBModel
@@ -63,24 +63,42 @@ class RefinementResult:
         return bool(self.stages) and self.stages[-1].success
 
 
+SWING_PATH_SAMPLES = (0.25, 0.5, 0.75)
+"""Where between two grid points (fractions of a step) a foot's straight path must clear
+non-level terrain, so that a swing does not cut through a step edge between samples."""
+
+
 def add_dynamics_and_limits(builder: NLPBuilder, model: SRBModel, terrain: Terrain,
                             contact: ContactConditions, X: ca.MX, U: ca.MX, dt: float) -> ca.MX:
-    """Limits (16)-(18) as bounds on flat ground, forward Euler (24) and friction (26).
+    """Limits (16)-(18), forward Euler (24) and friction (26).
 
-    Shared by MR and the baselines built on its transcription; returns X(k+1), k = 0..N−1.
+    On level ground the normal force is f_z and the gap z − h, so the force and height limits
+    are variable bounds; elsewhere no penetration is a constraint at every step and on the
+    foot's straight path between steps (``SWING_PATH_SAMPLES``), and the force limit comes
+    from the big-M bound (27) with M_f = the limit. Shared by MR and the baselines built on
+    its transcription; returns X(k+1), k = 0..N−1.
     """
     robot, n_steps = model.robot, U.size2()
-    ground = terrain.height(0.0, 0.0)
     velocity_limit = np.tile(robot.foot_velocity_limits, 4)[:, None]
     builder.set_bounds("X", lb=-velocity_limit, ub=velocity_limit, rows=LAYOUT.foot_velocity)
-    for i in range(4):
-        z_row = LAYOUT.foot(i, LAYOUT.foot_position).start + 2
-        builder.set_bounds("X", lb=ground, ub=ground + contact.max_gap, rows=z_row)
-        builder.set_bounds("U", lb=0.0, ub=robot.max_normal_force,
-                           rows=LAYOUT.foot(i, LAYOUT.foot_force).start + 2)
     x_next = model.f_dt.map(n_steps)(X[:, :-1], U, dt)
     builder.constraint("dynamics", X[:, 1:] - x_next, grid="step")
     X_next = X[:, 1:]
+    if terrain.is_level:
+        ground = terrain.level_height
+        for i in range(4):
+            z_row = LAYOUT.foot(i, LAYOUT.foot_position).start + 2
+            builder.set_bounds("X", lb=ground, ub=ground + contact.max_gap, rows=z_row)
+            builder.set_bounds("U", lb=0.0, ub=robot.max_normal_force,
+                               rows=LAYOUT.foot(i, LAYOUT.foot_force).start + 2)
+    else:
+        builder.constraint("no_penetration", contact.gap.map(n_steps)(X_next), lb=0.0,
+                           ub=np.inf, grid="step", labels=FOOT_NAMES)
+        for fraction in SWING_PATH_SAMPLES:
+            between = X[:, :-1] + fraction * (X[:, 1:] - X[:, :-1])
+            builder.constraint(f"path_above_terrain[s={fraction:g}]",
+                               contact.gap.map(n_steps)(between), lb=0.0, ub=np.inf,
+                               grid="step", labels=FOOT_NAMES)
     builder.constraint("friction_pyramid", contact.friction_margin.map(n_steps)(U, X_next),
                        lb=0.0, ub=np.inf, grid="step", labels=FRICTION_LABELS)
     return X_next
@@ -98,29 +116,46 @@ def add_kinematics_and_costs(builder: NLPBuilder, model: SRBModel, contact: Cont
     input_rate = ca.horzcat((U[:, 1:] - U[:, :-1]) / dt, ca.MX.zeros(LAYOUT.nu, 1))
     stage = regularization(model, costs).map(n_steps)(X[:, :-1], U, input_rate, reference)
     builder.cost("regularization", dt * ca.sum2(stage))
-    builder.cost("terminal", terminal(model, costs, X[:, -1], goal_parameter))
+    builder.cost("terminal", terminal(model, costs, X[:, -1], goal_parameter, contact.gap))
 
 
 class EulerTask:
-    """``set_task`` of a forward-Euler problem with ``builder``, ``model``, ``times``, ``n_steps``."""
+    """``set_task`` of a forward-Euler problem with ``builder``, ``model``, ``terrain``,
+    ``times`` and ``n_steps``."""
 
     def set_task(self, x0: np.ndarray, goal: Goal) -> None:
         """Initial state and goal: bounds and parameters of the built NLP (no rebuild)."""
         self.builder.set_bounds("X", lb=x0, ub=x0, cols=0)
         set_terminal_box(self.builder, "X", self.n_steps, goal)
-        self.builder.set_parameter("reference",
-                                   reference_columns(self.model, x0, goal, self.times[:-1]))
-        self.builder.set_parameter("goal", goal_vector(goal))
+        self.builder.set_parameter("reference", reference_columns(self.model, x0, goal,
+                                                                  self.times[:-1], self.terrain))
+        self.builder.set_parameter("goal", goal_vector(self.model, x0, goal, self.terrain))
+
+
+def terrain_relief(terrain: Terrain, robot, x0: np.ndarray, goal: Goal) -> float:
+    """Highest minus lowest terrain height (m) over the task's region: the rectangle spanned
+    by the start and the goal, widened by the robot's stance radius and 0.5 m."""
+    if terrain.is_level:
+        return 0.0
+    margin = float(np.linalg.norm(robot.nominal_feet[:, :2], axis=1).max()) + 0.5
+    xs = sorted((float(x0[0]), goal.x))
+    ys = sorted((float(x0[1]), goal.y))
+    low, high = terrain.bounding_heights((xs[0] - margin, xs[1] + margin),
+                                         (ys[0] - margin, ys[1] + margin), resolution=0.02)
+    return high - low
 
 
 class RefinementProblem(EulerTask):
+    def set_task(self, x0: np.ndarray, goal: Goal) -> None:
+        super().set_task(x0, goal)
+        self.builder.set_parameter("gap_big_m", self.contact.max_gap
+                                   + terrain_relief(self.terrain, self.model.robot, x0, goal))
+
     def __init__(self, model: SRBModel, terrain: Terrain, horizon: float,
                  settings: RefinementSettings, costs: DiscoverySettings, solver: SolverSettings,
                  fixed_modes: bool = False):
         start = time.perf_counter()
-        if not terrain.is_flat:
-            raise NotImplementedError("stage MR handles flat terrain only so far")
-        self.model, self.settings = model, settings
+        self.model, self.settings, self.terrain = model, settings, terrain
         robot = model.robot
         N = step_count(horizon, settings)
         self.n_steps, self.dt = N, horizon / N
@@ -133,10 +168,13 @@ class RefinementProblem(EulerTask):
         Z = builder.variable("Z", 4, N, lb=0.0, ub=1.0)
         self.epsilon = builder.parameter("epsilon", 1, 1, settings.epsilons[0])
         self.reference = builder.parameter("reference", N_REF, N)
-        self.goal_parameter = builder.parameter("goal", 4, 1)
+        self.goal_parameter = builder.parameter("goal", N_GOAL, 1)
         contact = ContactConditions(robot, terrain)
-        M_f, M_phi, M_v = robot.max_normal_force, contact.max_gap, robot.max_foot_velocity
-        self.big_m = {"force": M_f, "gap": M_phi, "velocity": M_v}
+        self.contact = contact
+        # M_φ: the highest a foot can be above the terrain (kinematic box, plus the relief of
+        # the terrain over the task's region, set with the task)
+        M_f, M_v = robot.max_normal_force, robot.max_foot_velocity
+        M_phi = builder.parameter("gap_big_m", 1, 1, contact.max_gap)
 
         # ---- limits (16)-(18), dynamics (24), friction (26)
         X_next = add_dynamics_and_limits(builder, model, terrain, contact, X, U, dt)
@@ -232,7 +270,8 @@ def initial_modes(discovery: Trajectory, times: np.ndarray, robot, settings: Ref
     return contact.astype(float)
 
 
-def _match_guess_to_modes(X: np.ndarray, U: np.ndarray, modes: np.ndarray, weight: float) -> None:
+def _match_guess_to_modes(X: np.ndarray, U: np.ndarray, modes: np.ndarray, weight: float,
+                          terrain: Terrain) -> None:
     """Make a guess (X (nx, N+1), U (nu, N), in place) agree with given modes (N, 4).
 
     Stance feet carry the weight in equal shares and stand on the ground at the end of the
@@ -245,7 +284,9 @@ def _match_guess_to_modes(X: np.ndarray, U: np.ndarray, modes: np.ndarray, weigh
         force_z = LAYOUT.foot(i, LAYOUT.foot_force).start + 2
         U[force_z] = share[:, i] * weight
         foot_z = LAYOUT.foot(i, LAYOUT.foot_position).start + 2
-        X[foot_z, 1:] = np.where(modes[:, i] > 0.5, 0.0, X[foot_z, 1:])
+        foot = LAYOUT.foot(i, LAYOUT.foot_position)
+        ground = terrain.height(X[foot.start, 1:], X[foot.start + 1, 1:])
+        X[foot_z, 1:] = np.where(modes[:, i] > 0.5, ground, X[foot_z, 1:])
 
 
 def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
@@ -260,7 +301,7 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
     problems = problems if problems is not None else {}
 
     def problem(fixed: bool) -> RefinementProblem:
-        key = ("MR", fixed, goal.horizon, settings, costs, solver)
+        key = ("MR", fixed, goal.horizon, terrain.fingerprint(), settings, costs, solver)
         if key not in problems:
             if progress:
                 progress("building MR problem" + (" (fixed modes)" if fixed else ""))
@@ -292,7 +333,7 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
         U_init[LAYOUT.foot_force.start + 2:LAYOUT.foot_force.stop:3] = model.robot.weight / 4
     if given_modes is not None:
         _match_guess_to_modes(X_init, U_init, np.asarray(given_modes, dtype=float),
-                              model.robot.weight)
+                              model.robot.weight, terrain)
     values = {"X": X_init, "U": U_init}
     if given_modes is None:
         modes = (initial_modes(discovery, times, model.robot, settings, terrain,
