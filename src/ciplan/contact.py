@@ -23,6 +23,21 @@ AXIS_LABELS = tuple(f"{foot} {axis}" for foot in FOOT_NAMES for axis in "xyz")
 TANGENT_LABELS = tuple(f"{foot} t{axis}" for foot in FOOT_NAMES for axis in (1, 2))
 
 
+MAX_BASE_TILT = 0.8
+"""Largest base roll and pitch off level ground, rad (46°). The SRB model has no body to
+collide with the terrain and its kinematic box turns with the base, so on a smoothed step the
+discovery stage could flip the body over (measured: base 0.4 m below the ground with the feet
+on it); no real stance needs more than this tilt on the terrains we plan over (the steepest,
+TOWR's slope, is 35°). Level ground needs no bound and gets none (its plans never tilt far)."""
+
+
+def bound_base_tilt(builder, names: tuple[str, ...]) -> None:
+    """|pitch|, |roll| ≤ MAX_BASE_TILT as bounds of the state variables ``names``."""
+    rows = slice(LAYOUT.base_euler.start + 1, LAYOUT.base_euler.stop)
+    for name in names:
+        builder.set_bounds(name, lb=-MAX_BASE_TILT, ub=MAX_BASE_TILT, rows=rows)
+
+
 class ContactConditions:
     """CasADi Functions of (x, u) giving the per-foot contact quantities (stacked by foot)."""
 

@@ -1,9 +1,10 @@
 """Cost terms shared by both stages: regularization L_reg (9) and terminal cost L_f (8).
 
 The reference x_ref is the linear interpolation of the commanded quantities (base x, y and
-yaw) from the start to the goal, level attitude, the nominal stance under that reference base
-and the standing height above the terrain under it. It is one column per time point of
-``N_REF`` rows: [base x, y, yaw, base v_x, v_y, yaw rate, foot x-y of LH, RH, LF, RF, base z].
+yaw) from the start to the goal, and the robot standing on the terrain there
+(``SRBModel.standing_pose``: nominal stance, base height and attitude following the terrain).
+It is one column per time point of ``N_REF`` rows: [base x, y, yaw, base v_x, v_y, yaw rate,
+foot x-y of LH, RH, LF, RF, base z, pitch, roll].
 """
 
 from __future__ import annotations
@@ -17,8 +18,8 @@ from ciplan.model.srb import LAYOUT, SRBModel
 from ciplan.settings import DiscoverySettings
 from ciplan.terrain import Terrain
 
-N_REF = 15
-N_GOAL = 5
+N_REF = 17
+N_GOAL = 7
 
 
 def reference_columns(model: SRBModel, x0: np.ndarray, goal: Goal, times: np.ndarray,
@@ -27,15 +28,16 @@ def reference_columns(model: SRBModel, x0: np.ndarray, goal: Goal, times: np.nda
     ref = reference_pose(model, x0, goal, times, terrain)
     return np.concatenate([ref["xy"], ref["yaw"][:, None], ref["velocity_xy"],
                            ref["yaw_rate"][:, None], ref["feet_xy"].reshape(-1, 8),
-                           ref["base_z"][:, None]], axis=1).T
+                           ref["base_z"][:, None], ref["pitch_roll"]], axis=1).T
 
 
 def goal_vector(model: SRBModel, x0: np.ndarray, goal: Goal,
                 terrain: Terrain | None = None) -> list[float]:
-    """The goal as a parameter column: x, y, yaw, yaw commanded (0 or 1), and the standing
-    base height at the goal (m, above the terrain under the nominal stance there)."""
-    base_z = reference_pose(model, x0, goal, np.array([goal.horizon]), terrain)["base_z"][0]
-    return [goal.x, goal.y, goal.yaw or 0.0, float(goal.yaw_commanded), float(base_z)]
+    """The goal as a parameter column: x, y, yaw, yaw commanded (0 or 1), and the standing base
+    height (m), pitch and roll (rad) there (``SRBModel.standing_pose``)."""
+    ref = reference_pose(model, x0, goal, np.array([goal.horizon]), terrain)
+    return [goal.x, goal.y, goal.yaw or 0.0, float(goal.yaw_commanded), float(ref["base_z"][0]),
+            *map(float, ref["pitch_roll"][0])]
 
 
 def regularization(model: SRBModel, s: DiscoverySettings) -> ca.Function:
@@ -50,7 +52,7 @@ def regularization(model: SRBModel, s: DiscoverySettings) -> ca.Function:
     cost = (s.w_base_xy * ca.sumsqr(c[:2] - ref[0:2])
             + s.w_base_height * (c[2] - ref[14]) ** 2
             + s.w_yaw * (theta[0] - ref[2]) ** 2
-            + s.w_roll_pitch * ca.sumsqr(theta[1:])
+            + s.w_roll_pitch * ca.sumsqr(theta[1:] - ref[15:17])
             + s.w_base_velocity * (ca.sumsqr(v[:2] - ref[3:5]) + v[2] ** 2)
             + s.w_angular_velocity * (ca.sumsqr(w[:2]) + (w[2] - ref[5]) ** 2)
             + s.w_foot_velocity * ca.sumsqr(feet_v)
@@ -70,7 +72,7 @@ def terminal(model: SRBModel, s: DiscoverySettings, x_final, goal, gap: ca.Funct
     c, theta = x_final[L.base_position], x_final[L.base_euler]
     return (s.w_terminal * (
         ca.sumsqr(c[:2] - goal[:2]) + (c[2] - goal[4]) ** 2
-        + goal[3] * (theta[0] - goal[2]) ** 2 + ca.sumsqr(theta[1:])
+        + goal[3] * (theta[0] - goal[2]) ** 2 + ca.sumsqr(theta[1:] - goal[5:7])
         + ca.sumsqr(x_final[L.base_linear_velocity]) + ca.sumsqr(x_final[L.base_angular_velocity])
         + ca.sumsqr(x_final[L.foot_velocity]))
         + s.w_terminal_foot_height * ca.sumsqr(gap(x_final)))

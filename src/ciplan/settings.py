@@ -70,7 +70,7 @@ class DiscoverySettings(BaseModel):
     swing_height: float = Field(0.08, gt=0, description="h_nominal: desired swing foot height, m")
     barrier_relaxation: float = Field(0.05, gt=0, description="δ of the relaxed log barrier, m")
     terrain_smoothing: tuple[float, float] = Field(
-        (0.05, 0.01), description="σ of the terrain the preliminary and the main sub-stage see, "
+        (0.02, 0.005), description="σ of the terrain the preliminary and the main sub-stage see, "
         "m: the softplus width of the edge corners (0: the terrain as written). A smooth "
         "terrain lets the solver feel a step or a gap before a foot reaches it; refinement "
         "always sees the terrain as written. Level ground is never smoothed")

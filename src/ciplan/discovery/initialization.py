@@ -44,9 +44,9 @@ def reference_pose(model: SRBModel, x0: np.ndarray, goal: Goal, t: np.ndarray,
                    terrain: Terrain | None = None) -> dict:
     """Linear interpolation of the commanded base quantities, and the rates that go with it.
 
-    The feet keep their nominal stance under the moving base, standing on the terrain; the
-    base height is the nominal height above the mean terrain height under those feet (None:
-    flat ground at height 0), so the reference follows steps and slopes without any
+    Along the way the robot stands as ``SRBModel.standing_pose`` puts it on the terrain (None:
+    flat ground at height 0): feet on the terrain under their nominal stance, base height and
+    attitude following them, so the reference follows steps and slopes without any
     task-specific knowledge.
     """
     horizon = goal.horizon
@@ -58,15 +58,12 @@ def reference_pose(model: SRBModel, x0: np.ndarray, goal: Goal, t: np.ndarray,
     yaw = start_yaw + s[:, 0] * (goal_yaw - start_yaw)
     velocity_xy = np.tile((np.array([goal.x, goal.y]) - start_xy) / horizon, (len(t), 1))
     yaw_rate = np.full(len(t), (goal_yaw - start_yaw) / horizon)
-    feet_xy = np.empty((len(t), 4, 2))
-    for j, angle in enumerate(yaw):
-        rotation = np.asarray(rotation_matrix([angle, 0.0, 0.0]))
-        feet_xy[j] = xy[j] + (model.robot.nominal_feet @ rotation.T)[:, :2]
-    feet_z = (np.zeros(feet_xy.shape[:2]) if terrain is None
-              else terrain.height(feet_xy[..., 0], feet_xy[..., 1]))
+    poses = [model.standing_pose(xy[j], angle, terrain) for j, angle in enumerate(yaw)]
+    feet = np.array([pose[2] for pose in poses])
     return {"xy": xy, "yaw": yaw, "velocity_xy": velocity_xy, "yaw_rate": yaw_rate,
-            "feet_xy": feet_xy, "feet_z": feet_z,
-            "base_z": model.robot.nominal_base_height + feet_z.mean(axis=1)}
+            "feet_xy": feet[..., :2], "feet_z": feet[..., 2],
+            "base_z": np.array([pose[0][2] for pose in poses]),
+            "pitch_roll": np.array([pose[1][1:] for pose in poses])}
 
 
 def periodic_initial_guess(model: SRBModel, x0: np.ndarray, goal: Goal, knot_times: np.ndarray,
@@ -86,6 +83,7 @@ def periodic_initial_guess(model: SRBModel, x0: np.ndarray, goal: Goal, knot_tim
     X[:, 0:2] = ref["xy"]
     X[:, 2] = ref["base_z"]
     X[:, 3] = ref["yaw"]
+    X[:, 4:6] = ref["pitch_roll"]
     X[:, 6:8] = ref["velocity_xy"]
     X[:, 11] = ref["yaw_rate"]  # ω_z = yaw rate at zero roll and pitch
     X_slopes[:, 0:2] = ref["velocity_xy"]

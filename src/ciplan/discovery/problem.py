@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ciplan.contact import (AXIS_LABELS, FRICTION_LABELS, ContactConditions,
+from ciplan.contact import (AXIS_LABELS, FRICTION_LABELS, ContactConditions, bound_base_tilt,
                             relaxed_log_barrier, smooth_step)
 from ciplan.costs import N_GOAL, N_REF, goal_vector, reference_columns, regularization, terminal
 from ciplan.discovery.initialization import knot_count, periodic_initial_guess
@@ -106,6 +106,7 @@ class DiscoveryProblem:
                     fz_row = LAYOUT.foot(i, LAYOUT.foot_force).start + 2
                     builder.set_bounds(name, lb=0.0, ub=force_limit, rows=fz_row)
         else:
+            bound_base_tilt(builder, ("X", "Xm"))
             builder.constraint("no_penetration", contact.gap.map(n_points)(points.states),
                                lb=0.0, ub=np.inf, grid="point", labels=FOOT_NAMES)
             builder.constraint("normal_force_limit",
@@ -203,6 +204,22 @@ def set_terminal_box(builder: NLPBuilder, name: str, column: int, goal: Goal) ->
         lb[yaw_row, column], ub[yaw_row, column] = -np.inf, np.inf
 
 
+def standing_on(x0: np.ndarray, terrain: Terrain) -> np.ndarray:
+    """x0 with its feet moved vertically onto ``terrain`` and the base by their mean shift.
+
+    Discovery plans on a smoothed terrain, which lies a little off the terrain as written
+    near edges; the start it solves from must stand on the terrain it sees (refinement
+    starts from the true x0).
+    """
+    x = np.array(x0, dtype=float)
+    feet = x[LAYOUT.foot_position].reshape(4, 3)
+    shift = terrain.height(feet[:, 0], feet[:, 1]) - feet[:, 2]
+    rows = np.arange(LAYOUT.foot_position.start, LAYOUT.foot_position.stop).reshape(4, 3)[:, 2]
+    x[rows] += shift
+    x[LAYOUT.base_position.start + 2] += shift.mean()
+    return x
+
+
 def discover(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
              settings: DiscoverySettings, solver: SolverSettings, seed: int = 0,
              problems: dict | None = None, progress=None) -> DiscoveryResult:
@@ -226,6 +243,8 @@ def discover(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
         return problems[key]
 
     preliminary = problem(True)
+    if not terrain.is_level:
+        x0 = standing_on(x0, preliminary.stage_terrain)
     preliminary.set_task(x0, goal)
     guess = periodic_initial_guess(model, x0, goal, preliminary.transcription.knot_times,
                                    settings, seed, preliminary.stage_terrain)

@@ -124,14 +124,30 @@ class SRBModel:
         theta_dot = euler_rate_matrix(theta) @ omega
         return ca.vertcat(c_dot, theta_dot, c_ddot, omega_dot, foot_velocity, foot_acceleration)
 
-    def nominal_state(self, position_xy=(0.0, 0.0), yaw: float = 0.0, terrain=None) -> np.ndarray:
-        """Standing at rest, feet at their nominal stance on the terrain (None: flat ground at
-        height 0) and the base at the nominal height above the mean height under the feet."""
+    def standing_pose(self, position_xy=(0.0, 0.0), yaw: float = 0.0, terrain=None):
+        """(base position (3,), Euler angles [yaw, pitch, roll] (3,), feet (4, 3)) of the robot
+        standing at rest on the terrain (None: flat ground at height 0), m and rad.
+
+        The feet stand on the terrain under their nominal stance; the base is the nominal
+        height above their mean height, pitched and rolled like the plane fitted through them.
+        """
         robot = self.robot
         base = np.array([position_xy[0], position_xy[1], robot.nominal_base_height])
         rotation = np.asarray(rotation_matrix([yaw, 0.0, 0.0]))
         feet = base + robot.nominal_feet @ rotation.T
         feet[:, 2] = 0.0 if terrain is None else terrain.height(feet[:, 0], feet[:, 1])
         base[2] += feet[:, 2].mean()
-        return pack_state(base, np.array([yaw, 0.0, 0.0]), np.zeros(3), np.zeros(3),
+        pitch = roll = 0.0
+        if terrain is not None and np.ptp(feet[:, 2]) > 0:
+            offsets = feet[:, :2] - feet[:, :2].mean(axis=0)
+            gradient = np.linalg.lstsq(offsets, feet[:, 2] - feet[:, 2].mean(), rcond=None)[0]
+            forward, lateral = rotation[:2, 0] @ gradient, rotation[:2, 1] @ gradient
+            normal = np.array([-forward, -lateral, 1.0]) / np.sqrt(1 + forward**2 + lateral**2)
+            pitch, roll = float(np.arctan2(normal[0], normal[2])), float(-np.arcsin(normal[1]))
+        return base, np.array([yaw, pitch, roll]), feet
+
+    def nominal_state(self, position_xy=(0.0, 0.0), yaw: float = 0.0, terrain=None) -> np.ndarray:
+        """Standing at rest on the terrain (``standing_pose``), all velocities zero."""
+        base, euler, feet = self.standing_pose(position_xy, yaw, terrain)
+        return pack_state(base, euler, np.zeros(3), np.zeros(3),
                           feet, np.zeros((4, 3)))

@@ -25,7 +25,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ciplan.contact import AXIS_LABELS, FRICTION_LABELS, TANGENT_LABELS, ContactConditions
+from ciplan.contact import (AXIS_LABELS, FRICTION_LABELS, TANGENT_LABELS, ContactConditions,
+                            bound_base_tilt)
 from ciplan.costs import N_GOAL, N_REF, goal_vector, reference_columns, regularization, terminal
 from ciplan.discovery.problem import ipopt_options, set_terminal_box
 from ciplan.goal import Goal
@@ -92,6 +93,7 @@ def add_dynamics_and_limits(builder: NLPBuilder, model: SRBModel, terrain: Terra
             builder.set_bounds("U", lb=0.0, ub=robot.max_normal_force,
                                rows=LAYOUT.foot(i, LAYOUT.foot_force).start + 2)
     else:
+        bound_base_tilt(builder, ("X",))
         builder.constraint("no_penetration", contact.gap.map(n_steps)(X_next), lb=0.0,
                            ub=np.inf, grid="step", labels=FOOT_NAMES)
         for fraction in SWING_PATH_SAMPLES:
