@@ -175,3 +175,24 @@ def test_load_terrain_names_and_unknown_names():
     assert load_terrain(None).is_flat
     with pytest.raises(InputError, match="unknown terrain 'moon'"):
         load_terrain("moon")
+
+
+@pytest.mark.parametrize("name, refused", [("towr_chimney", True), ("towr_chimney_lr", True),
+                                           ("v_trough", False), ("stairs", False),
+                                           ("flat", False)])
+def test_support_check_refuses_planes_steeper_than_friction(name, refused):
+    from ciplan.robots import load_robot
+    from ciplan.terrain.support import unsupported_point
+
+    point = unsupported_point(builtin_terrain(name), load_robot("anymal_c"), (0, 0), (3.5, 0))
+    assert (point is not None) == refused
+    if refused:
+        assert 0.5 <= point[0] <= 2.5  # inside the steep band
+
+
+def test_planning_across_a_chimney_ends_at_once_with_a_clear_message():
+    import ciplan
+    from ciplan.errors import UnreachableGoalError
+
+    with pytest.raises(UnreachableGoalError, match="steeper than the friction cone"):
+        ciplan.plan((3.0, 0.0, 0.0), horizon=4.0, terrain="towr_chimney")

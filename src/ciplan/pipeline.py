@@ -32,6 +32,7 @@ from ciplan.refinement.problem import step_count
 from ciplan.robots import Robot, load_robot
 from ciplan.settings import PlannerSettings, load_settings
 from ciplan.terrain import Terrain, load_terrain
+from ciplan.terrain.support import DETOUR, unsupported_point
 
 _PROBLEM_CACHE: dict = {}
 """Built CasADi problems by (robot, structure) key, reused across calls in one process."""
@@ -59,6 +60,17 @@ def check_reachable(robot: Robot, goal: Goal) -> None:
             raise UnreachableGoalError(
                 f"a turn of {goal.yaw:g} rad in {goal.horizon:g} s exceeds what {robot.name} can "
                 f"turn ({turn_bound:.2f} rad at its foot speed limit); lengthen the horizon")
+
+
+def check_supported(robot: Robot, goal: Goal, terrain: Terrain) -> None:
+    """Reject a task whose way crosses terrain that no stance can stand on (``terrain.support``)."""
+    point = unsupported_point(terrain, robot, (0.0, 0.0), (goal.x, goal.y))
+    if point is not None:
+        raise UnreachableGoalError(
+            f"no stance can carry {robot.name} near ({point[0]:.2f}, {point[1]:.2f}) m on terrain "
+            f"'{terrain.name}' (even {DETOUR:g} m to either side): the ground there is steeper "
+            f"than the friction cone (μ = {robot.mu:g}) with nothing to brace against, so no "
+            "plan exists")
 
 
 FIXED_GAITS = ("trot",)
@@ -97,6 +109,7 @@ def plan(goal: Goal | tuple = (1.0, 0.0, 0.0), robot: str | Robot = "anymal_c",
     settings = config if isinstance(config, PlannerSettings) else load_settings(config)
     terrain = load_terrain(terrain)
     check_reachable(robot, goal)
+    check_supported(robot, goal, terrain)
     if modes is None and gait != "discover":
         modes = fixed_gait(gait, robot, goal.horizon, settings)
     model = SRBModel(robot)
