@@ -1,0 +1,49 @@
+"""Plans on terrain, judged by the independent verifier: a raised floor, a 10° slope and a
+0.1 m step (fixed trot: small problems for the default suite; the method itself: slow)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import ciplan
+from ciplan.terrain import Box, FlatGround, Ramp, Terrain
+
+SLOPE = math.tan(math.radians(10.0))
+TERRAINS = {
+    "raised_floor": FlatGround(0.1),
+    "slope_10deg": Terrain((Ramp(x=(-20.0, 20.0), height=(-20 * SLOPE, 20 * SLOPE)),), "slope"),
+    "step_0.1m": Terrain((Box(x=(0.6, 10.0), height=0.1),), "step"),
+}
+
+
+def _check_on_terrain(plan, terrain):
+    report = ciplan.verify(plan)
+    assert report.passed, report.summary_line()
+    feet = plan.foot_position
+    gaps = feet[..., 2] - terrain.height(feet[..., 0], feet[..., 1])
+    assert gaps.min() > -1e-6
+    start_gap = plan.base_position[0, 2] - terrain.height(0.0, 0.0)
+    assert start_gap == pytest.approx(plan.robot["nominal_base_height"], abs=0.05)
+
+
+@pytest.mark.parametrize("name", sorted(TERRAINS))
+def test_fixed_trot_on_terrain(name):
+    terrain = TERRAINS[name]
+    plan = ciplan.plan((1.0, 0.0, 0.0), horizon=2.0, gait="trot", terrain=terrain)
+    _check_on_terrain(plan, terrain)
+    assert plan.terrain["name"] == terrain.name
+    # the plan file records the terrain completely: the verifier rebuilt it from the plan
+    again = ciplan.terrain.terrain_from_description(plan.terrain)
+    x = np.linspace(-1, 3, 41)
+    np.testing.assert_array_equal(again.height(x, 0 * x), terrain.height(x, 0 * x))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(TERRAINS))
+def test_pipeline_on_terrain(name):
+    terrain = TERRAINS[name]
+    plan = ciplan.plan((1.0, 0.0, 0.0), horizon=2.0, terrain=terrain)
+    _check_on_terrain(plan, terrain)
