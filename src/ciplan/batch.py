@@ -40,9 +40,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any
-
-import typer
+from typing import TYPE_CHECKING, Any
 
 from ciplan._atomic import atomic_path, write_text_atomic
 from ciplan.errors import InputError, UnreachableGoalError
@@ -877,52 +875,3 @@ def _progress_bar(enabled: bool, console):
                     TextColumn("running {task.fields[running]}"), RateColumn(),
                     TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
                     console=console, disable=not enabled)
-
-
-# --- command line ------------------------------------------------------------------------------
-
-def register(app) -> None:
-    """Add ``ciplan batch GOALS --out DIR`` to the Typer app."""
-    @app.command("batch")
-    def batch_command(
-        goals: Annotated[Path, typer.Argument(
-            metavar="GOALS", help="goal list: a CSV file, or a TOML file of goals or of a grid")],
-        out: Annotated[Path, typer.Option("--out", help="output folder (plans/, index)")],
-        workers: Annotated[int | None, typer.Option(
-            help="worker processes of the local cluster (default: cores available)")] = None,
-        scheduler: Annotated[str | None, typer.Option(
-            metavar="ADDRESS", help="use a running Dask cluster, e.g. tcp://host:8786")] = None,
-        time_limit: Annotated[float, typer.Option(
-            "--time-limit", metavar="S", help="wall-clock limit per goal, s")] = DEFAULT_TIME_LIMIT,
-        config: Annotated[Path | None, typer.Option(
-            help="planner settings TOML file (rows' overrides apply on top)")] = None,
-    ):
-        """Plan many goals on a Dask cluster: one plan per goal plus an index; resumable.
-
-        Exit code 0 when every goal is verified, 1 when any is not, 2 for a bad goal list.
-        """
-        from rich.console import Console
-
-        console = Console()
-        specs = load_goals(goals, config)
-        console.print(f"{len(specs)} goals from {goals}, results in {out}", highlight=False)
-        try:
-            summary = run_batch(specs, out, workers=workers, scheduler=scheduler,
-                                time_limit=time_limit, progress=True, console=console)
-        except BatchInterrupted as interrupt:
-            summary = interrupt.summary
-            console.print(summary.table())
-            Console(stderr=True).print(
-                f"interrupted: the finished goals are in {summary.index_csv}; rerun the same "
-                "command to resume", highlight=False)
-            raise typer.Exit(130) from None
-        console.print(summary.table())
-        failures = [row for row in summary.rows if row["status"] != "verified"]
-        for row in failures[:10]:
-            console.print(f"  {row['id']} (row {row['row']}): {row['status']}: "
-                          f"{row.get('reason') or ''}", highlight=False, soft_wrap=True)
-        if len(failures) > 10:
-            console.print(f"  ... and {len(failures) - 10} more (see the index)")
-        where = summary.index_parquet or summary.index_csv
-        console.print(f"index: {where} (and {summary.index_csv.name})", highlight=False)
-        raise typer.Exit(0 if summary.all_verified else 1)

@@ -1,7 +1,6 @@
-"""``ciplan robot import``: regenerate a robot file from a URDF (see ``urdf_import``).
+"""``ciplan robots`` (the shipped robots) and ``ciplan robot import`` (a robot file from a URDF).
 
-Registered on the ``robot`` sub-command group; pinocchio is imported only when the command
-runs, so ``ciplan --help`` stays fast.
+pinocchio is imported only when ``robot import`` runs (see ``ciplan.robots.urdf_import``).
 """
 
 from __future__ import annotations
@@ -10,8 +9,38 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+from rich.table import Table
 
+from ciplan.cli._app import app, console, robot_app
 from ciplan.errors import InputError
+
+
+@app.command("robots")
+def robots_command():
+    """List the shipped robots with mass, inertia and nominal stance (sources below)."""
+    import numpy as np
+
+    from ciplan.robots import load_robot, shipped_robots
+
+    table = Table(title="shipped robots (SRB parameters from their URDF)", box=None,
+                  pad_edge=False, header_style="bold underline")
+    for column in ("name", "mass\nkg", "Ixx Iyy Izz\nkg·m²", "CoM h\nm", "stance\nL×W m", "μ",
+                   "f_N\nN", "v max\nm/s", "swing\nmin s"):
+        table.add_column(column, no_wrap=True)
+    sources = []
+    for name in shipped_robots():
+        robot = load_robot(name)
+        feet = robot.nominal_feet
+        length = feet[2:, 0].mean() - feet[:2, 0].mean()
+        width = feet[[0, 2], 1].mean() - feet[[1, 3], 1].mean()
+        table.add_row(name, f"{robot.mass:.2f}",
+                      " ".join(f"{v:#.3g}" for v in np.diag(robot.inertia_matrix)),
+                      f"{robot.nominal_base_height:.3f}", f"{length:.2f}×{width:.2f}",
+                      f"{robot.mu:g}", f"{robot.max_normal_force:.0f}",
+                      f"{robot.max_foot_velocity:.2f}", f"{robot.min_swing_duration:.3f}")
+        sources.append(f"{name}: {robot.source or 'unknown'}")
+    console.print(table)
+    console.print("sources:\n  " + "\n  ".join(sources), highlight=False, soft_wrap=True)
 
 
 def _parse_feet(text: str | None) -> dict[str, str] | None:
@@ -26,6 +55,7 @@ def _parse_feet(text: str | None) -> dict[str, str] | None:
     return feet
 
 
+@robot_app.command("import")
 def import_command(
     robot: Annotated[str, typer.Argument(
         help="an example-robot-data quadruped (anymal_c, anymal_b, hyq, go1) or a .urdf path")],
@@ -44,8 +74,6 @@ def import_command(
         help="foot speed limit per axis, m/s (default: from joint speeds)")] = None,
 ):
     """Derive a robot's SRB parameters from its URDF and write them as a robot TOML file."""
-    from rich.console import Console
-
     from ciplan.robots.urdf_import import derive_robot, write_robot
 
     for label, value in (("--mu", mu), ("--max-normal-force", max_normal_force),
@@ -58,14 +86,6 @@ def import_command(
                               max_foot_velocity=max_foot_velocity)
     write_robot(derivation, out)
     result = derivation.robot
-    Console().print(f"wrote {out}: {result.name}, {result.mass:.2f} kg, CoM height "
+    console.print(f"wrote {out}: {result.name}, {result.mass:.2f} kg, CoM height "
                     f"{result.nominal_base_height:.3f} m, leg length "
                     f"{derivation.leg_length:.3f} m", highlight=False)
-
-
-def register(app: typer.Typer) -> None:
-    """Add ``robot import`` to the ``robot`` sub-command group of the app."""
-    groups = [group.typer_instance for group in app.registered_groups if group.name == "robot"]
-    if not groups:
-        raise RuntimeError("the app has no 'robot' sub-command group")
-    groups[0].command("import")(import_command)

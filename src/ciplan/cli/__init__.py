@@ -1,0 +1,144 @@
+"""The ``ciplan`` command line (Typer): one module per command group, this module runs them.
+
+Each command is a thin wrapper over the Python API. Errors of the project's own types become
+one line on stderr and an exit code (2: bad input, 1: failed plan or check); ``--debug``
+shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import errno
+import importlib
+import os
+import sys
+from typing import Optional
+
+import typer
+from rich.markup import escape
+
+# Each command module registers its commands on ``app`` when imported (one per group).
+from ciplan.cli import batch, plan, robots, sim, verify, viz  # noqa: F401
+from ciplan.cli._app import app, error_console, run_state
+from ciplan.errors import CiplanError, InputError
+
+__all__ = ["app", "main"]
+
+
+def _interrupted_message() -> str:
+    written = run_state.written
+    if written:
+        return ("interrupted (Ctrl-C): stopped after writing " + ", ".join(written)
+                + "; nothing else was written")
+    return "interrupted (Ctrl-C): no output file was written or changed"
+
+
+def _click_exception_types() -> tuple[tuple, tuple, tuple]:
+    """(exit, usage error, abort) exception types of Typer's click (vendored or not)."""
+    exits, usage_errors, aborts = [typer.Exit], [], [getattr(typer, "Abort", KeyboardInterrupt)]
+    for name in ("typer._click.exceptions", "click.exceptions"):
+        try:
+            module = importlib.import_module(name)
+        except ImportError:
+            continue
+        exits += [module.Exit] if hasattr(module, "Exit") else []
+        usage_errors += [module.ClickException] if hasattr(module, "ClickException") else []
+        aborts += [module.Abort] if hasattr(module, "Abort") else []
+    return tuple(exits), tuple(usage_errors), tuple(aborts)
+
+
+def _usage_error(error) -> None:
+    """Typer's own rendering of a usage error (bad option, missing argument)."""
+    try:
+        from typer import rich_utils
+
+        rich_utils.rich_format_error(error)
+    except Exception:  # noqa: BLE001 - a Typer without it: click's plain rendering
+        error.show()
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _goal_yaw_as_option(args: list[str]) -> list[str]:
+    """Accept ``--goal X Y YAW`` as well as ``--goal X Y --yaw YAW`` (click options take a
+    fixed number of values, so a third number after ``--goal`` becomes ``--yaw``)."""
+    if "--goal" not in args:
+        return args
+    i = args.index("--goal")
+    values = args[i + 1:i + 4]
+    if len(values) == 3 and all(_is_number(v) for v in values):
+        if "--yaw" in args or "--free-yaw" in args:
+            raise InputError("the yaw is given twice: as the third number of --goal and by "
+                             "--yaw/--free-yaw")
+        return args[:i + 3] + ["--yaw"] + args[i + 3:]
+    return args
+
+
+def main(argv: Optional[list[str]] = None) -> None:
+    """Entry point: run the app, turning every error into a one-line message and an exit code.
+
+    * the project's errors (:class:`CiplanError`): ``error: <message>``, exit code 2 for bad
+      input (:class:`InputError` and its subclasses), 1 otherwise;
+    * usage errors (unknown option, value of the wrong type): Typer's message, exit code 2;
+    * Ctrl-C (SIGINT): ``interrupted (Ctrl-C): ...``, exit code 130, in every command (Typer
+      and click would turn it into exit code 130 without a word, or "Aborted!" with 1);
+    * an operating-system error no command anticipated (``OSError``): one line, exit code 2;
+    * any other exception is a bug: one line asking to rerun with ``--debug``, exit code 1.
+
+    ``ciplan --debug COMMAND ...`` shows the traceback instead of the one-line message.
+    """
+    exits, usage_errors, aborts = _click_exception_types()
+    run_state.debug, run_state.interrupted, run_state.written = False, False, []
+    args = sys.argv[1:] if argv is None else list(argv)
+    command = typer.main.get_command(app)
+    try:
+        args = _goal_yaw_as_option(args)
+        with command.make_context("ciplan", args) as context:
+            command.invoke(context)
+        code = 0
+    except exits as exit_:
+        code = exit_.exit_code
+    except usage_errors as error:
+        _usage_error(error)
+        code = error.exit_code
+    except (KeyboardInterrupt, *aborts):
+        if run_state.debug:
+            raise
+        error_console.print(_interrupted_message(), highlight=False, soft_wrap=True)
+        code = 130
+    except CiplanError as error:
+        if run_state.debug:
+            raise
+        if run_state.interrupted:  # a solve stopped by Ctrl-C, reported as a failed stage
+            error_console.print(_interrupted_message(), highlight=False, soft_wrap=True)
+            code = 130
+        else:
+            error_console.print(f"[bold red]error:[/] {escape(str(error))}", highlight=False,
+                                soft_wrap=True)
+            code = error.exit_code
+    except OSError as error:
+        if run_state.debug:
+            raise
+        if error.errno == errno.EPIPE:  # output piped into a reader that stopped (e.g. head)
+            sys.stderr = open(os.devnull, "w")
+            sys.exit(1)
+        where = f" {error.filename}" if error.filename else ""
+        error_console.print("[bold red]error:[/] " + escape(
+            f"cannot access{where}: {(error.strerror or str(error)).lower()}"),
+            highlight=False, soft_wrap=True)
+        code = 2
+    except Exception as error:  # noqa: BLE001 - the last resort: one line, not a traceback
+        if run_state.debug:
+            raise
+        text = " ".join(str(error).split())[:300]
+        error_console.print("[bold red]internal error:[/] " + escape(
+            f"{type(error).__name__}: {text} (a bug in ciplan; rerun as 'ciplan --debug ...' "
+            "for the traceback and report it)"), highlight=False, soft_wrap=True)
+        code = 1
+    sys.exit(code)
+

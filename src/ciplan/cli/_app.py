@@ -1,0 +1,70 @@
+"""The Typer application every command module registers on, and what the commands share.
+
+Heavy imports (CasADi, Matplotlib, Plotly, MuJoCo, Dask) happen inside the command functions,
+so ``ciplan --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+from dataclasses import dataclass, field
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Contact-implicit motion planning for legged robots.")
+robot_app = typer.Typer(help="Robot parameter files.", no_args_is_help=True)
+app.add_typer(robot_app, name="robot")
+
+
+@dataclass
+class RunState:
+    """What one run of ``ciplan`` remembers across the command and the error handler."""
+
+    debug: bool = False
+    interrupted: bool = False
+    written: list[str] = field(default_factory=list)
+
+
+run_state = RunState()
+"""The current run's state; :func:`ciplan.cli.main` resets it at the start of every run."""
+
+
+@app.callback()
+def _options(debug: Annotated[bool, typer.Option("--debug", help="show tracebacks")] = False):
+    run_state.debug = debug
+
+
+console = Console()
+"""stdout (Rich looks up ``sys.stdout`` at each write, so captured output works)."""
+error_console = Console(stderr=True)
+
+
+@contextlib.contextmanager
+def interruptible():
+    """Ctrl-C during a solve: remember it, and raise KeyboardInterrupt as Python would.
+
+    CasADi catches the KeyboardInterrupt raised inside IPOPT and returns a failed solve
+    ("NonIpopt_Exception_Thrown") instead, so the planner would go on with its next stage;
+    the event lets the plan command stop at the next stage boundary and lets ``main`` tell
+    an interruption from a failed solve.
+    """
+    event = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield event
+        return
+
+    def handler(signum, frame):
+        event.set()
+        run_state.interrupted = True
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield event
+    finally:
+        signal.signal(signal.SIGINT, previous)
