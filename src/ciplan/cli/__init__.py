@@ -20,6 +20,7 @@ from rich.markup import escape
 from ciplan.cli import batch, plan, robots, sim, verify, viz  # noqa: F401
 from ciplan.cli._app import app, error_console, run_state
 from ciplan.errors import CiplanError, InputError
+from ciplan.extras import extra_of_module, missing_extra
 
 __all__ = ["app", "main"]
 
@@ -79,6 +80,22 @@ def _goal_yaw_as_option(args: list[str]) -> list[str]:
     return args
 
 
+def _missing_extra(error: BaseException) -> str | None:
+    """The extra that would provide the module whose absence raised ``error``, or None."""
+    return extra_of_module(error.name) if isinstance(error, ModuleNotFoundError) else None
+
+
+def _unexpected_error_line(error: BaseException) -> str:
+    """The one line for an exception no command anticipated: a missing extra is the user's
+    to install (exit code 2), anything else is a bug in ciplan (exit code 1)."""
+    extra = _missing_extra(error)
+    if extra:
+        return "error: " + str(missing_extra(extra, error.name.split(".")[0], "this command"))
+    text = " ".join(str(error).split())[:300]
+    return (f"internal error: {type(error).__name__}: {text} (a bug in ciplan; rerun as "
+            "'ciplan --debug ...' for the traceback and report it)")
+
+
 def main(argv: Optional[list[str]] = None) -> None:
     """Entry point: run the app, turning every error into a one-line message and an exit code.
 
@@ -135,10 +152,8 @@ def main(argv: Optional[list[str]] = None) -> None:
     except Exception as error:  # noqa: BLE001 - the last resort: one line, not a traceback
         if run_state.debug:
             raise
-        text = " ".join(str(error).split())[:300]
-        error_console.print("[bold red]internal error:[/] " + escape(
-            f"{type(error).__name__}: {text} (a bug in ciplan; rerun as 'ciplan --debug ...' "
-            "for the traceback and report it)"), highlight=False, soft_wrap=True)
-        code = 1
+        error_console.print(escape(_unexpected_error_line(error)), highlight=False,
+                            soft_wrap=True)
+        code = 2 if _missing_extra(error) else 1
     sys.exit(code)
 

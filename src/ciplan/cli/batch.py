@@ -30,7 +30,9 @@ def batch_command(
     Exit code 0 when every goal is verified, 1 when any is not, 2 for a bad goal list.
     """
     from ciplan.batch import BatchInterrupted, load_goals, run_batch
+    from ciplan.extras import require_extra
 
+    require_extra("dask", "ciplan batch")
     specs = load_goals(goals, config)
     console.print(f"{len(specs)} goals from {goals}, results in {out}", highlight=False)
     try:

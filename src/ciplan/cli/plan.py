@@ -13,6 +13,7 @@ from rich.table import Table
 from ciplan._atomic import check_writable
 from ciplan.cli._app import app, console, error_console, interruptible, run_state
 from ciplan.errors import InputError
+from ciplan.extras import require_extra
 
 _SHORT_STATUS = {
     "Solve_Succeeded": "converged", "Solved_To_Acceptable_Level": "acceptable",
@@ -71,12 +72,15 @@ def plan_command(
         raise InputError("--yaw and --free-yaw contradict each other")
     if seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {seed}")
-    # every output path is checked before the (long) solve, not after it
+    # every output path and optional extra is checked before the (long) solve, not after it
+    if simulate:
+        require_extra("sim", "ciplan plan --simulate")
     check_writable(out, "plan file")
     if report is not None:
         if report.suffix.lower() not in (".html", ".htm"):
             raise InputError(f"--report {report}: expected a file name ending in .html")
         check_writable(report, "report")
+        require_extra("viz", "ciplan plan --report")
     goal_tuple = (goal[0], goal[1], None if free_yaw else (0.0 if yaw is None else yaw))
     started = time.perf_counter()
     with interruptible() as interrupted, console.status("planning") as status:

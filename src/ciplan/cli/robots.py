@@ -74,8 +74,10 @@ def import_command(
         help="foot speed limit per axis, m/s (default: from joint speeds)")] = None,
 ):
     """Derive a robot's SRB parameters from its URDF and write them as a robot TOML file."""
+    from ciplan.extras import require_extra
     from ciplan.robots.urdf_import import derive_robot, write_robot
 
+    require_extra("robots", "ciplan robot import")
     for label, value in (("--mu", mu), ("--max-normal-force", max_normal_force),
                          ("--max-foot-velocity", max_foot_velocity)):
         if value is not None and not value > 0:

@@ -34,8 +34,10 @@ def simulate_command(
 
     from ciplan.errors import InputError
     from ciplan.plan import load_plan
+    from ciplan.extras import require_extra
     from ciplan.sim import SimSettings, simulate
 
+    require_extra("sim", "ciplan simulate")
     if video is not None and video.suffix.lower() not in (".mp4", ".gif"):
         raise InputError(f"--video must end in .mp4 or .gif, got '{video.name}'")
     settings = SimSettings()

@@ -14,6 +14,7 @@ import typer
 
 from ciplan.cli._app import app
 from ciplan.errors import InputError
+from ciplan.extras import require_extra
 
 PlanArgument = Annotated[Path, typer.Argument(help="plan file (.npz) written by ciplan")]
 
@@ -71,6 +72,7 @@ def view_command(
     """Write an animated 3D view of the plan as a self-contained HTML page (offline)."""
     from ciplan.plan import load_plan
 
+    require_extra("viz", "ciplan view")
     _check_output_file(out)
     if not force_scale > 0:
         raise InputError(f"--force-scale {force_scale}: must be positive")
@@ -89,6 +91,7 @@ def report_command(
     """Write one self-contained HTML report: stage and verifier tables, figures, 3D view."""
     from ciplan.plan import load_plan
 
+    require_extra("viz", "ciplan report")
     _check_output_file(out)
     loaded = load_plan(plan)
     from ciplan.viz.report import write_report

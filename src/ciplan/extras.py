@@ -1,0 +1,51 @@
+"""The optional extras of pyproject.toml and the modules each brings (a missing one is bad
+input, not a bug: the user is told which extra to install and how)."""
+
+from __future__ import annotations
+
+import importlib
+
+from ciplan.errors import InputError
+
+EXTRA_MODULES: dict[str, tuple[str, ...]] = {
+    "viz": ("plotly",),
+    "sim": ("mujoco", "pinocchio", "example_robot_data", "imageio", "qpsolvers"),
+    "robots": ("pinocchio", "example_robot_data"),
+    "dask": ("dask", "distributed"),
+}
+"""Extra name → the top-level modules it installs that ciplan imports (pyproject.toml)."""
+
+
+class MissingExtraError(InputError):
+    """An optional dependency is not installed (exit code 2)."""
+
+
+def install_hint(extra: str) -> str:
+    """The pip command that installs ``extra``."""
+    return f"pip install 'ciplan[{extra}]' (in a source checkout: pip install '.[{extra}]')"
+
+
+def missing_extra(extra: str, module: str, purpose: str) -> MissingExtraError:
+    """The one-line error for ``purpose`` (e.g. "ciplan view") lacking ``module``."""
+    return MissingExtraError(f"{purpose} needs the '{extra}' extra ({module} is not "
+                             f"installed); install it with: {install_hint(extra)}")
+
+
+def require_extra(extra: str, purpose: str) -> None:
+    """Import the modules of ``extra``; raise MissingExtraError naming it when one is absent.
+
+    Called at the start of a command, before any work, so that a missing extra stops the
+    command at once (not after a 30 s solve).
+    """
+    for module in EXTRA_MODULES[extra]:
+        try:
+            importlib.import_module(module)
+        except ModuleNotFoundError as error:
+            missing = (error.name or module).split(".")[0]
+            raise missing_extra(extra, missing, purpose) from None
+
+
+def extra_of_module(name: str | None) -> str | None:
+    """The first extra that installs the top-level module of ``name``, or None."""
+    root = (name or "").split(".")[0]
+    return next((extra for extra, modules in EXTRA_MODULES.items() if root in modules), None)
