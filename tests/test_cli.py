@@ -62,3 +62,77 @@ def test_an_unanticipated_missing_extra_is_still_bad_input():
     assert line.startswith("error: ") and "'viz' extra" in line
     line = _unexpected_error_line(ModuleNotFoundError("No module named 'zzz'", name="zzz"))
     assert line.startswith("internal error: ")
+
+
+# --- the settings reference ---------------------------------------------------------------
+
+
+def run_cli(argv: list[str], capsys) -> tuple[int, str, str]:
+    """(exit code, stdout, stderr) of ``ciplan ARGV`` run in-process through ``main``."""
+    from ciplan.cli import main
+
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    captured = capsys.readouterr()
+    return int(exit_info.value.code or 0), captured.out, captured.err
+
+
+def test_config_defaults_round_trips_through_config(tmp_path, capsys):
+    from ciplan.settings import PlannerSettings, load_settings
+
+    code, text, _ = run_cli(["config", "--defaults"], capsys)
+    assert code == 0
+    path = tmp_path / "settings.toml"
+    path.write_text(text)
+    assert load_settings(path) == PlannerSettings()
+    code, again, _ = run_cli(["config", "--config", str(path)], capsys)
+    assert code == 0 and again == text
+    # every setting is there, each with a comment, and the lines fit 80 columns
+    for table in ("discovery", "refinement", "solver"):
+        names = PlannerSettings.model_fields[table].annotation.model_fields
+        assert f"[{table}]" in text
+        for name in names:
+            line = text.index(f"\n{name} = ", text.index(f"[{table}]"))
+            assert text[:line].rstrip().splitlines()[-1].startswith("# ")
+    assert max(len(line) for line in text.splitlines()) <= 80
+
+
+def test_config_of_a_file_shows_its_values_and_round_trips(tmp_path, capsys):
+    from ciplan.settings import load_settings
+
+    path = tmp_path / "mine.toml"
+    path.write_text('[solver]\nmax_iterations = 77\n[discovery]\nw_contact = [1.0, 2.0]\n'
+                    '[refinement]\nmode_init = "half"\n')
+    code, text, _ = run_cli(["config", "--config", str(path)], capsys)
+    assert code == 0
+    assert "\nmax_iterations = 77\n" in text and "\nw_contact = [1.0, 2.0]\n" in text
+    (tmp_path / "dumped.toml").write_text(text)
+    assert load_settings(tmp_path / "dumped.toml") == load_settings(path)
+
+
+def test_docs_settings_md_is_current(capsys):
+    """docs/settings.md is the output of ``ciplan config --defaults --markdown``."""
+    from pathlib import Path
+
+    code, text, _ = run_cli(["config", "--defaults", "--markdown"], capsys)
+    assert code == 0
+    committed = Path(__file__).parents[1] / "docs" / "settings.md"
+    assert committed.read_text() == text, (
+        "docs/settings.md is stale: regenerate it with "
+        "'ciplan config --defaults --markdown > docs/settings.md'")
+    assert "| `max_iterations` | `3000` |" in text
+
+
+@pytest.mark.parametrize("key, suggestion", [
+    ("solver.max_iteration", "solver.max_iterations"),
+    ("discovery.knot_intervall", "discovery.knot_interval"),
+    ("refinment.dt", "refinement"),
+])
+def test_unknown_settings_key_suggests_the_closest(key, suggestion):
+    from ciplan.errors import InputError
+    from ciplan.settings import settings_from_dict
+
+    table, _, name = key.partition(".")
+    with pytest.raises(InputError, match=f"did you mean '{suggestion}'"):
+        settings_from_dict({table: {name: 1}})

@@ -71,8 +71,9 @@ def files(tmp_path_factory) -> dict[str, Path]:
     np.savez(d / "badjson.npz", **arrays)
 
     configs = {
-        "cfg_unknown_key": "[solver]\nbogus = 1\n",
+        "cfg_unknown_key": "[solver]\nmax_iteration = 1\n",
         "cfg_unknown_table": "[solvers]\nmax_iterations = 10\n",
+        "cfg_unknown_far": "[solver]\nbogus = 1\n",
         "cfg_string_for_int": '[solver]\nmax_iterations = "3000"\n',
         "cfg_float_for_int": "[solver]\nmax_iterations = 3.5\n",
         "cfg_bool_for_float": "[refinement]\ndt = true\n",
@@ -129,8 +130,9 @@ CASES = [
     ("plan-robot-mu-string", ["plan", "--robot", "{robot_mu_string}"], "field 'mu': Input should be a valid number", 2),
     ("plan-robot-bad-toml", ["plan", "--robot", "{robot_broken}"], "not valid TOML", 2),
     # --- plan: config files
-    ("plan-config-unknown-key", ["plan", "--config", "{cfg_unknown_key}"], "field 'solver.bogus': Extra inputs are not permitted (got 1)", 2),
-    ("plan-config-unknown-table", ["plan", "--config", "{cfg_unknown_table}"], "field 'solvers': Extra inputs are not permitted", 2),
+    ("plan-config-unknown-key", ["plan", "--config", "{cfg_unknown_key}"], "unknown key 'solver.max_iteration' (did you mean 'solver.max_iterations'?); 'ciplan config --defaults' lists every setting", 2),
+    ("plan-config-unknown-table", ["plan", "--config", "{cfg_unknown_table}"], "unknown key 'solvers' (did you mean 'solver'?)", 2),
+    ("plan-config-unknown-far", ["plan", "--config", "{cfg_unknown_far}"], "unknown key 'solver.bogus'; 'ciplan config --defaults' lists every setting", 2),
     ("plan-config-string-for-int", ["plan", "--config", "{cfg_string_for_int}"], "field 'solver.max_iterations': Input should be a valid integer (got '3000')", 2),
     ("plan-config-float-for-int", ["plan", "--config", "{cfg_float_for_int}"], "field 'solver.max_iterations': Input should be a valid integer (got 3.5)", 2),
     ("plan-config-bool-for-float", ["plan", "--config", "{cfg_bool_for_float}"], "field 'refinement.dt': Input should be a valid number (got True)", 2),
@@ -182,6 +184,10 @@ CASES = [
     # --- robot import (the checks before the URDF is read)
     ("robot-import-mu-zero", ["robot", "import", "anymal_c", "--out", "{tmp}/r.toml", "--mu", "0"], "--mu must be positive", 2),
     ("robot-import-mu-nan", ["robot", "import", "anymal_c", "--out", "{tmp}/r.toml", "--mu", "nan"], "--mu must be positive, got nan", 2),
+    # --- config
+    ("config-neither", ["config"], "give either --defaults", 2),
+    ("config-both", ["config", "--defaults", "--config", "{cfg_nan}"], "give either --defaults", 2),
+    ("config-checks-the-file", ["config", "--config", "{cfg_unknown_key}"], "did you mean 'solver.max_iterations'?", 2),
     # --- batch
     ("batch-missing-goals", ["batch", "{tmp}/nope.csv", "--out", "{tmp}/b"], "goal list not found", 2),
     ("batch-not-a-goal-list", ["batch", "{garbage}", "--out", "{tmp}/b"], "goal list must be a .csv or .toml file", 2),

@@ -54,17 +54,26 @@ def _field_part(part) -> str:
     return short_repr(part, 30)
 
 
-def validation_message(error, origin: str) -> str:
+def validation_message(error, origin: str, model=None, reference: str = "") -> str:
     """One line naming the first invalid field of a pydantic ``ValidationError`` and its value.
 
     ``origin: field 'solver.tolerance': Input should be a finite number (got nan)``; the value
-    is left out when it is a whole table (a dict), and cut when it is long.
+    is left out when it is a whole table (a dict), and cut when it is long. An unknown key of
+    ``model`` (the validated pydantic model class) reads ``origin: unknown key
+    'solver.max_iteration' (did you mean 'solver.max_iterations'?)``, followed by
+    ``reference`` (where every known key is listed).
     """
     problems = error.errors(include_url=False)
     if not problems:
         return f"{origin}: invalid ({error.title})"
     first = problems[0]
     field = ".".join(_field_part(part) for part in first.get("loc", ())) or "(top level)"
+    if model is not None and first.get("type") == "extra_forbidden":
+        from ciplan.settings_reference import suggestion
+
+        hint = suggestion(model, tuple(first.get("loc", ())))
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        return f"{origin}: unknown key '{field}'{hint}{more}{reference}"
     value = first.get("input")
     shown = "" if isinstance(value, dict) else f" (got {short_repr(value)})"
     more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""

@@ -9,11 +9,13 @@ from ciplan.errors import InputError
 
 EXTRA_MODULES: dict[str, tuple[str, ...]] = {
     "viz": ("plotly",),
-    "sim": ("mujoco", "pinocchio", "example_robot_data", "imageio", "qpsolvers"),
-    "robots": ("pinocchio", "example_robot_data"),
+    "sim": ("mujoco", "pinocchio", "imageio", "qpsolvers"),
+    "robots": ("pinocchio",),
     "dask": ("dask", "distributed"),
 }
-"""Extra name → the top-level modules it installs that ciplan imports (pyproject.toml)."""
+"""Extra name → the top-level modules it installs that ciplan imports (pyproject.toml).
+example-robot-data (robots, sim) is data without a module of its own on some platforms;
+``ciplan.robots.urdf_import.erd_models_dir`` reports it missing the same way."""
 
 
 class MissingExtraError(InputError):

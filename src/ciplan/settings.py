@@ -161,7 +161,8 @@ class PlannerSettings(BaseModel):
 
 
 def _first_error(error: ValidationError, origin: str) -> InputError:
-    return InputError(validation_message(error, origin))
+    return InputError(validation_message(
+        error, origin, PlannerSettings, "; 'ciplan config --defaults' lists every setting"))
 
 
 def _as_tuples(value):

@@ -120,7 +120,7 @@ def robot_from_dict(data: dict, origin: str = "robot") -> Robot:
     try:
         return Robot.model_validate(data)
     except ValidationError as error:
-        raise InputError(validation_message(error, origin)) from None
+        raise InputError(validation_message(error, origin, Robot)) from None
 
 
 def load_robot(name_or_path: str | Path | Robot) -> Robot:

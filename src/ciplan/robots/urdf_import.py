@@ -199,7 +199,10 @@ def erd_models_dir() -> Path:
     for candidate in candidates:
         if candidate.is_dir():
             return candidate
-    raise InputError("example-robot-data is not installed: pip install 'ciplan[robots]'")
+    from ciplan.extras import install_hint
+
+    raise InputError(f"example-robot-data is not installed; install it with: "
+                     f"{install_hint('robots')}")
 
 
 def erd_version() -> str:
