@@ -136,3 +136,41 @@ def test_unknown_settings_key_suggests_the_closest(key, suggestion):
     table, _, name = key.partition(".")
     with pytest.raises(InputError, match=f"did you mean '{suggestion}'"):
         settings_from_dict({table: {name: 1}})
+
+
+def test_batch_cluster_has_no_dashboard_and_no_port_warning():
+    """A second cluster on the machine (port 8787 taken) starts without a warning."""
+    import socket
+    import warnings
+
+    pytest.importorskip("distributed")
+    from ciplan.batch import start_local_cluster
+
+    with socket.socket() as taken:
+        taken.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            taken.bind(("127.0.0.1", 8787))
+        except OSError:
+            pass  # already taken by someone else: the same situation
+        taken.listen()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            cluster = start_local_cluster(1)
+            try:
+                page = _http_status(f"http://127.0.0.1:{cluster.scheduler.http_server.port}"
+                                    "/status")
+            finally:
+                cluster.close()
+    assert not [w for w in caught if "already in use" in str(w.message)]
+    assert page == 404, "the dashboard's status page is served"
+
+
+def _http_status(url: str) -> int:
+    import urllib.error
+    import urllib.request
+
+    try:
+        with urllib.request.urlopen(url, timeout=10) as response:
+            return response.status
+    except urllib.error.HTTPError as error:
+        return error.code

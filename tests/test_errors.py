@@ -54,6 +54,7 @@ def files(tmp_path_factory) -> dict[str, Path]:
     """Every file the cases refer to, by placeholder name."""
     d = tmp_path_factory.mktemp("inputs")
     good = standing_plan("anymal_c", horizon=0.4).save(d / "good.npz")
+    standing_plan("go1", horizon=0.4).save(d / "good_go1.npz")
     data = good.read_bytes()
     (d / "truncated.npz").write_bytes(data[: len(data) // 2])
     (d / "garbage.npz").write_bytes(b"this is not a plan file at all " * 20)
@@ -96,6 +97,7 @@ def files(tmp_path_factory) -> dict[str, Path]:
     _robot_file(d / "robot_mass_nan.toml", "mass", "nan")
     _robot_file(d / "robot_mu_string.toml", "mu", '"high"')
     (d / "robot_broken.toml").write_text("name = 'x'\n[feet\n")
+    (d / "goals_csv.csv").write_text("x,y\n0.5,0\n")
     (d / "a_file").write_text("a plain file, used where a folder is expected\n")
     (d / "sim_bad.toml").write_text("[controller\n")
     return {path.stem: path for path in d.iterdir()} | {"tmp": d}
@@ -150,6 +152,9 @@ CASES = [
     # --- plan: outputs are checked before any solve
     ("plan-out-folder", ["plan", "--out", "{tmp}"], "is a folder, expected a file name", 2),
     ("plan-out-under-file", ["plan", "--out", "{a_file}/plan.npz"], "is not a folder", 2),
+    ("plan-out-suffix", ["plan", "--out", "plan.txt"], "--out plan.txt: expected a file name ending in .npz", 2),
+    ("plan-out-missing-folder", ["plan", "--out", "/nonexistent/dir/plan.npz"], "folder /nonexistent/dir does not exist; create it first", 2),
+    ("plan-report-missing-folder", ["plan", "--report", "{tmp}/nowhere/r.html"], "does not exist; create it first", 2),
     ("plan-report-suffix", ["plan", "--report", "{tmp}/r.txt"], "expected a file name ending in .html", 2),
     ("plan-report-under-file", ["plan", "--report", "{a_file}/r.html"], "is not a folder", 2),
     ("plan-usage-error", ["plan", "--horizon", "soon"], "Invalid value for '--horizon'", 2),
@@ -172,14 +177,20 @@ CASES = [
     ("plot-bad-format", ["plot", "{good}", "--out", "{tmp}/figs", "--format", "gif"], "--format gif: choose from", 2),
     ("view-missing", ["view", "{tmp}/nope.npz", "--out", "{tmp}/v.html"], "plan file not found", 2),
     ("view-out-folder", ["view", "{good}", "--out", "{tmp}"], "is a folder", 2),
-    ("view-out-suffix", ["view", "{good}", "--out", "{tmp}/v.png"], "expected a file ending in .html", 2),
+    ("view-out-suffix", ["view", "{good}", "--out", "{tmp}/v.png"], "expected a file name ending in .html", 2),
     ("view-out-under-file", ["view", "{good}", "--out", "{a_file}/v.html"], "is not a folder", 2),
+    ("view-out-missing-folder", ["view", "{good}", "--out", "{tmp}/nowhere/v.html"], "does not exist; create it first", 2),
+    ("plot-out-missing-parent", ["plot", "{good}", "--out", "{tmp}/nowhere/figs"], "does not exist; create it first", 2),
     ("view-force-scale", ["view", "{good}", "--out", "{tmp}/v.html", "--force-scale", "0"], "--force-scale 0.0: must be positive", 2),
     ("report-truncated", ["report", "{truncated}", "--out", "{tmp}/r.html"], "damaged or truncated", 2),
     ("report-out-under-file", ["report", "{good}", "--out", "{a_file}/r.html"], "is not a folder", 2),
     # --- simulate (the checks before MuJoCo is needed)
     ("simulate-missing", ["simulate", "{tmp}/nope.npz"], "plan file not found", 2),
-    ("simulate-video-suffix", ["simulate", "{good}", "--video", "{tmp}/v.avi"], "--video must end in .mp4 or .gif", 2),
+    ("simulate-video-suffix", ["simulate", "{good}", "--video", "{tmp}/v.avi"], "v.avi: must end in .mp4 or .gif", 2),
+    ("simulate-video-no-folder", ["simulate", "{good}", "--video", "{tmp}/nowhere/v.gif"], "does not exist; create it first", 2),
+    ("simulate-video-under-file", ["simulate", "{good}", "--video", "{a_file}/v.gif"], "is not a folder", 2),
+    ("simulate-video-unwritable", ["simulate", "{good}", "--video", "/proc/v.gif"], "cannot write video /proc/v.gif", 2),
+    ("simulate-robot-without-model", ["simulate", "{good_go1}"], "robot 'go1' cannot be simulated yet", 2),
     ("simulate-bad-settings", ["simulate", "{good}", "--settings", "{sim_bad}"], "sim_bad.toml", 2),
     # --- robot import (the checks before the URDF is read)
     ("robot-import-mu-zero", ["robot", "import", "anymal_c", "--out", "{tmp}/r.toml", "--mu", "0"], "--mu must be positive", 2),
@@ -190,6 +201,7 @@ CASES = [
     ("config-checks-the-file", ["config", "--config", "{cfg_unknown_key}"], "did you mean 'solver.max_iterations'?", 2),
     # --- batch
     ("batch-missing-goals", ["batch", "{tmp}/nope.csv", "--out", "{tmp}/b"], "goal list not found", 2),
+    ("batch-out-missing-parent", ["batch", "{goals_csv}", "--out", "{tmp}/nowhere/runs"], "does not exist; create it first", 2),
     ("batch-not-a-goal-list", ["batch", "{garbage}", "--out", "{tmp}/b"], "goal list must be a .csv or .toml file", 2),
 ]
 

@@ -261,7 +261,7 @@ def test_cli_plot_only_png(plan_file, tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["view", "{missing}", "--out", "{tmp}/a.html"], "not found"),
     (["report", "{bad}", "--out", "{tmp}/a.html"], "not a readable plan file"),
-    (["view", "{plan}", "--out", "{tmp}/a.png"], "expected a file ending in .html"),
+    (["view", "{plan}", "--out", "{tmp}/a.png"], "expected a file name ending in .html"),
     (["plot", "{plan}", "--out", "{tmp}/figs", "--format", "gif"], "--format gif"),
 ])
 def test_cli_errors_are_one_line_with_exit_code_2(args, message, plan_file, tmp_path):

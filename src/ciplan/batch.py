@@ -623,7 +623,10 @@ def _cpu_count() -> int:
 def start_local_cluster(workers: int | None = None, **options):
     """A LocalCluster for batches: ``workers`` processes (default: the cores available) with
     one thread each, on loopback, no dashboard; a task whose worker dies is retried once
-    (``allowed-failures`` 1) and each worker holds only the task it runs (saturation 1)."""
+    (``allowed-failures`` 1) and each worker holds only the task it runs (saturation 1).
+
+    The scheduler's HTTP server (health checks) listens on a free port: with the default
+    8787 a second cluster on the machine would warn "Port 8787 is already in use"."""
     import dask
     from distributed import LocalCluster
 
@@ -633,7 +636,8 @@ def start_local_cluster(workers: int | None = None, **options):
                 "distributed.admin.tick.limit": "30s"}
     with dask.config.set(settings):
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                            host="127.0.0.1", dashboard_address=None,
+                            host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                            scheduler_kwargs={"dashboard": False},
                             silence_logs=logging.ERROR, **options)
 
 

@@ -9,7 +9,7 @@ from ciplan.errors import InputError
 
 EXTRA_MODULES: dict[str, tuple[str, ...]] = {
     "viz": ("plotly",),
-    "sim": ("mujoco", "pinocchio", "imageio", "qpsolvers"),
+    "sim": ("mujoco", "pinocchio", "imageio", "imageio_ffmpeg", "qpsolvers"),
     "robots": ("pinocchio",),
     "dask": ("dask", "distributed"),
 }

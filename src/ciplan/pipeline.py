@@ -8,7 +8,8 @@ Retry policy (``retry_schedule``): when the plan fails verification, the refinem
 again from the periodic guess itself (no discovery), then the whole continuation with the
 next seeds of the initial-guess noise (the discovered gait is path dependent), at most
 ``solver.retries`` extra attempts (default 1). The verdict always comes from the verifier;
-the plan records which attempt and start produced it (``settings.attempt``/``start``). The discovery solution is
+the plan records which attempt and start produced it (``settings.attempt``/``start``), and
+every attempt's stages and verdict (``Plan.attempts``). The discovery solution is
 stored in the plan, sampled on the refinement grid, for comparison (the paper's Fig. 4).
 """
 
@@ -114,17 +115,39 @@ def plan(goal: Goal | tuple = (1.0, 0.0, 0.0), robot: str | Robot = "anymal_c",
         modes = fixed_gait(gait, robot, goal.horizon, settings)
     model = SRBModel(robot)
     started = time.perf_counter()
-    attempts = retry_schedule(seed, settings.solver.retries if modes is None else 0)
-    for attempt, (start, attempt_seed) in enumerate(attempts):
+    schedule = retry_schedule(seed, settings.solver.retries if modes is None else 0)
+    attempts = []
+    for attempt, (start, attempt_seed) in enumerate(schedule):
         if attempt and progress:
-            progress(f"retry {attempt}/{len(attempts) - 1}: the plan failed verification; "
-                     f"now {start} start, seed {attempt_seed}")
+            progress(f"retry {attempt}/{len(schedule) - 1}: the plan failed verification ("
+                     f"{'; '.join(attempt_failures(attempts[-1]))}); now {start} start, "
+                     f"seed {attempt_seed}")
         result = _plan_once(model, goal, settings, attempt_seed, terrain, modes, start, progress)
         result.settings.update(wall_time=time.perf_counter() - started, attempt=attempt,
                                start=start)
+        attempts.append(_attempt_record(attempt, start, attempt_seed, result))
         if result.status == "verified":
             break
+    result.attempts = attempts
     return result
+
+
+def _attempt_record(attempt: int, start: str, seed: int, result: Plan) -> dict:
+    """What one attempt did and why it passed or failed, for the plan's ``attempts`` list."""
+    verification = result.verification or {}
+    return {"attempt": attempt, "start": start, "seed": seed, "status": result.status,
+            "verdict": verification.get("summary"),
+            "failed_checks": [check for check in verification.get("checks", [])
+                              if not check.get("passed")],
+            "mode_constraint_violations": result.settings.get("mode_constraint_violations", []),
+            "wall_time": result.settings["wall_time"], "stages": result.stages}
+
+
+def attempt_failures(record: dict) -> list[str]:
+    """Why an attempt (an entry of ``Plan.attempts``) failed: one phrase per failed check."""
+    return ([f"{check['name']} {check['value']:.2g} {check['unit']} at {check['where']}"
+             for check in record.get("failed_checks", [])]
+            + [f"mode constraint: {text}" for text in record.get("mode_constraint_violations", [])])
 
 
 def retry_schedule(seed: int, retries: int) -> list[tuple[str, int]]:

@@ -5,7 +5,8 @@ below and a ``meta`` entry holding a UTF-8 JSON document::
 
     meta = {"format": "ciplan-plan", "format_version": 1, "software_version": ...,
             "robot": {...}, "goal": {...}, "terrain": {...}, "status": "verified" | ...,
-            "stages": [...per-stage solver statistics...], "settings": {...}}
+            "stages": [...per-stage solver statistics...], "settings": {...},
+            "verification": {...}, "attempts": [...]}
 
 Arrays (SI units, world frame; N intervals, N+1 time samples; feet LH, RH, LF, RF):
 
@@ -68,6 +69,7 @@ class Plan:
     software_version: str = __version__
     discovery: dict | None = None
     verification: dict | None = None  # the verifier's report (to_dict) when the planner ran it
+    attempts: list = field(default_factory=list)  # every attempt of the planner (see pipeline)
 
     def __post_init__(self):
         self._check_shapes()
@@ -123,6 +125,7 @@ class Plan:
             "software_version": self.software_version, "robot": self.robot, "goal": self.goal,
             "terrain": self.terrain, "status": self.status, "integrator": self.integrator,
             "stages": self.stages, "settings": self.settings, "verification": self.verification,
+            "attempts": self.attempts,
         }
 
     def save(self, path: str | Path) -> Path:
@@ -152,7 +155,8 @@ _NPY_MAGIC = b"\x93NUMPY"
 
 # Types of the meta entries (the goal's numbers are checked one by one below).
 _META_TYPES = {"robot": dict, "goal": dict, "terrain": dict, "status": str, "integrator": str,
-               "stages": list, "settings": dict, "software_version": str, "verification": dict}
+               "stages": list, "settings": dict, "software_version": str, "verification": dict,
+               "attempts": list}
 _GOAL_NUMBERS = ("x", "y", "yaw", "horizon", "position_tolerance", "yaw_tolerance")
 
 
@@ -219,8 +223,9 @@ def _check_meta(path: Path, meta: dict) -> None:
             terrain_from_description(meta["terrain"])
         except InputError as error:
             raise PlanFileError(f"{path}: damaged plan file ({error})") from None
-    if any(not isinstance(stage, dict) for stage in meta.get("stages") or []):
-        raise PlanFileError(f"{path}: damaged plan file (meta 'stages' should hold tables)")
+    for key in ("stages", "attempts"):
+        if any(not isinstance(item, dict) for item in meta.get(key) or []):
+            raise PlanFileError(f"{path}: damaged plan file (meta '{key}' should hold tables)")
 
 
 def _check_arrays(path: Path, contents: dict[str, np.ndarray]) -> None:
@@ -277,7 +282,7 @@ def load_plan(path: str | Path) -> Plan:
             integrator=meta.get("integrator") or "forward_euler",
             stages=meta.get("stages") or [], settings=meta.get("settings") or {},
             software_version=meta.get("software_version") or "unknown", discovery=discovery,
-            verification=meta.get("verification"),
+            verification=meta.get("verification"), attempts=meta.get("attempts") or [],
         )
     except PlanFileError as error:
         raise PlanFileError(f"{path}: {error}") from None

@@ -10,15 +10,23 @@ import contextlib
 import signal
 import threading
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Annotated
 
 import typer
 from rich.console import Console
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  rich_markup_mode=None,
                   help="Contact-implicit motion planning for legged robots.")
 robot_app = typer.Typer(help="Robot parameter files.", no_args_is_help=True)
 app.add_typer(robot_app, name="robot")
+
+# Conventions of every command: placeholders are upper-case words (PLAN, FILE, DIR, S); a
+# boolean option is a flag that takes no value (``--json``, ``--quiet``); the help is
+# click's plain layout, which fits 80 columns and shows flags as flags.
+PlanArgument = Annotated[Path, typer.Argument(metavar="PLAN",
+                                              help="plan file (.npz) written by ciplan")]
 
 
 @dataclass

@@ -9,21 +9,25 @@ import typer
 
 from ciplan.batch import DEFAULT_TIME_LIMIT
 from ciplan.cli._app import app, console, error_console
+from ciplan.cli._paths import output_folder
 
 
 @app.command("batch")
 def batch_command(
     goals: Annotated[Path, typer.Argument(
         metavar="GOALS", help="goal list: a CSV file, or a TOML file of goals or of a grid")],
-    out: Annotated[Path, typer.Option("--out", help="output folder (plans/, index)")],
+    out: Annotated[Path, typer.Option("--out", metavar="DIR",
+                                      help="output folder (plans/, index)")],
     workers: Annotated[int | None, typer.Option(
-        help="worker processes of the local cluster (default: cores available)")] = None,
+        metavar="N", help="worker processes of the local cluster (default: cores "
+        "available)")] = None,
     scheduler: Annotated[str | None, typer.Option(
         metavar="ADDRESS", help="use a running Dask cluster, e.g. tcp://host:8786")] = None,
     time_limit: Annotated[float, typer.Option(
         "--time-limit", metavar="S", help="wall-clock limit per goal, s")] = DEFAULT_TIME_LIMIT,
     config: Annotated[Path | None, typer.Option(
-        help="planner settings TOML file (rows' overrides apply on top)")] = None,
+        metavar="FILE", help="planner settings TOML file (rows' overrides apply on "
+        "top)")] = None,
 ):
     """Plan many goals on a Dask cluster: one plan per goal plus an index; resumable.
 
@@ -34,6 +38,7 @@ def batch_command(
 
     require_extra("dask", "ciplan batch")
     specs = load_goals(goals, config)
+    output_folder(out, "--out")
     console.print(f"{len(specs)} goals from {goals}, results in {out}", highlight=False)
     try:
         summary = run_batch(specs, out, workers=workers, scheduler=scheduler,

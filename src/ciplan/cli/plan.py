@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich import box
 from rich.markup import escape
 from rich.table import Table
 
-from ciplan._atomic import check_writable
 from ciplan.cli._app import app, console, error_console, interruptible, run_state
+from ciplan.cli._paths import output_file
 from ciplan.errors import InputError
 from ciplan.extras import require_extra
 
@@ -23,8 +23,18 @@ _SHORT_STATUS = {
 """IPOPT return statuses as short words for the terminal (the plan file keeps IPOPT's own)."""
 
 
-def _stage_table(stages: list[dict]) -> Table:
-    table = Table(title="stages (times in s)", box=box.SIMPLE_HEAD, collapse_padding=True,
+START_NAMES = {"discovery": "MD → MR", "periodic": "MR from the periodic guess"}
+"""How each start of the retry policy is called on the terminal."""
+
+
+def _attempt_title(record: dict) -> str:
+    start = START_NAMES.get(record["start"], record["start"])
+    verdict = "verified" if record["status"] == "verified" else "failed verification"
+    return f"attempt {record['attempt'] + 1}: {start}, seed {record['seed']}: {verdict}"
+
+
+def _stage_table(stages: list[dict], title: str = "stages") -> Table:
+    table = Table(title=f"{title} (times in s)", box=box.SIMPLE_HEAD, collapse_padding=True,
                   pad_edge=False)
     for column in ("solve", "status", "it", "build", "solve", "objective"):
         table.add_column(column, no_wrap=True)
@@ -44,29 +54,40 @@ def plan_command(
     goal: Annotated[tuple[float, float], typer.Option(
         "--goal", metavar="X Y [YAW]", help="goal base position at the end of the horizon, m, "
         "and optionally the yaw, rad (the same as --yaw)")] = (1.0, 0.0),
-    yaw: Annotated[Optional[float], typer.Option(
-        help="goal yaw, rad (default 0; use --free-yaw to leave it free)")] = None,
+    yaw: Annotated[float | None, typer.Option(
+        metavar="RAD", help="goal yaw, rad (default 0; use --free-yaw to leave it free)")] = None,
     free_yaw: Annotated[bool, typer.Option("--free-yaw", help="do not command the yaw")] = False,
-    horizon: Annotated[float, typer.Option(help="duration of the motion, s")] = 2.0,
-    robot: Annotated[str, typer.Option(help="shipped robot name or robot TOML file")] = "anymal_c",
-    config: Annotated[Optional[Path], typer.Option(help="planner settings TOML file")] = None,
-    seed: Annotated[int, typer.Option(help="seed of the initial-guess noise")] = 0,
-    out: Annotated[Path, typer.Option(help="plan file to write (.npz)")] = Path("plan.npz"),
+    horizon: Annotated[float, typer.Option(metavar="S", help="duration of the motion, s")] = 2.0,
+    robot: Annotated[str, typer.Option(
+        metavar="NAME|FILE", help="shipped robot name or robot TOML file")] = "anymal_c",
+    config: Annotated[Path | None, typer.Option(
+        metavar="FILE", help="planner settings TOML file (ciplan config --defaults)")] = None,
+    seed: Annotated[int, typer.Option(metavar="N", help="seed of the initial-guess noise")] = 0,
+    out: Annotated[Path, typer.Option(
+        metavar="FILE", help="plan file to write (.npz)")] = Path("plan.npz"),
     save_infeasible: Annotated[bool, typer.Option(
         "--save-infeasible",
         help="also save a plan that fails verification (marked as such)")] = False,
-    report: Annotated[Optional[Path], typer.Option(help="also write an HTML report here")] = None,
+    report: Annotated[Path | None, typer.Option(
+        metavar="FILE", help="also write an HTML report here")] = None,
     simulate: Annotated[bool, typer.Option(
         "--simulate", help="track the plan in MuJoCo afterwards (needs the sim extra)")] = False,
     gait: Annotated[str, typer.Option(
-        help="'discover' (the method) or a fixed gait for MR alone: 'trot'")] = "discover",
+        metavar="NAME", help="'discover' (the method) or a fixed gait for MR alone: "
+        "'trot'")] = "discover",
+    as_json: Annotated[bool, typer.Option(
+        "--json", help="print the outcome as JSON on stdout (no progress, no tables)")] = False,
+    quiet: Annotated[bool, typer.Option(
+        "--quiet", "-q", help="no progress and no tables: only the outcome and errors")] = False,
 ):
-    """Plan a motion to a goal: discovery, refinement, verification; writes the plan file."""
+    """Plan a motion to a goal: discovery, refinement, verification; writes the plan file.
+
+    Exit code 0 for a verified plan, 1 when it fails verification, 2 for bad input.
+    """
+    import json
     import time
 
     from ciplan.pipeline import plan as make_plan
-    from ciplan.transcription.nlp import set_iteration_listener
-    from ciplan.verify import gait_ascii
 
     if yaw is not None and free_yaw:
         raise InputError("--yaw and --free-yaw contradict each other")
@@ -75,69 +96,116 @@ def plan_command(
     # every output path and optional extra is checked before the (long) solve, not after it
     if simulate:
         require_extra("sim", "ciplan plan --simulate")
-    check_writable(out, "plan file")
+    output_file(out, "--out", (".npz",), "plan file")
     if report is not None:
-        if report.suffix.lower() not in (".html", ".htm"):
-            raise InputError(f"--report {report}: expected a file name ending in .html")
-        check_writable(report, "report")
+        output_file(report, "--report", (".html", ".htm"), "report")
         require_extra("viz", "ciplan plan --report")
+    replacing = out.exists()
     goal_tuple = (goal[0], goal[1], None if free_yaw else (0.0 if yaw is None else yaw))
     started = time.perf_counter()
-    with interruptible() as interrupted, console.status("planning") as status:
-        def progress(message: str) -> None:
-            if interrupted.is_set():  # the solver swallowed the Ctrl-C: stop at the next stage
-                raise KeyboardInterrupt
-            status.update(f"[{time.perf_counter() - started:6.1f} s] {message}")
-            console.log(message)
-
-        def iteration(name: str, count: int, objective: float, infeasibility: float) -> None:
-            status.update(f"[{time.perf_counter() - started:6.1f} s] {name}: iteration {count}, "
-                          f"objective {objective:.4g}, infeasibility {infeasibility:.1e}")
-
-        set_iteration_listener(iteration)
-        try:
-            result = make_plan(goal_tuple, robot=robot, horizon=horizon, config=config,
-                               seed=seed, gait=gait, progress=progress)
-        finally:
-            set_iteration_listener(None)
-        if interrupted.is_set():
-            raise KeyboardInterrupt
-    console.print(_stage_table(result.stages))
-    contact = result.contact > 0.5
-    console.print("gait (█ stance, · swing):")
-    console.print(gait_ascii(contact, result.t), highlight=False)
+    show = not (as_json or quiet)
+    result = _run_planner(goal_tuple, dict(robot=robot, horizon=horizon, config=config,
+                                           seed=seed, gait=gait), show, started, make_plan)
     from ciplan.verify import verify
 
     verification = verify(result)
-    console.print(verification.table())
-    console.print(f"total wall time {time.perf_counter() - started:.1f} s")
-    if result.status != "verified":
-        failed = ", ".join([f"{c.name} ({c.value:.2g} {c.unit} at {c.where})"
-                            for c in verification.failed()]
-                           + [f"mode constraint: {text}" for text in
-                              result.settings.get("mode_constraint_violations", [])])
-        if save_infeasible:
-            result.save(out)
-            run_state.written.append(str(out))
-            error_console.print(f"plan FAILED verification ({failed}); saved anyway to {out}, "
-                                "marked failed_verification")
-        else:
-            error_console.print(f"plan FAILED verification: {failed}; nothing saved "
-                                "(--save-infeasible saves it marked as failed)")
+    if show:
+        _print_tables(result, verification)
+        console.print(f"total wall time {time.perf_counter() - started:.1f} s")
+    verified = result.status == "verified"
+    saved = verified or save_infeasible
+    if saved:
+        result.save(out)
+        run_state.written.append(str(out))
+    if as_json:
+        typer.echo(json.dumps({
+            "status": result.status, "plan_file": str(out) if saved else None,
+            "wall_time": time.perf_counter() - started, "goal": result.goal,
+            "robot": result.robot.get("name"), "verification": verification.to_dict(),
+            "attempts": [{k: v for k, v in a.items() if k != "stages"}
+                         for a in result.attempts]}, indent=2))
+    if not verified:
+        _explain_failure(result, out if saved else None, horizon)
         raise typer.Exit(1)
-    result.save(out)
-    run_state.written.append(str(out))
-    console.print(f"[green]verified plan written to {out}[/]")
+    if not as_json:
+        again = " (replacing the file that was there)" if replacing else ""
+        console.print(f"[green]verified plan written to {out}[/]{again}", highlight=False)
     if report is not None:
         from ciplan.viz.report import write_report
 
         write_report(result, report)
         run_state.written.append(str(report))
-        console.print(f"report written to {report}")
+        if not as_json:
+            console.print(f"report written to {report}", highlight=False)
     if simulate:
         from ciplan.sim import simulate as track
 
-        tracking = track(result, robot=robot)
-        console.print(tracking.table())
+        tracking = track(result, robot=result.robot.get("name"))
+        if not as_json:
+            console.print(tracking.table())
         if not tracking.success:
             raise typer.Exit(1)
+
+
+def _run_planner(goal: tuple, options: dict, show: bool, started: float, make_plan):
+    """The planner with a live status line (and one log line per stage) when ``show``."""
+    import contextlib
+    import time
+
+    from ciplan.transcription.nlp import set_iteration_listener
+
+    with interruptible() as interrupted, (
+            console.status("planning") if show else contextlib.nullcontext()) as status:
+        def progress(message: str) -> None:
+            if interrupted.is_set():  # the solver swallowed the Ctrl-C: stop at the next stage
+                raise KeyboardInterrupt
+            if show:
+                status.update(f"[{time.perf_counter() - started:6.1f} s] {message}")
+                console.log(message, highlight=False)
+
+        def iteration(name: str, count: int, objective: float, infeasibility: float) -> None:
+            if show:
+                status.update(f"[{time.perf_counter() - started:6.1f} s] {name}: iteration "
+                              f"{count}, objective {objective:.4g}, infeasibility "
+                              f"{infeasibility:.1e}")
+
+        set_iteration_listener(iteration)
+        try:
+            result = make_plan(goal, progress=progress, **options)
+        finally:
+            set_iteration_listener(None)
+        if interrupted.is_set():
+            raise KeyboardInterrupt
+    return result
+
+
+def _print_tables(result, verification) -> None:
+    from ciplan.verify import gait_ascii
+
+    attempts = result.attempts or []
+    if len(attempts) > 1:
+        for record in attempts:
+            console.print(_stage_table(record["stages"], _attempt_title(record)))
+    else:
+        console.print(_stage_table(result.stages))
+    console.print("gait (█ stance, · swing):")
+    console.print(gait_ascii(result.contact > 0.5, result.t), highlight=False)
+    console.print(verification.table())
+
+
+def _explain_failure(result, saved_to: Path | None, horizon: float) -> None:
+    """Why each attempt failed, what was (not) saved, and what to try."""
+    from ciplan.pipeline import attempt_failures
+
+    attempts = result.attempts or []
+    lines = [f"plan FAILED verification after {len(attempts)} attempt"
+             f"{'s' if len(attempts) != 1 else ''}; " + (
+                 f"saved anyway to {saved_to}, marked failed_verification" if saved_to else
+                 "nothing saved (--save-infeasible saves it marked as failed)")]
+    for record in attempts:
+        lines.append(f"  {_attempt_title(record)}: "
+                     + "; ".join(attempt_failures(record) or ["(no check named)"]))
+    lines.append(f"try: a longer --horizon (now {horizon:g} s), another --seed, or more "
+                 "attempts (solver.retries in a --config file; 'ciplan config --defaults' "
+                 "lists every setting)")
+    error_console.print("\n".join(lines), highlight=False, soft_wrap=True, markup=False)

@@ -5,25 +5,26 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
-from ciplan.cli._app import app, console
+from ciplan.cli._app import PlanArgument, app, console, run_state
 
 
 @app.command("simulate")
 def simulate_command(
-    plan_file: Annotated[Path, typer.Argument(metavar="PLAN", help="plan file (.npz) to track")],
-    robot: Annotated[str, typer.Option("--robot", help="robot whose URDF is simulated")] =
-    "anymal_c",
-    video: Annotated[Optional[Path], typer.Option(
-        "--video", help="write a video from a tracking camera (.mp4 or .gif)")] = None,
-    settings_file: Annotated[Optional[Path], typer.Option(
-        "--settings", help="TOML file of simulation settings (see docs/simulation.md)")] =
-    None,
-    as_json: Annotated[bool, typer.Option("--json", help="print the report as JSON")] =
-    False,
+    plan_file: PlanArgument,
+    robot: Annotated[str | None, typer.Option(
+        "--robot", metavar="NAME", help="robot whose MuJoCo model is simulated [default: the "
+        "plan's robot]")] = None,
+    video: Annotated[Path | None, typer.Option(
+        "--video", metavar="FILE", help="write a video from a tracking camera (.mp4 or "
+        ".gif)")] = None,
+    settings_file: Annotated[Path | None, typer.Option(
+        "--settings", metavar="FILE",
+        help="TOML file of simulation settings (see docs/simulation.md)")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print the report as JSON")] = False,
 ):
     """Track PLAN with a whole-body controller on the robot's URDF in MuJoCo.
 
@@ -33,13 +34,16 @@ def simulate_command(
     import tomllib
 
     from ciplan.errors import InputError
-    from ciplan.plan import load_plan
     from ciplan.extras import require_extra
-    from ciplan.sim import SimSettings, simulate
+    from ciplan.plan import load_plan
 
     require_extra("sim", "ciplan simulate")
-    if video is not None and video.suffix.lower() not in (".mp4", ".gif"):
-        raise InputError(f"--video must end in .mp4 or .gif, got '{video.name}'")
+    from ciplan.sim import SimSettings, simulate
+    from ciplan.sim.model import locate_description
+    from ciplan.sim.render import check_video_path
+
+    if video is not None:
+        check_video_path(video, "--video")
     settings = SimSettings()
     if settings_file is not None:
         try:
@@ -47,7 +51,11 @@ def simulate_command(
         except (OSError, tomllib.TOMLDecodeError, TypeError) as error:
             raise InputError(f"{settings_file}: {error}") from None
     plan = load_plan(plan_file)
+    robot = robot or (plan.robot or {}).get("name") or "anymal_c"
+    locate_description(robot)  # a robot without a MuJoCo model: exit 2 before the work
     report = simulate(plan, robot=robot, video=video, settings=settings)
+    if report.video:
+        run_state.written.append(report.video)
     if as_json:
         typer.echo(json.dumps(report.to_dict(), indent=2))
     else:

@@ -1,30 +1,23 @@
 """``ciplan plot``, ``ciplan view`` and ``ciplan report``: figures, 3D viewer, HTML report.
 
-Heavy imports (Matplotlib, Plotly) happen inside the commands, so ``ciplan --help`` stays fast.
 An unreadable plan file raises :class:`ciplan.errors.PlanFileError` (exit code 2); an output
-path that cannot be written raises :class:`ciplan.errors.InputError` (exit code 2).
+path that cannot be written raises :class:`ciplan.errors.OutputError` (exit code 2).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
-from ciplan.cli._app import app
+from ciplan.cli._app import PlanArgument, app
+from ciplan.cli._paths import output_file, output_folder
 from ciplan.errors import InputError
 from ciplan.extras import require_extra
 
-PlanArgument = Annotated[Path, typer.Argument(help="plan file (.npz) written by ciplan")]
-
-
-def _check_output_file(path: Path, suffixes: tuple[str, ...] = (".html", ".htm")) -> Path:
-    if path.exists() and path.is_dir():
-        raise InputError(f"--out {path}: is a folder, expected a file name")
-    if path.suffix.lower() not in suffixes:
-        raise InputError(f"--out {path}: expected a file ending in {' or '.join(suffixes)}")
-    return path
+HTML = (".html", ".htm")
+FORMATS = ("png", "svg", "pdf")
 
 
 def _writing(action, target: Path):
@@ -37,43 +30,41 @@ def _writing(action, target: Path):
 @app.command("plot")
 def plot_command(
     plan: PlanArgument,
-    out: Annotated[Path, typer.Option("--out", "-o", help="folder for the figures")] = Path(
-        "figures"),
-    fmt: Annotated[Optional[list[str]], typer.Option(
-        "--format", help="file format to write, repeatable: png, svg, pdf "
-                         "[default: png and svg]")] = None,
+    out: Annotated[Path, typer.Option("--out", "-o", metavar="DIR",
+                                      help="folder for the figures")] = Path("figures"),
+    fmt: Annotated[list[str] | None, typer.Option(
+        "--format", metavar="FORMAT", help="file format to write, repeatable: png, svg, pdf "
+                                           "[default: png and svg]")] = None,
 ):
     """Draw the plan's figures (gait, complementarity, forces, base, feet, top view)."""
     from ciplan.plan import load_plan
 
-    fmt = fmt or ["png", "svg"]
-
-    allowed = {"png", "svg", "pdf"}
-    bad = [f for f in fmt if f.lower() not in allowed]
+    formats = [f.lower() for f in fmt or ["png", "svg"]]
+    bad = [f for f in formats if f not in FORMATS]
     if bad:
-        raise InputError(f"--format {bad[0]}: choose from {', '.join(sorted(allowed))}")
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a folder")
+        raise InputError(f"--format {bad[0]}: choose from {', '.join(FORMATS)}")
+    output_folder(out, "--out")
     loaded = load_plan(plan)
     from ciplan.viz.figures import write_figures
 
-    paths = _writing(lambda: write_figures(loaded, out, tuple(f.lower() for f in fmt)), out)
-    for path in paths:
+    for path in _writing(lambda: write_figures(loaded, out, tuple(formats)), out):
         typer.echo(str(path))
+
 
 @app.command("view")
 def view_command(
     plan: PlanArgument,
-    out: Annotated[Path, typer.Option("--out", "-o", help="HTML file to write")] = Path(
-        "plan.html"),
+    out: Annotated[Path, typer.Option("--out", "-o", metavar="FILE",
+                                      help="HTML file to write")] = Path("plan.html"),
     force_scale: Annotated[float, typer.Option(
-        "--force-scale", help="length of the drawn contact forces, mm per N")] = 1.0,
+        "--force-scale", metavar="MM_PER_N",
+        help="length of the drawn contact forces, mm per N")] = 1.0,
 ):
     """Write an animated 3D view of the plan as a self-contained HTML page (offline)."""
     from ciplan.plan import load_plan
 
     require_extra("viz", "ciplan view")
-    _check_output_file(out)
+    output_file(out, "--out", HTML, "3D view")
     if not force_scale > 0:
         raise InputError(f"--force-scale {force_scale}: must be positive")
     loaded = load_plan(plan)
@@ -82,17 +73,18 @@ def view_command(
     _writing(lambda: write_viewer_html(loaded, out, force_scale=force_scale / 1000.0), out)
     typer.echo(str(out))
 
+
 @app.command("report")
 def report_command(
     plan: PlanArgument,
-    out: Annotated[Path, typer.Option("--out", "-o", help="HTML file to write")] = Path(
-        "report.html"),
+    out: Annotated[Path, typer.Option("--out", "-o", metavar="FILE",
+                                      help="HTML file to write")] = Path("report.html"),
 ):
     """Write one self-contained HTML report: stage and verifier tables, figures, 3D view."""
     from ciplan.plan import load_plan
 
     require_extra("viz", "ciplan report")
-    _check_output_file(out)
+    output_file(out, "--out", HTML, "report")
     loaded = load_plan(plan)
     from ciplan.viz.report import write_report
 

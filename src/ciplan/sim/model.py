@@ -69,8 +69,8 @@ def _robots_dirs() -> list[Path]:
 def locate_description(robot: str) -> tuple[Path, Path | None]:
     """Paths of the robot's URDF and SRDF from example-robot-data; InputError if missing."""
     if robot not in _URDF_PATHS:
-        raise InputError(f"simulation: no URDF known for robot '{robot}'; "
-                         f"known: {', '.join(sorted(_URDF_PATHS))}")
+        raise InputError(f"simulation: robot '{robot}' cannot be simulated yet (no MuJoCo "
+                         f"model; robots that can: {', '.join(sorted(_URDF_PATHS))})")
     for base in _robots_dirs():
         urdf = base / _URDF_PATHS[robot]
         if urdf.is_file():

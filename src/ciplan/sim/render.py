@@ -1,9 +1,12 @@
-"""Offscreen rendering of the simulation to a video (mp4 through imageio-ffmpeg, else GIF).
+"""Offscreen rendering of the simulation to a video (.mp4 through imageio-ffmpeg, or .gif).
 
 MuJoCo picks its OpenGL backend from ``MUJOCO_GL`` when it is first imported; without a
 display, :mod:`ciplan.sim` sets ``MUJOCO_GL=egl`` unless the variable is already set
 (``osmesa`` is the software alternative). When no backend works, rendering is skipped with
 the reason, and the simulation still runs.
+
+The video is written in the format its name asks for, or not at all: :func:`check_video_path`
+refuses a path that cannot be written, before the simulation runs.
 """
 
 from __future__ import annotations
@@ -11,6 +14,34 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+
+from ciplan._atomic import check_writable
+from ciplan.errors import OutputError
+
+VIDEO_SUFFIXES = (".mp4", ".gif")
+
+
+def check_video_path(path: str | Path, label: str = "video") -> Path:
+    """Raise OutputError (or MissingExtraError) unless a video can be written at ``path``:
+    a name ending in .mp4 or .gif, in an existing writable folder, and for .mp4 the
+    imageio-ffmpeg encoder installed. ``label`` names the path in the message."""
+    from ciplan.extras import missing_extra
+
+    path = Path(path)
+    if path.suffix.lower() not in VIDEO_SUFFIXES:
+        raise OutputError(f"{label} {path}: must end in .mp4 or .gif")
+    parent = path.absolute().parent
+    if parent.exists() and not parent.is_dir():
+        raise OutputError(f"{label} {path}: {path.parent} is not a folder")
+    if not parent.is_dir():
+        raise OutputError(f"{label} {path}: folder {path.parent} does not exist; create it "
+                          "first")
+    if path.suffix.lower() == ".mp4":
+        try:
+            import imageio_ffmpeg  # noqa: F401
+        except ModuleNotFoundError:
+            raise missing_extra("sim", "imageio_ffmpeg", "an .mp4 video") from None
+    return check_writable(path, "video")
 
 
 class VideoRecorder:
@@ -23,30 +54,21 @@ class VideoRecorder:
 
         self.path = Path(path)
         self.fps = fps
-        if self.path.suffix.lower() not in (".mp4", ".gif"):
-            raise ValueError(f"video must end in .mp4 or .gif, got '{self.path.name}'")
+        check_video_path(self.path)
         self.renderer = mujoco.Renderer(model, height=height, width=width)
         self.camera = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "track")
         self.frames: list[np.ndarray] = []
-        self.note = ""
 
     def capture(self, data) -> None:
         self.renderer.update_scene(data, camera=self.camera)
         self.frames.append(self.renderer.render().copy())
 
     def close(self) -> Path:
-        """Write the video; an mp4 without ffmpeg becomes a GIF next to it."""
+        """Write the video in the format its name asks for."""
         import imageio.v2 as imageio
 
         self.renderer.close()
         path = self.path
-        if path.suffix.lower() == ".mp4":
-            try:
-                import imageio_ffmpeg  # noqa: F401
-            except ImportError:
-                path = path.with_suffix(".gif")
-                self.note = "imageio-ffmpeg is not installed: wrote a GIF instead of mp4"
-        path.parent.mkdir(parents=True, exist_ok=True)
         if path.suffix.lower() == ".mp4":
             imageio.mimwrite(path, self.frames, fps=self.fps, macro_block_size=1)
         else:

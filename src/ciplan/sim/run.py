@@ -35,7 +35,10 @@ def simulate(plan, robot: str = "anymal_c", video: str | Path | None = None,
     :class:`TrackingReport`).
     """
     from ciplan.sim._gl import import_mujoco, rendering_problem
+    from ciplan.sim.render import check_video_path
 
+    if video is not None:  # before the simulation, not after it
+        check_video_path(video)
     mujoco = import_mujoco()
     settings = settings or SimSettings()
     wall_start = time.perf_counter()
@@ -185,8 +188,6 @@ def simulate(plan, robot: str = "anymal_c", video: str | Path | None = None,
     if recorder is not None:
         try:
             video_path = str(recorder.close())
-            if recorder.note:
-                rendering = recorder.note
         except Exception as error:
             rendering = f"skipped: could not write the video ({type(error).__name__}: {error})"
 

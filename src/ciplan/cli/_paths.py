@@ -1,0 +1,43 @@
+"""Output paths of the commands, checked before any work (one line, exit code 2 otherwise).
+
+Decision: an output file's folder must exist (a mistyped ``--out /nonexistnt/plan.npz``
+should not create folders, perhaps at the filesystem root); an output folder (``plot
+--out``, ``batch --out``) is created when missing, but its parent must exist.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ciplan._atomic import check_writable
+from ciplan.errors import OutputError
+
+
+def output_file(path: Path, option: str, suffixes: tuple[str, ...], what: str) -> Path:
+    """Refuse ``path`` unless it names a writable file of one of ``suffixes`` in an existing
+    folder; ``option`` is the option's name for the message (``--out``)."""
+    if path.is_dir():
+        raise OutputError(f"{option} {path}: is a folder, expected a file name")
+    if path.suffix.lower() not in suffixes:
+        raise OutputError(f"{option} {path}: expected a file name ending in "
+                          f"{' or '.join(suffixes)}")
+    _parent_exists(path, option)
+    return check_writable(path, what)
+
+
+def output_folder(path: Path, option: str) -> Path:
+    """Refuse ``path`` unless it is a folder, or can be made as one in an existing folder."""
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"{option} {path}: exists and is not a folder")
+    if not path.exists():
+        _parent_exists(path, option)
+    return path
+
+
+def _parent_exists(path: Path, option: str) -> None:
+    parent = path.absolute().parent
+    if parent.exists() and not parent.is_dir():
+        raise OutputError(f"{option} {path}: {parent} is not a folder")
+    if not parent.exists():
+        raise OutputError(f"{option} {path}: folder {path.parent} does not exist; create it "
+                          "first (mkdir -p)")
