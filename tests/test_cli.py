@@ -174,3 +174,135 @@ def _http_status(url: str) -> int:
             return response.status
     except urllib.error.HTTPError as error:
         return error.code
+
+
+# --- the plan command: attempts, --json, --quiet, 80 columns -----------------------------
+
+TESTS = __import__("pathlib").Path(__file__).parent
+
+
+def test_every_attempt_is_kept_in_the_plan_and_shown(monkeypatch, tmp_path, capsys):
+    import fake_planner
+
+    from ciplan.plan import load_plan
+
+    starts = fake_planner.install(monkeypatch.setattr, failing={0})
+    out = tmp_path / "plan.npz"
+    code, stdout, err = run_cli(["plan", "--out", str(out)], capsys)
+    assert code == 0, err
+    assert starts == ["discovery", "periodic"]
+    attempts = load_plan(out).attempts
+    assert [a["status"] for a in attempts] == ["failed_verification", "verified"]
+    assert [a["start"] for a in attempts] == ["discovery", "periodic"]
+    assert "dynamics" in [check["name"] for check in attempts[0]["failed_checks"]]
+    assert attempts[1]["failed_checks"] == []
+    assert all(a["stages"] and a["verdict"] for a in attempts)
+    assert "attempt 1: MD → MR, seed 0: failed verification" in stdout
+    assert "attempt 2: MR from the periodic guess, seed 0: verified" in stdout
+
+
+def test_a_failed_plan_names_each_attempts_checks_and_what_to_try(monkeypatch, tmp_path,
+                                                                   capsys):
+    import fake_planner
+
+    from ciplan.plan import load_plan
+
+    fake_planner.install(monkeypatch.setattr, failing={0, 1})
+    out = tmp_path / "plan.npz"
+    code, _, err = run_cli(["plan", "--out", str(out), "--save-infeasible"], capsys)
+    assert code == 1
+    assert "plan FAILED verification after 2 attempts; saved anyway" in err
+    assert "attempt 1: MD → MR, seed 0: failed verification: dynamics" in err
+    assert "attempt 2: MR from the periodic guess, seed 0: failed verification: dynamics" in err
+    assert "try: a longer --horizon (now 2 s), another --seed" in err
+    assert len(load_plan(out).attempts) == 2
+
+
+def test_retry_progress_names_the_failed_checks(monkeypatch):
+    import fake_planner
+
+    import ciplan
+
+    fake_planner.install(monkeypatch.setattr, failing={0})
+    messages = []
+    result = ciplan.plan((1.0, 0.0, 0.0), progress=messages.append)
+    assert result.status == "verified" and len(result.attempts) == 2
+    retry = [m for m in messages if m.startswith("retry 1/1")]
+    assert retry and "dynamics" in retry[0] and "now periodic start" in retry[0]
+
+
+def test_plan_json_and_quiet(monkeypatch, tmp_path, capsys):
+    import json
+
+    import fake_planner
+
+    fake_planner.install(monkeypatch.setattr, failing=set())
+    code, stdout, _ = run_cli(["plan", "--json", "--out", str(tmp_path / "a.npz")], capsys)
+    assert code == 0
+    outcome = json.loads(stdout)
+    assert outcome["status"] == "verified" and outcome["plan_file"] == str(tmp_path / "a.npz")
+    assert outcome["verification"]["passed"] is True and len(outcome["attempts"]) == 1
+    code, stdout, _ = run_cli(["plan", "-q", "--out", str(tmp_path / "b.npz")], capsys)
+    assert code == 0
+    assert stdout.strip().splitlines() == [f"verified plan written to {tmp_path / 'b.npz'}"]
+    code, stdout, _ = run_cli(["plan", "-q", "--out", str(tmp_path / "b.npz")], capsys)
+    assert "(replacing the file that was there)" in stdout
+
+
+def test_plan_and_verify_output_fits_80_columns(tmp_path):
+    """In an 80-column terminal nothing is cut: the 'where' column and the stage names stay."""
+    script = textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(TESTS)!r})
+        import fake_planner
+        fake_planner.install(setattr, failing={{0}})
+        from ciplan.cli import main
+        main(sys.argv[1:])
+    """)
+    env = {**__import__("os").environ, "COLUMNS": "80", "TERM": "xterm"}
+    result = subprocess.run([sys.executable, "-c", script, "plan", "--out", "p.npz"],
+                            capture_output=True, text=True, cwd=tmp_path, env=env, timeout=120)
+    assert result.returncode == 0, result.stderr
+    verify = subprocess.run([sys.executable, "-m", "ciplan.cli", "verify", "p.npz"],
+                            capture_output=True, text=True, cwd=tmp_path, env=env, timeout=120)
+    for text in (result.stdout, verify.stdout):
+        lines = text.splitlines()
+        assert max(len(line) for line in lines) <= 80, text
+        assert "…" not in text, text
+        header = next(line for line in lines if line.startswith("check "))
+        assert header.split()[-1] == "where"
+    assert "dynamics_collocation" in result.stdout and "[k=7]" in result.stdout
+    assert "MR solve (periodic)" in result.stdout
+
+
+def test_version_and_flags_take_no_value(capsys):
+    import ciplan
+
+    code, out, _ = run_cli(["--version"], capsys)
+    assert code == 0 and out.strip() == f"ciplan {ciplan.__version__}"
+    for command in (["plan"], ["verify"], ["simulate"], ["config"], ["batch"], ["view"],
+                    ["robot", "import"]):
+        code, out, _ = run_cli([*command, "--help"], capsys)
+        assert code == 0
+        assert "<bool>" not in out, out
+        assert max(len(line) for line in out.splitlines()) <= 80, out
+
+
+def test_placeholders_are_upper_case_words():
+    """Every value an option or argument takes is shown as an upper-case word (PLAN, FILE)."""
+    import re
+
+    import typer.main
+
+    from ciplan.cli import app
+
+    group = typer.main.get_command(app)
+    commands = [group.get_command(None, name) for name in group.list_commands(None)]
+    commands += [sub for command in commands if hasattr(command, "list_commands")
+                 for sub in (command.get_command(None, n) for n in command.list_commands(None))]
+    for command in commands:
+        for param in command.params:
+            if getattr(param, "is_flag", False) or param.name == "help":
+                continue
+            assert param.metavar and re.fullmatch(r"[A-Z][A-Z0-9_ |\[\]]*", param.metavar), (
+                command.name, param.name, param.metavar)

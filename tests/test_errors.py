@@ -158,6 +158,9 @@ CASES = [
     ("plan-report-suffix", ["plan", "--report", "{tmp}/r.txt"], "expected a file name ending in .html", 2),
     ("plan-report-under-file", ["plan", "--report", "{a_file}/r.html"], "is not a folder", 2),
     ("plan-usage-error", ["plan", "--horizon", "soon"], "Invalid value for '--horizon'", 2),
+    ("plan-unknown-option", ["plan", "--bogus"], "no such option --bogus; see 'ciplan plan --help'", 2),
+    ("plan-misspelt-option", ["plan", "--horizn", "3"], "no such option --horizn (did you mean --horizon?)", 2),
+    ("plan-flag-given-a-value", ["plan", "--free-yaw", "true"], "unexpected extra argument", 2),
     # --- verify: plan files
     ("verify-missing", ["verify", "{tmp}/nope.npz"], "plan file not found", 2),
     ("verify-folder", ["verify", "{plan_dir}"], "is a folder, expected a .npz plan file", 2),
@@ -248,9 +251,8 @@ def test_bad_input_gives_one_line_and_exit_code(argv, fragment, code, files, cap
     assert fragment in err, err
     assert NO_TRACEBACK not in err
     assert "allow_pickle" not in err and "Errno" not in err
-    if "Invalid value" not in fragment:  # Typer's usage errors are boxed, several lines
-        assert err.strip().count("\n") == 0, err
-        assert err.startswith("error: "), err
+    assert err.strip().count("\n") == 0, err
+    assert err.startswith("error: "), err
     assert sorted(p.name for p in files["tmp"].iterdir()) == before, "an output was written"
 
 

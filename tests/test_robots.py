@@ -83,7 +83,7 @@ def test_invalid_robot_fields_are_named(tmp_path, change, field):
 
     path = tmp_path / "bad.toml"
     path.write_text(tomli_w.dumps(data))
-    with pytest.raises(InputError, match=rf"bad.toml: field '{field}"):
+    with pytest.raises(InputError, match=rf"bad.toml: (field|unknown key) '{field}"):
         load_robot(path)
 
 
@@ -211,11 +211,11 @@ def test_import_command_bad_input(tmp_path, capsys, anymal_c_derivation, args, m
 
 
 @pytest.mark.robots
-def test_urdf_path_needs_srdf_and_feet(tmp_path, anymal_c_derivation):
+def test_urdf_path_needs_feet(tmp_path, anymal_c_derivation):
     from ciplan.robots.urdf_import import ERD_ROBOTS, derive_robot, erd_models_dir
 
     urdf = erd_models_dir() / ERD_ROBOTS["anymal_c"].urdf
-    with pytest.raises(InputError, match="needs --srdf"):
+    with pytest.raises(InputError, match="needs --feet"):
         derive_robot(urdf)
     srdf = erd_models_dir() / ERD_ROBOTS["anymal_c"].srdf
     with pytest.raises(InputError, match="needs --feet"):
@@ -244,4 +244,91 @@ def test_random_points_of_the_anymal_c_boxes_are_reachable(anymal_c_derivation):
         for _ in range(40):
             point = rng.uniform(robot.box_min[index], robot.box_max[index]) + com
             centre = point + np.array([0.0, 0.0, leg.radius])
-            assert importer._ik(leg, centre, [importer.q0[leg.q_index]]), (leg.name, point - com)
+            assert importer._ik(leg, centre, [importer.q0[leg.q_index]]) is not None, (
+                leg.name, point - com)
+
+
+# --- a URDF without an SRDF: the standing pose by inverse kinematics ----------------------
+
+
+@pytest.fixture(scope="module")
+def go1_without_srdf(tmp_path_factory):
+    """Go1's URDF alone (no SRDF): the robot file derived from it, written and loaded."""
+    pytest.importorskip("pinocchio")
+    from ciplan.robots.urdf_import import ERD_ROBOTS, derive_robot, erd_models_dir, write_robot
+
+    try:
+        urdf = erd_models_dir() / ERD_ROBOTS["go1"].urdf
+    except InputError as error:
+        pytest.skip(str(error))
+    derivation = derive_robot(urdf, feet=ERD_ROBOTS["go1"].feet, name="go1_urdf_only")
+    path = write_robot(derivation, tmp_path_factory.mktemp("robots") / "go1_urdf_only.toml")
+    return derivation, path
+
+
+@pytest.mark.robots
+def test_urdf_without_srdf_stands_with_feet_below_the_hips(go1_without_srdf):
+    """Same mass as with the SRDF; the feet below the hips; the legs at 85 % of their length;
+    the standing configuration's feet touch the ground together (the IK reached them)."""
+    derivation, path = go1_without_srdf
+    robot, shipped = load_robot(path), load_robot("go1")
+    assert robot.mass == pytest.approx(shipped.mass, abs=1e-4)
+    assert "standing pose by IK" in robot.source and "85 %" in robot.source
+    assert derivation.foot_height_spread < 2e-4  # four contacts on one plane, within the IK
+    feet = robot.nominal_feet
+    np.testing.assert_allclose(feet[:, 2], feet[0, 2], atol=2e-4)
+    assert np.all(feet[[0, 2], 1] > 0) and np.all(feet[[1, 3], 1] < 0)  # left is left
+    assert np.all(feet[:2, 0] < 0) and np.all(feet[2:, 0] > 0)  # hind is behind
+    # the CoM height above the contacts: legs neither folded nor beyond their length
+    assert 0.5 * derivation.leg_length < robot.nominal_base_height < derivation.leg_length
+    for index in range(4):  # the nominal foot is inside its own kinematic box
+        assert np.all(robot.box_min[index] <= feet[index] + 1e-9)
+        assert np.all(feet[index] <= robot.box_max[index] + 1e-9)
+
+
+@pytest.mark.robots
+def test_urdf_without_srdf_base_height_is_the_one_asked_for(tmp_path):
+    pytest.importorskip("pinocchio")
+    from ciplan.robots.urdf_import import ERD_ROBOTS, derive_robot, erd_models_dir
+
+    urdf = erd_models_dir() / ERD_ROBOTS["go1"].urdf
+    low = derive_robot(urdf, feet=ERD_ROBOTS["go1"].feet, base_height=0.28).robot
+    high = derive_robot(urdf, feet=ERD_ROBOTS["go1"].feet, base_height=0.33).robot
+    # the base origin moves by the difference; the CoM follows it up to the legs' shift
+    assert high.nominal_base_height - low.nominal_base_height == pytest.approx(0.05, abs=0.01)
+    with pytest.raises(InputError, match="cannot reach the ground"):
+        derive_robot(urdf, feet=ERD_ROBOTS["go1"].feet, base_height=2.0)
+    with pytest.raises(InputError, match="--base-height is for a URDF without an SRDF"):
+        derive_robot("go1", base_height=0.3)
+
+
+@pytest.mark.robots
+def test_robot_imported_without_srdf_plans_and_verifies(go1_without_srdf, tmp_path, capsys):
+    """The command line end to end: import from the URDF alone, then plan with the file (the
+    fixed trot keeps this quick; the slow test below runs the method itself)."""
+    from ciplan.cli import main
+    from ciplan.plan import load_plan
+    from ciplan.robots.urdf_import import ERD_ROBOTS, erd_models_dir
+
+    out = tmp_path / "mine.toml"
+    feet = ",".join(f"{k}={v}" for k, v in ERD_ROBOTS["go1"].feet.items())
+    with pytest.raises(SystemExit) as exit_info:
+        main(["robot", "import", str(erd_models_dir() / ERD_ROBOTS["go1"].urdf), "--feet", feet,
+              "--out", str(out)])
+    assert exit_info.value.code in (0, None), capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:
+        main(["plan", "--robot", str(out), "--goal", "0.3", "0", "--horizon", "1",
+              "--gait", "trot", "--out", str(tmp_path / "plan.npz"), "--quiet"])
+    assert exit_info.value.code in (0, None), capsys.readouterr().err
+    plan = load_plan(tmp_path / "plan.npz")
+    assert plan.status == "verified" and plan.robot["name"] == "go1"  # the URDF's name
+
+
+@pytest.mark.robots
+@pytest.mark.slow
+def test_robot_imported_without_srdf_plans_by_the_method(go1_without_srdf):
+    import ciplan
+
+    _, path = go1_without_srdf
+    plan = ciplan.plan((0.3, 0.0, 0.0), robot=path, horizon=1.0, progress=False)
+    assert plan.status == "verified" and ciplan.verify(plan).passed

@@ -137,15 +137,17 @@ class VerificationReport:
         return f"FAIL: {len(failed)} of {len(self.checks)} checks failed: {names}"
 
     def table(self) -> "Table":
+        """The checks as a terminal table that fits 80 columns (units wrap, not places)."""
         from rich.table import Table
 
-        table = Table(title="plan verification")
+        table = Table(title="plan verification", box=None, pad_edge=False,
+                      padding=(0, 1, 0, 0), header_style="bold underline")
         table.add_column("check", no_wrap=True)
         for column in ("worst", "tolerance"):
             table.add_column(column, justify="right", no_wrap=True)
-        for column in ("unit", "result"):
-            table.add_column(column, no_wrap=True)
-        table.add_column("where")
+        table.add_column("unit", max_width=10)
+        table.add_column("result", no_wrap=True)
+        table.add_column("where", min_width=12, overflow="fold")
         for check in self.checks:
             result = "[green]pass[/]" if check.passed else "[bold red]FAIL[/]"
             table.add_row(check.name, f"{check.value:.3g}", f"{check.tolerance:.3g}", check.unit,

@@ -7,6 +7,7 @@ shows the traceback instead.
 
 from __future__ import annotations
 
+import difflib
 import errno
 import importlib
 import os
@@ -48,13 +49,25 @@ def _click_exception_types() -> tuple[tuple, tuple, tuple]:
 
 
 def _usage_error(error) -> None:
-    """Typer's own rendering of a usage error (bad option, missing argument)."""
-    try:
-        from typer import rich_utils
+    """A usage error (unknown option, bad value, missing argument) as one line on stderr,
+    with the closest option when there is one and where the help is."""
+    context = getattr(error, "ctx", None)
+    command = context.command_path if context is not None else "ciplan"
+    message = error.format_message().rstrip(".")
+    option = getattr(error, "option_name", None)
+    if option is not None and context is not None:  # click's guess would be any option
+        message = f"no such option {option}{_closest_option(option, context.command)}"
+    error_console.print(f"error: {message}; see '{command} --help'", markup=False,
+                        highlight=False, soft_wrap=True)
 
-        rich_utils.rich_format_error(error)
-    except Exception:  # noqa: BLE001 - a Typer without it: click's plain rendering
-        error.show()
+
+def _closest_option(option: str, command) -> str:
+    """" (did you mean --horizon?)" for a misspelt option of ``command``, else ""."""
+    names = [name for param in command.params for name in param.opts + param.secondary_opts
+             if name.startswith("--")]
+    close = difflib.get_close_matches(option.lstrip("-"), [n[2:] for n in names], n=1,
+                                      cutoff=0.6)
+    return f" (did you mean --{close[0]}?)" if close else ""
 
 
 def _is_number(text: str) -> bool:

@@ -42,12 +42,25 @@ run_state = RunState()
 """The current run's state; :func:`ciplan.cli.main` resets it at the start of every run."""
 
 
+def _print_version(requested: bool) -> None:
+    if requested:
+        from ciplan import __version__
+
+        typer.echo(f"ciplan {__version__}")
+        raise typer.Exit(0)
+
+
 @app.callback()
-def _options(debug: Annotated[bool, typer.Option("--debug", help="show tracebacks")] = False):
+def _options(
+    debug: Annotated[bool, typer.Option("--debug", help="show tracebacks")] = False,
+    version: Annotated[bool, typer.Option(
+        "--version", callback=_print_version, is_eager=True,
+        help="print the version and exit")] = False,
+):
     run_state.debug = debug
 
 
-console = Console()
+console = Console(log_path=False)
 """stdout (Rich looks up ``sys.stdout`` at each write, so captured output works)."""
 error_console = Console(stderr=True)
 

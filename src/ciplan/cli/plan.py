@@ -6,7 +6,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich import box
 from rich.markup import escape
 from rich.table import Table
 
@@ -34,18 +33,19 @@ def _attempt_title(record: dict) -> str:
 
 
 def _stage_table(stages: list[dict], title: str = "stages") -> Table:
-    table = Table(title=f"{title} (times in s)", box=box.SIMPLE_HEAD, collapse_padding=True,
-                  pad_edge=False)
+    """The stages' solver figures; fits 80 columns (the violation wraps, it is not cut)."""
+    table = Table(title=f"{title} (times in s)", box=None, pad_edge=False,
+                  padding=(0, 1, 0, 0), header_style="bold underline")
     for column in ("solve", "status", "it", "build", "solve", "objective"):
         table.add_column(column, no_wrap=True)
-    table.add_column("worst violation [where]")
+    table.add_column("worst violation [where]", overflow="fold")
     for stage in stages:
         worst = max(stage["violations"].items(), key=lambda item: item[1]["value"],
                     default=("-", {"value": 0.0, "where": ""}))
         table.add_row(stage["name"], _SHORT_STATUS.get(stage["status"], stage["status"]),
                       str(stage["iterations"]), f"{stage['build_time']:.1f}",
                       f"{stage['solve_time']:.1f}", f"{stage['objective']:.4g}",
-                      f"{worst[1]['value']:.1e} {escape(worst[0])} [{escape(worst[1]['where'])}]")
+                      escape(f"{worst[1]['value']:.1e} {worst[0]} [{worst[1]['where']}]"))
     return table
 
 
@@ -129,14 +129,15 @@ def plan_command(
         raise typer.Exit(1)
     if not as_json:
         again = " (replacing the file that was there)" if replacing else ""
-        console.print(f"[green]verified plan written to {out}[/]{again}", highlight=False)
+        console.print(f"[green]verified plan written to {out}[/]{again}", highlight=False,
+                      soft_wrap=True)
     if report is not None:
         from ciplan.viz.report import write_report
 
         write_report(result, report)
         run_state.written.append(str(report))
         if not as_json:
-            console.print(f"report written to {report}", highlight=False)
+            console.print(f"report written to {report}", highlight=False, soft_wrap=True)
     if simulate:
         from ciplan.sim import simulate as track
 

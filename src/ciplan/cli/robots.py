@@ -6,12 +6,13 @@ pinocchio is imported only when ``robot import`` runs (see ``ciplan.robots.urdf_
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich.table import Table
 
-from ciplan.cli._app import app, console, robot_app
+from ciplan.cli._app import app, console, robot_app, run_state
+from ciplan.cli._paths import output_file
 from ciplan.errors import InputError
 
 
@@ -58,36 +59,51 @@ def _parse_feet(text: str | None) -> dict[str, str] | None:
 @robot_app.command("import")
 def import_command(
     robot: Annotated[str, typer.Argument(
+        metavar="ROBOT",
         help="an example-robot-data quadruped (anymal_c, anymal_b, hyq, go1) or a .urdf path")],
-    out: Annotated[Path, typer.Option("--out", "-o", help="robot TOML file to write")],
-    name: Annotated[Optional[str], typer.Option(help="robot name (default: the input's)")] = None,
-    srdf: Annotated[Optional[Path], typer.Option(
-        help="SRDF with the reference state (default: the robot's own)")] = None,
-    state: Annotated[str, typer.Option(help="SRDF reference configuration")] = "standing",
-    feet: Annotated[Optional[str], typer.Option(
-        help="foot frames, LH=frame,RH=frame,LF=frame,RF=frame (needed for a URDF path)")] = None,
-    description: Annotated[Optional[str], typer.Option(help="one-line description")] = None,
-    mu: Annotated[float, typer.Option(help="friction coefficient")] = 0.7,
-    max_normal_force: Annotated[Optional[float], typer.Option(
+    out: Annotated[Path, typer.Option("--out", "-o", metavar="FILE",
+                                      help="robot TOML file to write")],
+    name: Annotated[str | None, typer.Option(
+        metavar="NAME", help="robot name (default: the input's)")] = None,
+    srdf: Annotated[Path | None, typer.Option(
+        metavar="FILE", help="SRDF with the standing state (default: the robot's own; for a "
+        "URDF without one, the standing pose comes from inverse kinematics)")] = None,
+    state: Annotated[str, typer.Option(
+        metavar="NAME", help="SRDF reference configuration")] = "standing",
+    base_height: Annotated[float | None, typer.Option(
+        "--base-height", metavar="HEIGHT", help="without an SRDF: height of the base above the "
+        "ground when standing, m (default: legs at 85 % of their length)")] = None,
+    feet: Annotated[str | None, typer.Option(
+        metavar="FRAMES", help="foot frames of the URDF, LH=frame,RH=frame,LF=frame,RF=frame "
+        "(needed for a URDF path)")] = None,
+    description: Annotated[str | None, typer.Option(
+        metavar="TEXT", help="one-line description")] = None,
+    mu: Annotated[float, typer.Option(metavar="MU", help="friction coefficient")] = 0.7,
+    max_normal_force: Annotated[float | None, typer.Option(
+        metavar="FORCE",
         help="normal force limit per foot, N (default: from joint efforts)")] = None,
-    max_foot_velocity: Annotated[Optional[float], typer.Option(
+    max_foot_velocity: Annotated[float | None, typer.Option(
+        metavar="SPEED",
         help="foot speed limit per axis, m/s (default: from joint speeds)")] = None,
 ):
     """Derive a robot's SRB parameters from its URDF and write them as a robot TOML file."""
     from ciplan.extras import require_extra
-    from ciplan.robots.urdf_import import derive_robot, write_robot
 
     require_extra("robots", "ciplan robot import")
+    from ciplan.robots.urdf_import import derive_robot, write_robot
+
     for label, value in (("--mu", mu), ("--max-normal-force", max_normal_force),
                          ("--max-foot-velocity", max_foot_velocity)):
         if value is not None and not value > 0:
             raise InputError(f"{label} must be positive, got {value:g}")
+    output_file(out, "--out", (".toml",), "robot file")
     derivation = derive_robot(robot, name=name, srdf=srdf, feet=_parse_feet(feet), state=state,
                               description=description, mu=mu,
                               max_normal_force=max_normal_force,
-                              max_foot_velocity=max_foot_velocity)
+                              max_foot_velocity=max_foot_velocity, base_height=base_height)
     write_robot(derivation, out)
+    run_state.written.append(str(out))
     result = derivation.robot
     console.print(f"wrote {out}: {result.name}, {result.mass:.2f} kg, CoM height "
-                    f"{result.nominal_base_height:.3f} m, leg length "
-                    f"{derivation.leg_length:.3f} m", highlight=False)
+                  f"{result.nominal_base_height:.3f} m, leg length "
+                  f"{derivation.leg_length:.3f} m", highlight=False, soft_wrap=True)

@@ -3,19 +3,20 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from ciplan.cli._app import app, console
+from ciplan.cli._app import PlanArgument, app, console
 
 
 @app.command("verify")
 def verify_command(
-    plan: Annotated[Path, typer.Argument(metavar="PLAN", help="plan file (.npz) to check")],
+    plan: PlanArgument,
     json_output: Annotated[bool, typer.Option("--json",
                                               help="print the report as JSON")] = False,
+    quiet: Annotated[bool, typer.Option(
+        "--quiet", "-q", help="print only the one-line verdict")] = False,
 ):
     """Check a plan independently: dynamics, contact, friction, limits, goal, modes.
 
@@ -27,6 +28,8 @@ def verify_command(
     report = verify(load_plan(plan))
     if json_output:
         typer.echo(json.dumps(report.to_dict(), indent=2))
+    elif quiet:
+        typer.echo(report.summary_line())
     else:
         console.print(report.table())
         console.print("gait (contact from forces):", highlight=False)

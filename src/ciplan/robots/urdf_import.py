@@ -128,6 +128,9 @@ VERTICAL_SPEED_RATIO = 0.5
 PLACEHOLDER_EFFORT = 500.0
 PLACEHOLDER_VELOCITY = 100.0
 STATE = "standing"
+STANDING_EXTENSION = 0.85
+"""Without an SRDF: hip-to-foot distance of the standing pose as a fraction of the leg length
+(ANYmal C stands at 84 % in its SRDF)."""
 _SAMPLES_PER_JOINT = 12
 _BOX_GRID = 5
 _IK_TOLERANCE = 1e-4
@@ -240,11 +243,15 @@ class Derivation:
 
 
 class _Importer:
-    def __init__(self, urdf: Path, srdf: Path, feet: dict[str, str], state: str):
+    """The pinocchio model of a URDF at its standing configuration: the SRDF's ``state``, or,
+    without an SRDF (``srdf`` None), the pose found by :meth:`_standing_by_ik`."""
+
+    def __init__(self, urdf: Path, srdf: Path | None, feet: dict[str, str], state: str,
+                 base_height: float | None = None):
         pin = self.pin = _pin()
         if not urdf.is_file():
             raise InputError(f"URDF not found: {urdf}")
-        if not srdf.is_file():
+        if srdf is not None and not srdf.is_file():
             raise InputError(f"SRDF not found: {srdf}")
         try:
             model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
@@ -257,19 +264,96 @@ class _Importer:
         except Exception as error:
             raise InputError(f"{urdf}: collision geometry not loadable: "
                              f"{_one_line(error)}") from None
+        self.model, self.geometry = model, geometry
+        if srdf is None:
+            self.q0 = np.array(pin.neutral(model), dtype=float)
+        else:
+            self.q0 = self._srdf_state(srdf, state)
+        self.q0[:3] = 0.0
+        self.q0[3:7] = (0.0, 0.0, 0.0, 1.0)
+        self.data = model.createData()
+        self.legs = [self._leg(name, feet.get(name)) for name in FOOT_NAMES]
+        self.standing_extension = None
+        if srdf is None:
+            self.q0, self.standing_extension = self._standing_by_ik(base_height)
+        for leg in self.legs:
+            self._set_ranges(leg)
+
+    def _srdf_state(self, srdf: Path, state: str) -> np.ndarray:
+        model = self.model
         try:
-            pin.loadReferenceConfigurations(model, str(srdf), False)
+            self.pin.loadReferenceConfigurations(model, str(srdf), False)
         except Exception as error:
             raise InputError(f"{srdf}: not a readable SRDF: {_one_line(error)}") from None
         states = [entry.key() for entry in model.referenceConfigurations]
         if state not in states:
             raise InputError(f"{srdf}: no state '{state}' (states: {', '.join(states) or 'none'})")
-        q = np.array(model.referenceConfigurations[state], dtype=float)
-        q[:3] = 0.0
-        q[3:7] = (0.0, 0.0, 0.0, 1.0)
-        self.model, self.geometry, self.q0 = model, geometry, q
-        self.data = model.createData()
-        self.legs = [self._leg(name, feet.get(name)) for name in FOOT_NAMES]
+        return np.array(model.referenceConfigurations[state], dtype=float)
+
+    def _standing_by_ik(self, base_height: float | None) -> tuple[np.ndarray, float]:
+        """A standing configuration without an SRDF, and its leg extension (hip-to-foot
+        distance over the leg length).
+
+        Each foot's contact point is put straight below its hip flexion joint (the second
+        leg joint), on the ground ``base_height`` below the base origin (default: legs
+        stretched to :data:`STANDING_EXTENSION` of their length, about ANYmal C's 84 % in its
+        SRDF), by damped least-squares IK within the URDF joint limits. Of the knee branches
+        that reach it, the one nearest the neutral configuration (joint space) is taken.
+        """
+        up = np.array([0.0, 0.0, 1.0])
+        hips = [self._hip(leg) for leg in self.legs]
+        reach = max(self._reach(leg, self._full_ranges(leg)) for leg in self.legs)
+        if base_height is None:
+            base_height = float(np.mean([STANDING_EXTENSION * reach - hip[2] for hip in hips]))
+        q = self.q0.copy()
+        extensions = []
+        for leg, hip in zip(self.legs, hips):
+            target = np.array([hip[0], hip[1], -base_height])
+            if np.linalg.norm(target - hip) > reach:
+                raise InputError(f"--base-height {base_height:g} m: foot {leg.name} cannot reach "
+                                 f"the ground {base_height:g} m below the base (leg length "
+                                 f"{reach:.3f} m); choose a lower base")
+            lower, upper = self._full_ranges(leg)
+            grid = self._grid(lower, upper)
+            points = np.array([self._point(leg, sample) for sample in grid])
+            nearest = np.argsort(np.linalg.norm(points - target, axis=1))[:8]
+            solutions = []
+            for index in nearest:
+                solution = self._ik(leg, target + leg.radius * up, [grid[index]],
+                                    (lower, upper))
+                if solution is not None:
+                    solutions.append(solution)
+            if not solutions:
+                raise InputError(f"foot {leg.name}: no joint angles within the URDF limits "
+                                 f"put it below its hip at base height {base_height:g} m; give "
+                                 "--base-height or an SRDF with a standing state (--srdf)")
+            neutral = self.q0[leg.q_index]
+            q[leg.q_index] = min(solutions, key=lambda s: float(np.linalg.norm(s - neutral)))
+            extensions.append(float(np.linalg.norm(target - hip)) / reach)
+        return q, float(np.mean(extensions))
+
+    def _full_ranges(self, leg: _Leg) -> tuple[np.ndarray, np.ndarray]:
+        """The URDF joint limits, at most ±π about the current configuration (rad)."""
+        q = self.q0[leg.q_index]
+        return (np.maximum(self.model.lowerPositionLimit[leg.q_index], q - math.pi),
+                np.minimum(self.model.upperPositionLimit[leg.q_index], q + math.pi))
+
+    @staticmethod
+    def _grid(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+        axes = [np.linspace(lo, hi, _SAMPLES_PER_JOINT) for lo, hi in zip(lower, upper)]
+        return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+    def _point(self, leg: _Leg, joints: np.ndarray) -> np.ndarray:
+        """The contact point (m, base at the origin) with the leg's joints at ``joints``."""
+        q = self.q0.copy()
+        q[leg.q_index] = joints
+        return self._centre(q, leg) - leg.radius * np.array([0.0, 0.0, 1.0])
+
+    def _reach(self, leg: _Leg, ranges) -> float:
+        """The greatest hip-flexion-joint-to-contact distance over a joint grid (m)."""
+        hip = self._hip(leg)
+        return max(float(np.linalg.norm(self._point(leg, sample) - hip))
+                   for sample in self._grid(*ranges))
 
     def _leg(self, name: str, frame_name: str | None) -> _Leg:
         pin, model = self.pin, self.model
@@ -305,19 +389,24 @@ class _Importer:
                             pin.FrameType.OP_FRAME)
         contact_id = model.addFrame(contact)
         self.data = model.createData()
-        q_nominal = self.q0[q_index]
-        lower = np.maximum(model.lowerPositionLimit[q_index], q_nominal - JOINT_WINDOW)
-        upper = np.minimum(model.upperPositionLimit[q_index], q_nominal + JOINT_WINDOW)
-        # Keep the knee on its standing side: no flip through the straight leg.
+        return _Leg(name, frame_name, joints, q_index, v_index, None, None, contact_id, radius,
+                    np.asarray(model.effortLimit[v_index]),
+                    np.asarray(model.velocityLimit[v_index]))
+
+    def _set_ranges(self, leg: _Leg) -> None:
+        """The joint ranges of the box and the reach: URDF limits within JOINT_WINDOW of
+        standing, the knee kept on its standing side (no flip through the straight leg)."""
+        model, q_nominal = self.model, self.q0[leg.q_index]
+        lower = np.maximum(model.lowerPositionLimit[leg.q_index], q_nominal - JOINT_WINDOW)
+        upper = np.minimum(model.upperPositionLimit[leg.q_index], q_nominal + JOINT_WINDOW)
         if q_nominal[2] < 0:
             upper[2] = min(upper[2], -0.05)
         else:
             lower[2] = max(lower[2], 0.05)
         if np.any(lower >= upper):
-            raise InputError(f"foot {name}: empty joint range around the standing configuration")
-        return _Leg(name, frame_name, joints, q_index, v_index, lower, upper, contact_id, radius,
-                    np.asarray(model.effortLimit[v_index]),
-                    np.asarray(model.velocityLimit[v_index]))
+            raise InputError(f"foot {leg.name}: empty joint range around the standing "
+                             "configuration")
+        leg.lower, leg.upper = lower, upper
 
     # --- kinematics with the base fixed at the origin, identity orientation ---------------
 
@@ -338,18 +427,22 @@ class _Importer:
         self.pin.forwardKinematics(self.model, self.data, self.q0)
         return self.data.oMi[leg.joints[1]].translation.copy()
 
-    def _ik(self, leg: _Leg, target_centre: np.ndarray, starts: list[np.ndarray]) -> bool:
+    def _ik(self, leg: _Leg, target_centre: np.ndarray, starts: list[np.ndarray],
+            ranges: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray | None:
+        """Joint angles of the leg that put its sphere centre at ``target_centre`` (within
+        0.1 mm, inside ``ranges``, default the leg's box ranges), or None."""
+        lower, upper = ranges if ranges is not None else (leg.lower, leg.upper)
         for start in starts:
             q = self.q0.copy()
             q[leg.q_index] = start
             for _ in range(100):
                 error = target_centre - self._centre(q, leg)
                 if np.linalg.norm(error) < _IK_TOLERANCE:
-                    return True
+                    return q[leg.q_index].copy()
                 jac = self._jacobian(q, leg)
                 step = jac.T @ np.linalg.solve(jac @ jac.T + 1e-6 * np.eye(3), error)
-                q[leg.q_index] = np.clip(q[leg.q_index] + step, leg.lower, leg.upper)
-        return False
+                q[leg.q_index] = np.clip(q[leg.q_index] + step, lower, upper)
+        return None
 
     # --- derivation -----------------------------------------------------------------------
 
@@ -458,7 +551,7 @@ class _Importer:
             for point in points:
                 nearest_samples = np.argsort(np.linalg.norm(grid_points - point, axis=1))[:3]
                 starts = [self.q0[leg.q_index]] + [grid_q[i] for i in nearest_samples]
-                if not self._ik(leg, point + leg.radius * up, starts):
+                if self._ik(leg, point + leg.radius * up, starts) is None:
                     failed.append(point)
             if not failed:
                 return low, high, rounds
@@ -514,13 +607,21 @@ def derive_robot(robot: str | Path, *, name: str | None = None, srdf: str | Path
                  feet: dict[str, str] | None = None, state: str = STATE,
                  description: str | None = None, mu: float = DEFAULT_MU,
                  max_normal_force: float | None = None,
-                 max_foot_velocity: float | None = None) -> Derivation:
+                 max_foot_velocity: float | None = None,
+                 base_height: float | None = None) -> Derivation:
     """Derive the SRB robot file of an example-robot-data quadruped (by name) or a URDF (path).
 
-    A URDF path needs ``srdf`` (with the ``state`` reference configuration) and ``feet``
-    (ciplan foot name -> URDF foot frame); for a named robot they default to its entry in
-    :data:`ERD_ROBOTS`.
+    A URDF path needs ``feet`` (ciplan foot name -> URDF foot frame) and takes its standing
+    configuration from ``srdf`` (the ``state`` reference configuration) or, without one,
+    from inverse kinematics: feet below the hips, the base ``base_height`` (m) above the
+    ground (default: legs at 85 % of their length). For a named robot ``srdf`` and ``feet``
+    default to its entry in :data:`ERD_ROBOTS`.
     """
+    if base_height is not None and not (math.isfinite(base_height) and base_height > 0):
+        raise InputError(f"--base-height must be a positive length in m, got {base_height:g}")
+    if base_height is not None and (srdf is not None or str(robot) in ERD_ROBOTS):
+        raise InputError("--base-height is for a URDF without an SRDF (the standing pose then "
+                         "comes from inverse kinematics)")
     text = str(robot)
     if text in ERD_ROBOTS:
         known = ERD_ROBOTS[text]
@@ -539,23 +640,26 @@ def derive_robot(robot: str | Path, *, name: str | None = None, srdf: str | Path
                              f"example-robot-data quadrupeds {', '.join(sorted(ERD_ROBOTS))}")
         if not urdf_path.is_file():
             raise InputError(f"URDF not found: {urdf_path}")
-        if srdf is None:
-            raise InputError(f"{urdf_path}: a URDF needs --srdf with a '{state}' state")
         if not feet:
             raise InputError(f"{urdf_path}: a URDF needs --feet "
                              f"LH=frame,RH=frame,LF=frame,RF=frame")
-        srdf_path = Path(srdf)
+        srdf_path = Path(srdf) if srdf is not None else None
         name = name or urdf_path.stem
         description = description if description is not None else f"robot from {urdf_path.name}"
-        urdf_label, srdf_label = urdf_path.name, srdf_path.name
+        urdf_label, srdf_label = urdf_path.name, srdf_path.name if srdf_path else None
     missing = [foot for foot in FOOT_NAMES if foot not in feet]
     extra = [foot for foot in feet if foot not in FOOT_NAMES]
     if missing or extra:
         raise InputError(f"feet must map exactly {', '.join(FOOT_NAMES)}; "
                          f"missing {missing or 'none'}, unknown {extra or 'none'}")
-    importer = _Importer(urdf_path, srdf_path, feet, state)
+    importer = _Importer(urdf_path, srdf_path, feet, state, base_height)
     pin = importer.pin
-    source = f"{urdf_label} + {srdf_label} state '{state}' (pinocchio {pin.__version__})"
+    if srdf_path is None:
+        standing = (f"standing pose by IK, feet below the hips at "
+                    f"{100 * importer.standing_extension:.0f} % leg extension")
+    else:
+        standing = f"{srdf_label} state '{state}'"
+    source = f"{urdf_label} + {standing} (pinocchio {pin.__version__})"
     description = (f"{description}; SRB parameters derived from the URDF by "
                    f"`ciplan robot import` (see docs/robots.md)")
     return importer.derive(name, description, source, mu=mu,
