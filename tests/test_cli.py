@@ -306,3 +306,46 @@ def test_placeholders_are_upper_case_words():
                 continue
             assert param.metavar and re.fullmatch(r"[A-Z][A-Z0-9_ |\[\]]*", param.metavar), (
                 command.name, param.name, param.metavar)
+
+
+# --- the Python API's progress ------------------------------------------------------------
+
+
+def test_python_api_progress_goes_through_logging_and_can_be_off(monkeypatch, caplog, capsys):
+    import logging
+
+    import fake_planner
+
+    import ciplan
+
+    fake_planner.install(monkeypatch.setattr, failing={0})
+    with caplog.at_level(logging.INFO, logger="ciplan"):
+        ciplan.plan((1.0, 0.0, 0.0))
+    messages = [r.getMessage() for r in caplog.records if r.name == "ciplan"]
+    assert any(m.startswith("retry 1/1: the plan failed verification (dynamics") for m in messages)
+    caplog.clear()
+    fake_planner.install(monkeypatch.setattr, failing={0})
+    with caplog.at_level(logging.INFO, logger="ciplan"):
+        ciplan.plan((1.0, 0.0, 0.0), progress=False)
+    assert not [r for r in caplog.records if r.name == "ciplan"]
+    assert "retry" not in capsys.readouterr().err
+
+
+def test_python_api_progress_is_shown_without_logging_set_up(tmp_path):
+    """A script or notebook that never configured logging still sees the progress."""
+    script = textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(TESTS)!r})
+        import fake_planner, ciplan
+        fake_planner.install(setattr, failing={{0}})
+        ciplan.plan((1.0, 0.0, 0.0))
+        fake_planner.install(setattr, failing={{0}})
+        print("silent from here", file=sys.stderr)
+        ciplan.plan((1.0, 0.0, 0.0), progress=False)
+    """)
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                            cwd=tmp_path, timeout=120)
+    assert result.returncode == 0, result.stderr
+    shown, silent = result.stderr.split("silent from here")
+    assert "ciplan: retry 1/1: the plan failed verification" in shown
+    assert "retry" not in silent

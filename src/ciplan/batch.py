@@ -374,7 +374,7 @@ def default_planner(spec: GoalSpec) -> Plan:
     """The project's pipeline (``ciplan.pipeline.plan``); ``gait = trot`` fixes the schedule."""
     from ciplan.pipeline import plan
 
-    return plan(spec.goal, robot=spec.robot, config=spec.settings, seed=spec.seed,
+    return plan(spec.goal, robot=spec.robot, config=spec.settings, seed=spec.seed, progress=False,
                 gait=spec.gait)
 
 

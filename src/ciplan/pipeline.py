@@ -15,7 +15,9 @@ stored in the plan, sampled on the refinement grid, for comparison (the paper's 
 
 from __future__ import annotations
 
+import logging
 import math
+import sys
 import time
 from collections.abc import Callable
 
@@ -34,6 +36,9 @@ from ciplan.robots import Robot, load_robot
 from ciplan.settings import PlannerSettings, load_settings
 from ciplan.terrain import Terrain, load_terrain
 from ciplan.terrain.support import DETOUR, unsupported_point
+
+logger = logging.getLogger("ciplan")
+"""Progress of the Python API (INFO: stages and retries)."""
 
 _PROBLEM_CACHE: dict = {}
 """Built CasADi problems by (robot, structure) key, reused across calls in one process."""
@@ -88,14 +93,20 @@ def fixed_gait(name: str, robot: Robot, horizon: float, settings: PlannerSetting
 def plan(goal: Goal | tuple = (1.0, 0.0, 0.0), robot: str | Robot = "anymal_c",
          horizon: float | None = None, config: PlannerSettings | str | None = None,
          seed: int = 0, terrain: Terrain | str | None = None, modes: np.ndarray | None = None,
-         gait: str = "discover", progress: Callable[[str], None] | None = None) -> Plan:
+         gait: str = "discover", progress: Callable[[str], None] | bool = True) -> Plan:
     """Plan a motion to ``goal`` = Goal or (x, y[, yaw]) with yaw in rad (None: free yaw).
 
     ``gait`` "discover" runs the method; a named fixed gait ("trot") or explicit ``modes``
     (N, 4) on the refinement grid fix the contact schedule and skip discovery (MR alone is
     then a fixed-gait planner). ``terrain`` is a Terrain, a built-in name or a TOML file
     (None: flat ground); the robot starts standing on it at the origin, facing +x.
+
+    ``progress``: True (default) reports each stage and retry as an INFO record of the
+    ``logging`` logger "ciplan", printed on stderr when logging is not configured (so a
+    script or a notebook shows it); False is silent; a function is called with each
+    message instead.
     """
+    progress = progress_reporter(progress)
     robot = load_robot(robot)
     if not isinstance(goal, Goal):
         values = tuple(goal)
@@ -148,6 +159,21 @@ def attempt_failures(record: dict) -> list[str]:
     return ([f"{check['name']} {check['value']:.2g} {check['unit']} at {check['where']}"
              for check in record.get("failed_checks", [])]
             + [f"mode constraint: {text}" for text in record.get("mode_constraint_violations", [])])
+
+
+def progress_reporter(progress: Callable[[str], None] | bool | None):
+    """The function that reports progress messages (see :func:`plan`), or None (silent)."""
+    if callable(progress):
+        return progress
+    if not progress:
+        return None
+
+    def report(message: str) -> None:
+        logger.info(message)
+        if not logger.hasHandlers():  # logging is not set up: show it anyway
+            print(f"ciplan: {message}", file=sys.stderr, flush=True)
+
+    return report
 
 
 def retry_schedule(seed: int, retries: int) -> list[tuple[str, int]]:
