@@ -349,3 +349,56 @@ def test_python_api_progress_is_shown_without_logging_set_up(tmp_path):
     shown, silent = result.stderr.split("silent from here")
     assert "ciplan: retry 1/1: the plan failed verification" in shown
     assert "retry" not in silent
+
+
+# --- documents that must match the code ---------------------------------------------------
+
+DOCS = TESTS.parent / "docs"
+
+
+def test_plan_format_reader_reads_a_plan(tmp_path):
+    """The NumPy-only reader of docs/plan-format.md, run as written, on a saved plan."""
+    import re
+
+    import numpy as np
+
+    from ciplan.plan import load_plan
+
+    text = (DOCS / "plan-format.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    assert len([line for line in code.splitlines() if line.strip()]) <= 12
+    namespace: dict = {}
+    exec(compile(code, "plan-format.md", "exec"), namespace)  # noqa: S102 - our own document
+    path = standing_plan("anymal_c", horizon=0.4).save(tmp_path / "p.npz")
+    arrays, meta = namespace["read_plan"](path)
+    plan = load_plan(path)
+    for name in ("t", "base_position", "foot_force", "contact"):
+        np.testing.assert_array_equal(arrays[name], getattr(plan, name))
+    assert meta["goal"] == plan.goal and meta["format_version"] == 1
+    documented = set(re.findall(r"^\| `(\w+)` \| \(", text, re.M))
+    assert documented == set(arrays), "the array table of docs/plan-format.md is stale"
+    keys = set(re.findall(r"^\| `(\w+)` \| (?:string|integer|object|list) \|", text, re.M))
+    assert keys == set(meta), "the meta table of docs/plan-format.md is stale"
+
+
+def test_docs_robots_table_is_the_robot_files(capsys):
+    """docs/robots.md shows the robot files' numbers (it said 1.00 m/s for ANYmal C's 1.63)."""
+    code, table, _ = run_cli(["robots", "--markdown"], capsys)
+    assert code == 0
+    assert table in (DOCS / "robots.md").read_text(), (
+        "docs/robots.md is stale: paste the output of 'ciplan robots --markdown'")
+    assert "| `anymal_c` | ANYbotics ANYmal C | 52.13 |" in table and "1.63 / 0.81" in table
+
+
+def test_report_shows_every_attempt(monkeypatch):
+    pytest.importorskip("plotly")
+    import fake_planner
+
+    import ciplan
+    from ciplan.viz.report import report_html
+
+    fake_planner.install(monkeypatch.setattr, failing={0})
+    page = report_html(ciplan.plan((1.0, 0.0, 0.0), progress=False))
+    assert "<h2>Attempts</h2>" in page and "Stages of attempt 1" in page
+    assert "failed_verification" in page and "dynamics" in page
+    assert "MR solve (discovery)" in page  # the first attempt's stages are kept

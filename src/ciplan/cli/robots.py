@@ -16,12 +16,42 @@ from ciplan.cli._paths import output_file
 from ciplan.errors import InputError
 
 
+def robots_markdown() -> str:
+    """The shipped robots as a Markdown table, from their robot files (docs/robots.md)."""
+    import numpy as np
+
+    from ciplan.robots import load_robot, shipped_robots
+    from ciplan.robots.urdf_import import ERD_ROBOTS
+
+    lines = ["| name | robot | mass kg | inertia diag kg·m² | CoM height m | f_N max N | "
+             "v max horizontal / vertical m/s | min swing s | foot frames LH, RH, LF, RF |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for name in shipped_robots():
+        robot = load_robot(name)
+        frames = ", ".join(f"`{frame}`" for frame in ERD_ROBOTS[name].feet.values()) \
+            if name in ERD_ROBOTS else "—"
+        lines.append(
+            f"| `{name}` | {robot.description.split(';')[0]} | {robot.mass:.2f} | "
+            + ", ".join(f"{v:.3f}" for v in np.diag(robot.inertia_matrix))
+            + f" | {robot.nominal_base_height:.3f} | {robot.max_normal_force:.0f} | "
+            f"{robot.max_foot_velocity:.2f} / {robot.max_foot_vertical_velocity:.2f} | "
+            f"{robot.min_swing_duration:.3f} | {frames} |")
+    return "\n".join(lines) + "\n"
+
+
 @app.command("robots")
-def robots_command():
+def robots_command(
+    as_markdown: Annotated[bool, typer.Option(
+        "--markdown", help="a Markdown table (the one in docs/robots.md)")] = False,
+):
     """List the shipped robots with mass, inertia and nominal stance (sources below)."""
     import numpy as np
 
     from ciplan.robots import load_robot, shipped_robots
+
+    if as_markdown:
+        typer.echo(robots_markdown(), nl=False)
+        return
 
     table = Table(title="shipped robots (SRB parameters from their URDF)", box=None,
                   pad_edge=False, header_style="bold underline")
@@ -41,7 +71,7 @@ def robots_command():
                       f"{robot.max_foot_velocity:.2f}", f"{robot.min_swing_duration:.3f}")
         sources.append(f"{name}: {robot.source or 'unknown'}")
     console.print(table)
-    console.print("sources:\n  " + "\n  ".join(sources), highlight=False, soft_wrap=True)
+    console.print("sources:\n  " + "\n  ".join(sources), highlight=False)
 
 
 def _parse_feet(text: str | None) -> dict[str, str] | None:

@@ -154,6 +154,34 @@ def stages_table(stages: list) -> str:
     return out
 
 
+def attempts_section(plan) -> str:
+    """Every attempt of the retry policy: verdict and failed checks, then the stages of each
+    attempt that did not make the plan (the plan's own stages are the table above)."""
+    attempts = [a for a in (getattr(plan, "attempts", None) or []) if isinstance(a, dict)]
+    if len(attempts) < 2:
+        return ""
+    rows = []
+    for record in attempts:
+        failed = "; ".join(f"{c.get('name')} {_format(c.get('value'))} {c.get('unit', '')} at "
+                           f"{c.get('where', '')}" for c in record.get("failed_checks") or [])
+        failed += "".join(f"; mode constraint: {text}"
+                          for text in record.get("mode_constraint_violations") or [])
+        status = str(record.get("status"))
+        verdict = "pass" if status == "verified" else "fail"
+        rows.append([_cell(int(record.get("attempt", 0)) + 1), _cell(record.get("start")),
+                     _cell(record.get("seed")),
+                     f'<td class="{verdict}">{html.escape(status)}</td>',
+                     _cell(failed.strip("; ") or "—"), _cell(record.get("wall_time"), True)])
+    parts = ["<h2>Attempts</h2>", '<p class="muted">The retry policy planned again after a '
+             "failed verification (docs/plan-format.md, <code>attempts</code>).</p>",
+             _table(["attempt", "start", "seed", "status", "failed checks", "wall time [s]"],
+                    rows)]
+    for record in attempts[:-1]:
+        parts.append(f"<h3>Stages of attempt {int(record.get('attempt', 0)) + 1}</h3>"
+                     + stages_table(record.get("stages")))
+    return "".join(parts)
+
+
 def _verification_section(plan) -> tuple[str, str]:
     """(summary HTML, checks HTML) from the verifier; a failure to run is shown, not raised."""
     try:
@@ -252,6 +280,7 @@ def report_html(plan, title: str | None = None) -> str:
 <p>Verifier: {summary}</p>
 <h2>Plan</h2>{_overview(plan)}
 <h2>Stages</h2>{stages_table(plan.stages)}
+{attempts_section(plan)}
 <h2>Verification</h2>{checks}
 <h2>3D view</h2>
 <p class="muted">Drag to rotate, scroll to zoom; ▶ Play animates, the slider picks a time.
