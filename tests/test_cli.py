@@ -402,3 +402,45 @@ def test_report_shows_every_attempt(monkeypatch):
     assert "<h2>Attempts</h2>" in page and "Stages of attempt 1" in page
     assert "failed_verification" in page and "dynamics" in page
     assert "MR solve (discovery)" in page  # the first attempt's stages are kept
+
+
+# --- the simulation video -----------------------------------------------------------------
+
+
+@pytest.mark.sim
+def test_simulate_writes_the_video_format_asked_for_and_nothing_else(plan_file, tmp_path,
+                                                                     capsys):
+    """An .mp4 is an MP4 (not a GIF beside it), and another file of the same stem is kept."""
+    pytest.importorskip("ciplan.sim")  # first: it picks MuJoCo's OpenGL backend
+    pytest.importorskip("mujoco")
+    (tmp_path / "out.gif").write_bytes(b"someone else's GIF")
+    settings = tmp_path / "sim.toml"
+    settings.write_text("settle_time = 0.0\nvideo_width = 160\nvideo_height = 120\n")
+    code, out, err = run_cli(["simulate", str(plan_file), "--video", str(tmp_path / "out.mp4"),
+                              "--settings", str(settings), "--json"], capsys)
+    assert code == 0, err
+    assert (tmp_path / "out.gif").read_bytes() == b"someone else's GIF"
+    import json
+
+    report = json.loads(out)
+    if report["video"] is None:
+        pytest.skip(f"no OpenGL here: {report['rendering']}")
+    assert (tmp_path / "out.mp4").read_bytes()[4:8] == b"ftyp"  # an MP4 container
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.gif", "out.mp4", "sim.toml"]
+
+
+def test_simulate_checks_the_video_before_the_simulation(plan_file, tmp_path, capsys,
+                                                         monkeypatch):
+    """An unwritable or unsupported video path ends the command before MuJoCo runs."""
+    pytest.importorskip("ciplan.sim")
+    import ciplan.sim.run
+
+    def tripwire(*args, **kwargs):
+        raise AssertionError("the simulation ran")
+
+    monkeypatch.setattr(ciplan.sim.run, "load_models", tripwire)
+    for video, message in (("/proc/out.gif", "cannot write video"),
+                           (str(tmp_path / "out.avi"), "must end in .mp4 or .gif"),
+                           (str(tmp_path / "no" / "out.gif"), "does not exist")):
+        code, _, err = run_cli(["simulate", str(plan_file), "--video", video], capsys)
+        assert code == 2 and message in err, err

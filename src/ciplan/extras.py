@@ -3,7 +3,7 @@ input, not a bug: the user is told which extra to install and how)."""
 
 from __future__ import annotations
 
-import importlib
+import importlib.util
 
 from ciplan.errors import InputError
 
@@ -34,17 +34,22 @@ def missing_extra(extra: str, module: str, purpose: str) -> MissingExtraError:
 
 
 def require_extra(extra: str, purpose: str) -> None:
-    """Import the modules of ``extra``; raise MissingExtraError naming it when one is absent.
+    """Raise MissingExtraError naming ``extra`` when one of its modules is not installed.
 
     Called at the start of a command, before any work, so that a missing extra stops the
-    command at once (not after a 30 s solve).
+    command at once (not after a 30 s solve). The modules are found, not imported: MuJoCo,
+    for one, picks its OpenGL backend when first imported, which ``ciplan.sim`` sets up.
     """
     for module in EXTRA_MODULES[extra]:
-        try:
-            importlib.import_module(module)
-        except ModuleNotFoundError as error:
-            missing = (error.name or module).split(".")[0]
-            raise missing_extra(extra, missing, purpose) from None
+        if not _installed(module):
+            raise missing_extra(extra, module, purpose)
+
+
+def _installed(module: str) -> bool:
+    try:
+        return importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):  # a broken installation counts as missing
+        return False
 
 
 def extra_of_module(name: str | None) -> str | None:

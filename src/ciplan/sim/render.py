@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ciplan._atomic import check_writable
+from ciplan._atomic import atomic_path, check_writable
 from ciplan.errors import OutputError
 
 VIDEO_SUFFIXES = (".mp4", ".gif")
@@ -64,13 +64,14 @@ class VideoRecorder:
         self.frames.append(self.renderer.render().copy())
 
     def close(self) -> Path:
-        """Write the video in the format its name asks for."""
+        """Write the video in the format its name asks for (atomically: the old file or the
+        new one, never a torn one)."""
         import imageio.v2 as imageio
 
         self.renderer.close()
-        path = self.path
-        if path.suffix.lower() == ".mp4":
-            imageio.mimwrite(path, self.frames, fps=self.fps, macro_block_size=1)
-        else:
-            imageio.mimwrite(path, self.frames, duration=1.0 / self.fps, loop=0)
-        return path
+        with atomic_path(self.path) as tmp:
+            if self.path.suffix.lower() == ".mp4":
+                imageio.mimwrite(tmp, self.frames, fps=self.fps, macro_block_size=1)
+            else:
+                imageio.mimwrite(tmp, self.frames, duration=1.0 / self.fps, loop=0)
+        return self.path
