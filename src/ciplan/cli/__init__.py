@@ -19,15 +19,14 @@ from rich.markup import escape
 
 # Each command module registers its commands on ``app`` when imported (one per group).
 from ciplan.cli import batch, config, plan, robots, sim, verify, viz  # noqa: F401
-from ciplan.cli._app import app, error_console, run_state
+from ciplan.cli._app import RunState, app, error_console
 from ciplan.errors import CiplanError, InputError
 from ciplan.extras import extra_of_module, missing_extra
 
 __all__ = ["app", "main"]
 
 
-def _interrupted_message() -> str:
-    written = run_state.written
+def _interrupted_message(written: list[str]) -> str:
     if written:
         return ("interrupted (Ctrl-C): stopped after writing " + ", ".join(written)
                 + "; nothing else was written")
@@ -93,6 +92,10 @@ def _goal_yaw_as_option(args: list[str]) -> list[str]:
     return args
 
 
+def _say(line: str) -> None:
+    error_console.print(line, highlight=False, soft_wrap=True, markup=False)
+
+
 def _missing_extra(error: BaseException) -> str | None:
     """The extra that would provide the module whose absence raised ``error``, or None."""
     return extra_of_module(error.name) if isinstance(error, ModuleNotFoundError) else None
@@ -123,12 +126,12 @@ def main(argv: Optional[list[str]] = None) -> None:
     ``ciplan --debug COMMAND ...`` shows the traceback instead of the one-line message.
     """
     exits, usage_errors, aborts = _click_exception_types()
-    run_state.debug, run_state.interrupted, run_state.written = False, False, []
+    state = RunState()
     args = sys.argv[1:] if argv is None else list(argv)
     command = typer.main.get_command(app)
     try:
         args = _goal_yaw_as_option(args)
-        with command.make_context("ciplan", args) as context:
+        with command.make_context("ciplan", args, obj=state) as context:
             command.invoke(context)
         code = 0
     except exits as exit_:
@@ -137,22 +140,22 @@ def main(argv: Optional[list[str]] = None) -> None:
         _usage_error(error)
         code = error.exit_code
     except (KeyboardInterrupt, *aborts):
-        if run_state.debug:
+        if state.debug:
             raise
-        error_console.print(_interrupted_message(), highlight=False, soft_wrap=True)
+        _say(_interrupted_message(state.written))
         code = 130
     except CiplanError as error:
-        if run_state.debug:
+        if state.debug:
             raise
-        if run_state.interrupted:  # a solve stopped by Ctrl-C, reported as a failed stage
-            error_console.print(_interrupted_message(), highlight=False, soft_wrap=True)
+        if state.interrupted:  # a solve stopped by Ctrl-C, reported as a failed stage
+            _say(_interrupted_message(state.written))
             code = 130
         else:
             error_console.print(f"[bold red]error:[/] {escape(str(error))}", highlight=False,
                                 soft_wrap=True)
             code = error.exit_code
     except OSError as error:
-        if run_state.debug:
+        if state.debug:
             raise
         if error.errno == errno.EPIPE:  # output piped into a reader that stopped (e.g. head)
             sys.stderr = open(os.devnull, "w")
@@ -163,7 +166,7 @@ def main(argv: Optional[list[str]] = None) -> None:
             highlight=False, soft_wrap=True)
         code = 2
     except Exception as error:  # noqa: BLE001 - the last resort: one line, not a traceback
-        if run_state.debug:
+        if state.debug:
             raise
         error_console.print(escape(_unexpected_error_line(error)), highlight=False,
                             soft_wrap=True)

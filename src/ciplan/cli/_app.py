@@ -38,8 +38,10 @@ class RunState:
     written: list[str] = field(default_factory=list)
 
 
-run_state = RunState()
-"""The current run's state; :func:`ciplan.cli.main` resets it at the start of every run."""
+def run_state(context: typer.Context) -> RunState:
+    """The state of this run: made by :func:`ciplan.cli.main` and handed to every command
+    through the Typer context (a fresh one when a test invokes the app directly)."""
+    return context.ensure_object(RunState)
 
 
 def _print_version(requested: bool) -> None:
@@ -52,12 +54,13 @@ def _print_version(requested: bool) -> None:
 
 @app.callback()
 def _options(
+    context: typer.Context,
     debug: Annotated[bool, typer.Option("--debug", help="show tracebacks")] = False,
     version: Annotated[bool, typer.Option(
         "--version", callback=_print_version, is_eager=True,
         help="print the version and exit")] = False,
 ):
-    run_state.debug = debug
+    run_state(context).debug = debug
 
 
 console = Console(log_path=False)
@@ -66,7 +69,7 @@ error_console = Console(stderr=True)
 
 
 @contextlib.contextmanager
-def interruptible():
+def interruptible(state: RunState):
     """Ctrl-C during a solve: remember it, and raise KeyboardInterrupt as Python would.
 
     CasADi catches the KeyboardInterrupt raised inside IPOPT and returns a failed solve
@@ -81,7 +84,7 @@ def interruptible():
 
     def handler(signum, frame):
         event.set()
-        run_state.interrupted = True
+        state.interrupted = True
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGINT, handler)

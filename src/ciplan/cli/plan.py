@@ -9,7 +9,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from ciplan.cli._app import app, console, error_console, interruptible, run_state
+from ciplan.cli._app import RunState, app, console, error_console, interruptible, run_state
 from ciplan.cli._paths import output_file
 from ciplan.errors import InputError
 from ciplan.extras import require_extra
@@ -51,6 +51,7 @@ def _stage_table(stages: list[dict], title: str = "stages") -> Table:
 
 @app.command("plan")
 def plan_command(
+    context: typer.Context,
     goal: Annotated[tuple[float, float], typer.Option(
         "--goal", metavar="X Y [YAW]", help="goal base position at the end of the horizon, m, "
         "and optionally the yaw, rad (the same as --yaw)")] = (1.0, 0.0),
@@ -104,8 +105,10 @@ def plan_command(
     goal_tuple = (goal[0], goal[1], None if free_yaw else (0.0 if yaw is None else yaw))
     started = time.perf_counter()
     show = not (as_json or quiet)
+    state = run_state(context)
     result = _run_planner(goal_tuple, dict(robot=robot, horizon=horizon, config=config,
-                                           seed=seed, gait=gait), show, started, make_plan)
+                                           seed=seed, gait=gait), show, started, make_plan,
+                          state)
     from ciplan.verify import verify
 
     verification = verify(result)
@@ -116,7 +119,7 @@ def plan_command(
     saved = verified or save_infeasible
     if saved:
         result.save(out)
-        run_state.written.append(str(out))
+        state.written.append(str(out))
     if as_json:
         typer.echo(json.dumps({
             "status": result.status, "plan_file": str(out) if saved else None,
@@ -135,7 +138,7 @@ def plan_command(
         from ciplan.viz.report import write_report
 
         write_report(result, report)
-        run_state.written.append(str(report))
+        state.written.append(str(report))
         if not as_json:
             console.print(f"report written to {report}", highlight=False, soft_wrap=True)
     if simulate:
@@ -148,14 +151,15 @@ def plan_command(
             raise typer.Exit(1)
 
 
-def _run_planner(goal: tuple, options: dict, show: bool, started: float, make_plan):
+def _run_planner(goal: tuple, options: dict, show: bool, started: float, make_plan,
+                 state: RunState):
     """The planner with a live status line (and one log line per stage) when ``show``."""
     import contextlib
     import time
 
     from ciplan.transcription.nlp import set_iteration_listener
 
-    with interruptible() as interrupted, (
+    with interruptible(state) as interrupted, (
             console.status("planning") if show else contextlib.nullcontext()) as status:
         def progress(message: str) -> None:
             if interrupted.is_set():  # the solver swallowed the Ctrl-C: stop at the next stage

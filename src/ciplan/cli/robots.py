@@ -88,6 +88,7 @@ def _parse_feet(text: str | None) -> dict[str, str] | None:
 
 @robot_app.command("import")
 def import_command(
+    context: typer.Context,
     robot: Annotated[str, typer.Argument(
         metavar="ROBOT",
         help="an example-robot-data quadruped (anymal_c, anymal_b, hyq, go1) or a .urdf path")],
@@ -132,7 +133,7 @@ def import_command(
                               max_normal_force=max_normal_force,
                               max_foot_velocity=max_foot_velocity, base_height=base_height)
     write_robot(derivation, out)
-    run_state.written.append(str(out))
+    run_state(context).written.append(str(out))
     result = derivation.robot
     console.print(f"wrote {out}: {result.name}, {result.mass:.2f} kg, CoM height "
                   f"{result.nominal_base_height:.3f} m, leg length "

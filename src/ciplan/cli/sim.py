@@ -14,6 +14,7 @@ from ciplan.cli._app import PlanArgument, app, console, run_state
 
 @app.command("simulate")
 def simulate_command(
+    context: typer.Context,
     plan_file: PlanArgument,
     robot: Annotated[str | None, typer.Option(
         "--robot", metavar="NAME", help="robot whose MuJoCo model is simulated [default: the "
@@ -55,7 +56,7 @@ def simulate_command(
     locate_description(robot)  # a robot without a MuJoCo model: exit 2 before the work
     report = simulate(plan, robot=robot, video=video, settings=settings)
     if report.video:
-        run_state.written.append(report.video)
+        run_state(context).written.append(report.video)
     if as_json:
         typer.echo(json.dumps(report.to_dict(), indent=2))
     else:
