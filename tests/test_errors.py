@@ -54,6 +54,7 @@ def files(tmp_path_factory) -> dict[str, Path]:
     """Every file the cases refer to, by placeholder name."""
     d = tmp_path_factory.mktemp("inputs")
     good = standing_plan("anymal_c", horizon=0.4).save(d / "good.npz")
+    standing_plan("go1", horizon=0.4).save(d / "good_go1.npz")
     data = good.read_bytes()
     (d / "truncated.npz").write_bytes(data[: len(data) // 2])
     (d / "garbage.npz").write_bytes(b"this is not a plan file at all " * 20)
@@ -71,8 +72,9 @@ def files(tmp_path_factory) -> dict[str, Path]:
     np.savez(d / "badjson.npz", **arrays)
 
     configs = {
-        "cfg_unknown_key": "[solver]\nbogus = 1\n",
+        "cfg_unknown_key": "[solver]\nmax_iteration = 1\n",
         "cfg_unknown_table": "[solvers]\nmax_iterations = 10\n",
+        "cfg_unknown_far": "[solver]\nbogus = 1\n",
         "cfg_string_for_int": '[solver]\nmax_iterations = "3000"\n',
         "cfg_float_for_int": "[solver]\nmax_iterations = 3.5\n",
         "cfg_bool_for_float": "[refinement]\ndt = true\n",
@@ -95,6 +97,7 @@ def files(tmp_path_factory) -> dict[str, Path]:
     _robot_file(d / "robot_mass_nan.toml", "mass", "nan")
     _robot_file(d / "robot_mu_string.toml", "mu", '"high"')
     (d / "robot_broken.toml").write_text("name = 'x'\n[feet\n")
+    (d / "goals_csv.csv").write_text("x,y\n0.5,0\n")
     (d / "a_file").write_text("a plain file, used where a folder is expected\n")
     (d / "sim_bad.toml").write_text("[controller\n")
     return {path.stem: path for path in d.iterdir()} | {"tmp": d}
@@ -129,8 +132,9 @@ CASES = [
     ("plan-robot-mu-string", ["plan", "--robot", "{robot_mu_string}"], "field 'mu': Input should be a valid number", 2),
     ("plan-robot-bad-toml", ["plan", "--robot", "{robot_broken}"], "not valid TOML", 2),
     # --- plan: config files
-    ("plan-config-unknown-key", ["plan", "--config", "{cfg_unknown_key}"], "field 'solver.bogus': Extra inputs are not permitted (got 1)", 2),
-    ("plan-config-unknown-table", ["plan", "--config", "{cfg_unknown_table}"], "field 'solvers': Extra inputs are not permitted", 2),
+    ("plan-config-unknown-key", ["plan", "--config", "{cfg_unknown_key}"], "unknown key 'solver.max_iteration' (did you mean 'solver.max_iterations'?); 'ciplan config --defaults' lists every setting", 2),
+    ("plan-config-unknown-table", ["plan", "--config", "{cfg_unknown_table}"], "unknown key 'solvers' (did you mean 'solver'?)", 2),
+    ("plan-config-unknown-far", ["plan", "--config", "{cfg_unknown_far}"], "unknown key 'solver.bogus'; 'ciplan config --defaults' lists every setting", 2),
     ("plan-config-string-for-int", ["plan", "--config", "{cfg_string_for_int}"], "field 'solver.max_iterations': Input should be a valid integer (got '3000')", 2),
     ("plan-config-float-for-int", ["plan", "--config", "{cfg_float_for_int}"], "field 'solver.max_iterations': Input should be a valid integer (got 3.5)", 2),
     ("plan-config-bool-for-float", ["plan", "--config", "{cfg_bool_for_float}"], "field 'refinement.dt': Input should be a valid number (got True)", 2),
@@ -148,9 +152,15 @@ CASES = [
     # --- plan: outputs are checked before any solve
     ("plan-out-folder", ["plan", "--out", "{tmp}"], "is a folder, expected a file name", 2),
     ("plan-out-under-file", ["plan", "--out", "{a_file}/plan.npz"], "is not a folder", 2),
+    ("plan-out-suffix", ["plan", "--out", "plan.txt"], "--out plan.txt: expected a file name ending in .npz", 2),
+    ("plan-out-missing-folder", ["plan", "--out", "/nonexistent/dir/plan.npz"], "folder /nonexistent/dir does not exist; create it first", 2),
+    ("plan-report-missing-folder", ["plan", "--report", "{tmp}/nowhere/r.html"], "does not exist; create it first", 2),
     ("plan-report-suffix", ["plan", "--report", "{tmp}/r.txt"], "expected a file name ending in .html", 2),
     ("plan-report-under-file", ["plan", "--report", "{a_file}/r.html"], "is not a folder", 2),
     ("plan-usage-error", ["plan", "--horizon", "soon"], "Invalid value for '--horizon'", 2),
+    ("plan-unknown-option", ["plan", "--bogus"], "no such option --bogus; see 'ciplan plan --help'", 2),
+    ("plan-misspelt-option", ["plan", "--horizn", "3"], "no such option --horizn (did you mean --horizon?)", 2),
+    ("plan-flag-given-a-value", ["plan", "--free-yaw", "true"], "unexpected extra argument", 2),
     # --- verify: plan files
     ("verify-missing", ["verify", "{tmp}/nope.npz"], "plan file not found", 2),
     ("verify-folder", ["verify", "{plan_dir}"], "is a folder, expected a .npz plan file", 2),
@@ -170,20 +180,31 @@ CASES = [
     ("plot-bad-format", ["plot", "{good}", "--out", "{tmp}/figs", "--format", "gif"], "--format gif: choose from", 2),
     ("view-missing", ["view", "{tmp}/nope.npz", "--out", "{tmp}/v.html"], "plan file not found", 2),
     ("view-out-folder", ["view", "{good}", "--out", "{tmp}"], "is a folder", 2),
-    ("view-out-suffix", ["view", "{good}", "--out", "{tmp}/v.png"], "expected a file ending in .html", 2),
+    ("view-out-suffix", ["view", "{good}", "--out", "{tmp}/v.png"], "expected a file name ending in .html", 2),
     ("view-out-under-file", ["view", "{good}", "--out", "{a_file}/v.html"], "is not a folder", 2),
+    ("view-out-missing-folder", ["view", "{good}", "--out", "{tmp}/nowhere/v.html"], "does not exist; create it first", 2),
+    ("plot-out-missing-parent", ["plot", "{good}", "--out", "{tmp}/nowhere/figs"], "does not exist; create it first", 2),
     ("view-force-scale", ["view", "{good}", "--out", "{tmp}/v.html", "--force-scale", "0"], "--force-scale 0.0: must be positive", 2),
     ("report-truncated", ["report", "{truncated}", "--out", "{tmp}/r.html"], "damaged or truncated", 2),
     ("report-out-under-file", ["report", "{good}", "--out", "{a_file}/r.html"], "is not a folder", 2),
     # --- simulate (the checks before MuJoCo is needed)
     ("simulate-missing", ["simulate", "{tmp}/nope.npz"], "plan file not found", 2),
-    ("simulate-video-suffix", ["simulate", "{good}", "--video", "{tmp}/v.avi"], "--video must end in .mp4 or .gif", 2),
+    ("simulate-video-suffix", ["simulate", "{good}", "--video", "{tmp}/v.avi"], "v.avi: must end in .mp4 or .gif", 2),
+    ("simulate-video-no-folder", ["simulate", "{good}", "--video", "{tmp}/nowhere/v.gif"], "does not exist; create it first", 2),
+    ("simulate-video-under-file", ["simulate", "{good}", "--video", "{a_file}/v.gif"], "is not a folder", 2),
+    ("simulate-video-unwritable", ["simulate", "{good}", "--video", "/proc/v.gif"], "cannot write video /proc/v.gif", 2),
+    ("simulate-robot-without-model", ["simulate", "{good_go1}"], "robot 'go1' cannot be simulated yet", 2),
     ("simulate-bad-settings", ["simulate", "{good}", "--settings", "{sim_bad}"], "sim_bad.toml", 2),
     # --- robot import (the checks before the URDF is read)
     ("robot-import-mu-zero", ["robot", "import", "anymal_c", "--out", "{tmp}/r.toml", "--mu", "0"], "--mu must be positive", 2),
     ("robot-import-mu-nan", ["robot", "import", "anymal_c", "--out", "{tmp}/r.toml", "--mu", "nan"], "--mu must be positive, got nan", 2),
+    # --- config
+    ("config-neither", ["config"], "give either --defaults", 2),
+    ("config-both", ["config", "--defaults", "--config", "{cfg_nan}"], "give either --defaults", 2),
+    ("config-checks-the-file", ["config", "--config", "{cfg_unknown_key}"], "did you mean 'solver.max_iterations'?", 2),
     # --- batch
     ("batch-missing-goals", ["batch", "{tmp}/nope.csv", "--out", "{tmp}/b"], "goal list not found", 2),
+    ("batch-out-missing-parent", ["batch", "{goals_csv}", "--out", "{tmp}/nowhere/runs"], "does not exist; create it first", 2),
     ("batch-not-a-goal-list", ["batch", "{garbage}", "--out", "{tmp}/b"], "goal list must be a .csv or .toml file", 2),
 ]
 
@@ -230,9 +251,8 @@ def test_bad_input_gives_one_line_and_exit_code(argv, fragment, code, files, cap
     assert fragment in err, err
     assert NO_TRACEBACK not in err
     assert "allow_pickle" not in err and "Errno" not in err
-    if "Invalid value" not in fragment:  # Typer's usage errors are boxed, several lines
-        assert err.strip().count("\n") == 0, err
-        assert err.startswith("error: "), err
+    assert err.strip().count("\n") == 0, err
+    assert err.startswith("error: "), err
     assert sorted(p.name for p in files["tmp"].iterdir()) == before, "an output was written"
 
 

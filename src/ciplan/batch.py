@@ -40,9 +40,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any
-
-import typer
+from typing import TYPE_CHECKING, Any
 
 from ciplan._atomic import atomic_path, write_text_atomic
 from ciplan.errors import InputError, UnreachableGoalError
@@ -376,7 +374,7 @@ def default_planner(spec: GoalSpec) -> Plan:
     """The project's pipeline (``ciplan.pipeline.plan``); ``gait = trot`` fixes the schedule."""
     from ciplan.pipeline import plan
 
-    return plan(spec.goal, robot=spec.robot, config=spec.settings, seed=spec.seed,
+    return plan(spec.goal, robot=spec.robot, config=spec.settings, seed=spec.seed, progress=False,
                 gait=spec.gait)
 
 
@@ -625,7 +623,10 @@ def _cpu_count() -> int:
 def start_local_cluster(workers: int | None = None, **options):
     """A LocalCluster for batches: ``workers`` processes (default: the cores available) with
     one thread each, on loopback, no dashboard; a task whose worker dies is retried once
-    (``allowed-failures`` 1) and each worker holds only the task it runs (saturation 1)."""
+    (``allowed-failures`` 1) and each worker holds only the task it runs (saturation 1).
+
+    The scheduler's HTTP server (health checks) listens on a free port: with the default
+    8787 a second cluster on the machine would warn "Port 8787 is already in use"."""
     import dask
     from distributed import LocalCluster
 
@@ -635,7 +636,8 @@ def start_local_cluster(workers: int | None = None, **options):
                 "distributed.admin.tick.limit": "30s"}
     with dask.config.set(settings):
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                            host="127.0.0.1", dashboard_address=None,
+                            host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                            scheduler_kwargs={"dashboard": False},
                             silence_logs=logging.ERROR, **options)
 
 
@@ -877,52 +879,3 @@ def _progress_bar(enabled: bool, console):
                     TextColumn("running {task.fields[running]}"), RateColumn(),
                     TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
                     console=console, disable=not enabled)
-
-
-# --- command line ------------------------------------------------------------------------------
-
-def register(app) -> None:
-    """Add ``ciplan batch GOALS --out DIR`` to the Typer app."""
-    @app.command("batch")
-    def batch_command(
-        goals: Annotated[Path, typer.Argument(
-            metavar="GOALS", help="goal list: a CSV file, or a TOML file of goals or of a grid")],
-        out: Annotated[Path, typer.Option("--out", help="output folder (plans/, index)")],
-        workers: Annotated[int | None, typer.Option(
-            help="worker processes of the local cluster (default: cores available)")] = None,
-        scheduler: Annotated[str | None, typer.Option(
-            metavar="ADDRESS", help="use a running Dask cluster, e.g. tcp://host:8786")] = None,
-        time_limit: Annotated[float, typer.Option(
-            "--time-limit", metavar="S", help="wall-clock limit per goal, s")] = DEFAULT_TIME_LIMIT,
-        config: Annotated[Path | None, typer.Option(
-            help="planner settings TOML file (rows' overrides apply on top)")] = None,
-    ):
-        """Plan many goals on a Dask cluster: one plan per goal plus an index; resumable.
-
-        Exit code 0 when every goal is verified, 1 when any is not, 2 for a bad goal list.
-        """
-        from rich.console import Console
-
-        console = Console()
-        specs = load_goals(goals, config)
-        console.print(f"{len(specs)} goals from {goals}, results in {out}", highlight=False)
-        try:
-            summary = run_batch(specs, out, workers=workers, scheduler=scheduler,
-                                time_limit=time_limit, progress=True, console=console)
-        except BatchInterrupted as interrupt:
-            summary = interrupt.summary
-            console.print(summary.table())
-            Console(stderr=True).print(
-                f"interrupted: the finished goals are in {summary.index_csv}; rerun the same "
-                "command to resume", highlight=False)
-            raise typer.Exit(130) from None
-        console.print(summary.table())
-        failures = [row for row in summary.rows if row["status"] != "verified"]
-        for row in failures[:10]:
-            console.print(f"  {row['id']} (row {row['row']}): {row['status']}: "
-                          f"{row.get('reason') or ''}", highlight=False, soft_wrap=True)
-        if len(failures) > 10:
-            console.print(f"  ... and {len(failures) - 10} more (see the index)")
-        where = summary.index_parquet or summary.index_csv
-        console.print(f"index: {where} (and {summary.index_csv.name})", highlight=False)
-        raise typer.Exit(0 if summary.all_verified else 1)
