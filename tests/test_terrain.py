@@ -196,3 +196,20 @@ def test_planning_across_a_chimney_ends_at_once_with_a_clear_message():
 
     with pytest.raises(UnreachableGoalError, match="steeper than the friction cone"):
         ciplan.plan((3.0, 0.0, 0.0), horizon=4.0, terrain="towr_chimney")
+
+
+@pytest.mark.parametrize("text", ['[[wall]]\nx = [0, 1]\n', '[[box]]\nx = [2.0, 1.0]\nheight = 0.2\n',
+                                  '[grid]\nfile = "missing.npy"\nresolution = 0.1\n',
+                                  '[[box]]\nx = [0.0, 1.0]\nheight = nan\n'])
+def test_cli_bad_terrain_file_exits_2_with_one_line_and_no_plan(tmp_path, text):
+    import subprocess
+    import sys
+
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    out = tmp_path / "plan.npz"
+    result = subprocess.run([sys.executable, "-m", "ciplan.cli", "plan", "--terrain", str(path),
+                             "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    assert len(result.stderr.strip().splitlines()) == 1 and str(path) in result.stderr
+    assert not out.exists()

@@ -76,6 +76,9 @@ def plan_command(
     gait: Annotated[str, typer.Option(
         metavar="NAME", help="'discover' (the method) or a fixed gait for MR alone: "
         "'trot'")] = "discover",
+    terrain: Annotated[str, typer.Option(
+        metavar="NAME|FILE", help="a built-in terrain (flat, block, stairs, gap, slope, "
+        "v_trough, towr_chimney, towr_chimney_lr) or a terrain TOML file")] = "flat",
     as_json: Annotated[bool, typer.Option(
         "--json", help="print the outcome as JSON on stdout (no progress, no tables)")] = False,
     quiet: Annotated[bool, typer.Option(
@@ -101,13 +104,17 @@ def plan_command(
     if report is not None:
         output_file(report, "--report", (".html", ".htm"), "report")
         require_extra("viz", "ciplan plan --report")
+    from ciplan.terrain import load_terrain
+
+    terrain_model = load_terrain(terrain)  # a bad terrain file stops here, before any solve
     replacing = out.exists()
     goal_tuple = (goal[0], goal[1], None if free_yaw else (0.0 if yaw is None else yaw))
     started = time.perf_counter()
     show = not (as_json or quiet)
     state = run_state(context)
     result = _run_planner(goal_tuple, dict(robot=robot, horizon=horizon, config=config,
-                                           seed=seed, gait=gait), show, started, make_plan,
+                                           seed=seed, gait=gait, terrain=terrain_model), show,
+                          started, make_plan,
                           state)
     from ciplan.verify import verify
 
