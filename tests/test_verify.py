@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -16,9 +17,17 @@ import pytest
 from ciplan.errors import InputError, PlanFileError
 from ciplan.plan import load_plan
 from ciplan.robots import FOOT_NAMES
+from ciplan.terrain import Box, Terrain
 from ciplan.testing import standing_plan
-from ciplan.verify import (CheckResult, Tolerances, VerificationReport, complementarity_products,
-                           gait_ascii, gait_statistics, verify)
+from ciplan.verify import (
+    CheckResult,
+    Tolerances,
+    VerificationReport,
+    complementarity_products,
+    gait_ascii,
+    gait_statistics,
+    verify,
+)
 
 LH, RH, LF, RF = range(4)
 CIPLAN = [sys.executable, "-m", "ciplan.cli"]
@@ -100,7 +109,8 @@ def test_force_on_a_foot_in_the_air(standing):
     plan = variant(standing)
     plan.foot_position[:, LF, 2] += 0.05
     report = verify(plan)
-    assert failed_names(report) == {"contact_gap"}
+    assert failed_names(report) == {"contact_gap", "initial_state"}  # it starts in the air
+    assert check(report, "initial_state").where == "LF, k=0, t=0.00 s, foot_position z"
     worst = check(report, "contact_gap")
     assert worst.value == pytest.approx(0.05)
     assert worst.where.startswith("LF")
@@ -118,7 +128,7 @@ def test_contact_gap_names_foot_and_step(standing):
     path[18, 2] += 0.002
     report = verify(set_foot_path(plan, RF, path))
     assert failed_names(report) == {"contact_gap"}
-    assert check(report, "contact_gap").where == "RF, k=17"
+    assert check(report, "contact_gap").where == "RF, k=17, t=0.34 s"
     assert check(report, "contact_gap").value == pytest.approx(0.002)
 
 
@@ -140,7 +150,7 @@ def test_foot_below_ground(standing):
     plan = variant(standing)
     plan.foot_position[:, RH, 2] -= 0.005
     report = verify(plan)
-    assert failed_names(report) == {"penetration"}
+    assert failed_names(report) == {"penetration", "foot_path_penetration", "initial_state"}
     assert check(report, "penetration").value == pytest.approx(0.005)
     assert check(report, "penetration").where.startswith("RH")
 
@@ -152,7 +162,7 @@ def test_broken_dynamics_step(standing):
     assert failed_names(report) == {"dynamics"}
     worst = check(report, "dynamics")
     assert worst.value == pytest.approx(1e-3)
-    assert worst.where == "k=22, base_position z"
+    assert worst.where == "k=22, t=0.44 s, base_position z"
 
 
 def test_broken_foot_dynamics_names_the_foot(standing):
@@ -160,7 +170,7 @@ def test_broken_foot_dynamics_names_the_foot(standing):
     plan.foot_velocity[31, RH, 1] += 0.01
     report = verify(plan)
     assert failed_names(report) >= {"dynamics"}
-    assert check(report, "dynamics").where == "RH, k=30, foot_velocity y"
+    assert check(report, "dynamics").where == "RH, k=30, t=0.60 s, foot_velocity y"
 
 
 def test_small_dynamics_defect_within_tolerance(standing):
@@ -200,7 +210,7 @@ def test_goal_miss(standing):
     report = verify(plan)
     assert failed_names(report) == {"goal_position"}
     assert check(report, "goal_position").value == pytest.approx(0.2)
-    assert check(report, "goal_position").where == f"k={plan.n_intervals}"
+    assert check(report, "goal_position").where == f"k={plan.n_intervals}, t=1.00 s"
 
 
 def test_goal_yaw_miss_and_yaw_not_commanded(standing):
@@ -239,8 +249,9 @@ def test_modes_not_binary_and_disagreeing_with_forces(standing):
     plan.contact[5, RF] = 0.4
     plan.contact[30:40, LH] = 0.0
     report = verify(plan)
-    assert failed_names(report) == {"modes_binary"}
-    assert check(report, "modes_binary").where == "RF, k=5"
+    assert failed_names(report) == {"modes_binary", "shortest_swing"}  # 0.4: a one-step swing
+    assert check(report, "modes_binary").where == "RF, k=5, t=0.10 s"
+    assert check(report, "shortest_swing").where == "RF, k=5, t=0.10 s, swing of 0.020 s"
     assert check(report, "modes_binary").value == pytest.approx(0.4)
     assert report.gait["modes_disagree_steps"] == 11
     assert report.gait["from_modes"]["feet"]["LH"]["switches"] == 2
@@ -254,7 +265,7 @@ def test_kinematic_box(standing):
     below_com = plan.base_position[0, 2] - plan.foot_position[0, :, 2].min()
     plan.base_position[:, 2] += -box_bottom - below_com + 0.05
     report = verify(plan)
-    assert failed_names(report) == {"kinematic_box"}
+    assert failed_names(report) == {"kinematic_box", "initial_state"}  # base not at its height
     assert check(report, "kinematic_box").value == pytest.approx(0.05)
 
 
@@ -420,12 +431,19 @@ def test_tolerances_are_frozen_and_validated():
         Tolerances(rk4_substeps=0)
 
 
+def raise_foot(plan, foot: int, dz: float, ramp: int = 10):
+    """Lift a foot by dz (m), rising from sample 1 over ``ramp`` samples (dynamics kept; it
+    starts at rest where it stood, so the initial state stays the standing one)."""
+    path = plan.foot_position[:, foot].copy()
+    path[:, 2] += dz * np.clip((np.arange(len(path)) - 1) / ramp, 0.0, 1.0)
+    return set_foot_path(plan, foot, path)
+
+
 def test_looser_tolerance_accepts_a_defect(standing):
-    plan = variant(standing)
-    plan.foot_position[:, LF, 2] += 0.0005
+    plan = raise_foot(variant(standing), LF, 0.0005)
     assert verify(plan).passed  # 0.5 mm gap under load is within 1 mm
-    plan.foot_position[:, LF, 2] += 0.001
-    assert not verify(plan).passed
+    plan = raise_foot(variant(standing), LF, 0.0015)
+    assert failed_names(verify(plan)) == {"contact_gap"}
     assert verify(plan, Tolerances(contact_gap=2e-3)).passed
 
 
@@ -487,7 +505,7 @@ def test_cli_verify_json(standing, tmp_path):
     assert data["passed"] is False
     failed = [c for c in data["checks"] if not c["passed"]]
     assert [c["name"] for c in failed] == ["dynamics"]
-    assert failed[0]["where"] == "k=9, base_position z"
+    assert failed[0]["where"] == "k=9, t=0.18 s, base_position z"
 
     result = run_cli("verify", str(standing.save(tmp_path / "good.npz")), "--json")
     assert result.returncode == 0 and json.loads(result.stdout)["passed"] is True
@@ -503,7 +521,7 @@ def test_example_script_writes_a_passing_plan(tmp_path):
 
 def test_complementarity_products_on_a_sloped_terrain():
     """A plane rising along x with slope 1 (a ramp primitive): the contact frame is tilted."""
-    from ciplan.terrain import Ramp, Terrain
+    from ciplan.terrain import Ramp
 
     ramp = Terrain((Ramp(x=(-10.0, 10.0), height=(-10.0, 10.0)),), "ramp")
 
@@ -523,3 +541,80 @@ def test_complementarity_products_on_a_sloped_terrain():
     np.testing.assert_allclose(products["normal_force"], 10.0)
     np.testing.assert_allclose(products["tangential_speed"], np.sqrt(2.0))
     np.testing.assert_allclose(products["force_gap"], 0.5)
+
+
+# --- start, horizon, mode constraints (33), foot paths between samples ----------------------
+
+def test_initial_state_must_be_standing(standing):
+    plan = variant(standing)
+    plan.base_linear_velocity[0, 0] = 0.3  # starts moving (the dynamics break too)
+    report = verify(plan)
+    assert "initial_state" in failed_names(report)
+    assert check(report, "initial_state").where == "k=0, t=0.00 s, base_linear_velocity x"
+    assert check(report, "initial_state").value == pytest.approx(0.3)
+
+
+def test_horizon_of_the_goal(standing):
+    plan = variant(standing)
+    plan.goal = dict(plan.goal, horizon=1.2)
+    report = verify(plan)
+    assert failed_names(report) == {"horizon"}
+    assert check(report, "horizon").value == pytest.approx(0.2)
+    plan.goal.pop("horizon")
+    assert verify(plan).passed and verify(plan).info["horizon"] == "not commanded"
+
+
+def test_mode_constraints_of_the_plan(standing):
+    """Stance at the ends, fewest feet down (the plan's setting), shortest swing and stance."""
+    plan = variant(standing)
+    plan.contact[-1, LH] = 0.0
+    assert failed_names(verify(plan)) == {"stance_at_ends"}
+    assert check(verify(plan), "stance_at_ends").where == "LH, k=49, t=0.98 s"
+    plan = variant(standing)
+    plan.contact[10:25, RF] = 0.0  # a 0.3 s swing of an (unloaded-in-modes) foot
+    assert verify(plan).passed  # two feet down by default, and the swing is long enough
+    plan.settings = {"refinement": {"min_feet_in_contact": 4}}
+    report = verify(plan)
+    assert failed_names(report) == {"fewest_feet_in_contact"}
+    assert check(report, "fewest_feet_in_contact").where == ("k=10, t=0.20 s, 3 feet down, "
+                                                              "4 required")
+    plan = variant(standing)
+    plan.contact[10:25, RF] = 0.0
+    plan.contact[14:16, RF] = 1.0  # the swing split by a 0.04 s stance into 0.08 + 0.18 s
+    report = verify(plan)
+    assert failed_names(report) == {"shortest_swing", "shortest_stance"}
+    assert check(report, "shortest_swing").value == pytest.approx(
+        plan.robot["min_swing_duration"] - 0.08)
+    assert check(report, "shortest_stance").where == "RF, k=14, t=0.28 s, stance of 0.040 s"
+
+
+def test_foot_path_through_a_step_is_found():
+    """A foot that steps up onto a 0.1 m step: every sample is above the terrain, but the
+    straight path between two of them cuts through the step's edge (the plan's own states
+    are piecewise linear), unless the foot is lifted high enough first."""
+    plan = standing_plan("anymal_c", horizon=1.0, dt=0.1)
+    x_lf = plan.foot_position[0, LF, 0]
+    step = Box(x=(x_lf + 0.02, math.inf), height=0.1, edge=0.0)  # a sharp 0.1 m step
+    plan.terrain = Terrain((step,), "step").describe()
+    path = plan.foot_position[:, LF].copy()
+    path[3, 2] = 0.03                     # up 3 cm, still in front of the edge
+    path[4:, 0] = x_lf + 0.1              # then over the edge, 3 cm above the step ...
+    path[4, 2], path[5:, 2] = 0.13, 0.1   # ... and down onto it
+    plan.foot_force[:, LF] = 0.0
+    report = verify(set_foot_path(plan, LF, path))
+    assert "penetration" not in failed_names(report)  # every sample is above the terrain
+    worst = check(report, "foot_path_penetration")
+    assert not worst.passed
+    assert worst.value == pytest.approx(0.1 - (0.03 + 0.1 * 5 / 21))  # first point past the edge
+    assert worst.where == "LF, k=3, t=0.30 s, 0.24 of the way to k=4"
+    path[3, 2] = 0.15                     # lifted above the step first: the path clears it
+    assert check(verify(set_foot_path(plan, LF, path)), "foot_path_penetration").passed
+
+
+def test_report_round_trips_through_its_dict(standing):
+    plan = variant(standing)
+    plan.base_position[23, 2] += 1e-3
+    report = verify(plan)
+    again = VerificationReport.from_dict(json.loads(json.dumps(report.to_dict())))
+    assert again.passed is False and again.summary_line() == report.summary_line()
+    assert [c.where for c in again.checks] == [c.where for c in report.checks]

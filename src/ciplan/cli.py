@@ -181,16 +181,14 @@ def plan_command(
     contact = result.contact > 0.5
     console.print("gait (█ stance, · swing):")
     console.print(gait_ascii(contact, result.t), highlight=False)
-    from ciplan.verify import verify
+    from ciplan.verify import VerificationReport
 
-    verification = verify(result)
+    verification = VerificationReport.from_dict(result.verification)  # the planner's verdict
     console.print(verification.table())
     console.print(f"total wall time {time.perf_counter() - started:.1f} s")
     if result.status != "verified":
-        failed = ", ".join([f"{c.name} ({c.value:.2g} {c.unit} at {c.where})"
-                            for c in verification.failed()]
-                           + [f"mode constraint: {text}" for text in
-                              result.settings.get("mode_constraint_violations", [])])
+        failed = ", ".join(f"{c.name} ({c.value:.2g} {c.unit} at {c.where})"
+                           for c in verification.failed())
         if save_infeasible:
             result.save(out)
             _state["written"].append(str(out))

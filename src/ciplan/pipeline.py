@@ -1,8 +1,9 @@
 """goal → Plan: the continuation MD preliminary → MD main → MR, with progress and timing.
 
 ``plan(goal, robot, ...)`` validates the input, rejects plainly unreachable goals before any
-solve, runs the stages, verifies the result with the independent verifier and returns a
-Plan whose ``status`` is "verified" or "failed_verification".
+solve, runs the stages, verifies the result once with the independent verifier and returns a
+Plan whose ``status`` is exactly the verdict ("verified" when ``verify(plan).passed``, else
+"failed_verification") and whose ``verification`` holds the report (``to_dict``).
 
 Retry policy (``retry_schedule``): when the plan fails verification, the refinement runs
 again from the periodic guess itself (no discovery), then the whole continuation with the
@@ -172,9 +173,7 @@ def _plan_once(model: SRBModel, goal: Goal, settings: PlannerSettings, seed: int
         discovery=discovery_arrays)
     from ciplan.verify import verify
 
-    report = verify(result)
-    result.status = ("verified" if report.passed and not mr.mode_violations
-                     else "failed_verification")
+    report = verify(result)  # the single judge, run once: callers reuse plan.verification
+    result.status = "verified" if report.passed else "failed_verification"
     result.verification = report.to_dict()
-    result.settings["mode_constraint_violations"] = mr.mode_violations
     return result

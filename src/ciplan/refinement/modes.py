@@ -148,35 +148,3 @@ def trot_schedule(n_steps: int, dt: float, robot: Robot, period: float | None = 
         k += period_steps // 2
         pair = 1 - pair
     return modes
-
-
-def mode_constraint_violations(modes: np.ndarray, robot: Robot, dt: float,
-                               settings: RefinementSettings) -> list[str]:
-    """The constraints (33) that binary modes (N, 4) break, in words (empty: all hold).
-
-    Checked on every schedule that refinement returns (modes read as stance above 0.5), by
-    code apart from the NLP's: the fixed-mode re-solve no longer carries the constraints, and
-    a relaxed solve that stopped early need not satisfy them.
-    """
-    contact = np.asarray(modes) > 0.5
-    problems = []
-    if settings.stance_at_start and not contact[0].all():
-        problems.append("not all feet in stance at the start")
-    if settings.stance_at_end and not contact[-1].all():
-        problems.append("not all feet in stance at the end")
-    fewest = int(contact.sum(axis=1).min())
-    if fewest < settings.min_feet_in_contact:
-        problems.append(f"only {fewest} feet in contact at step {int(contact.sum(axis=1).argmin())}")
-    if settings.min_phase_durations:
-        limits = {False: steps_for(robot.min_swing_duration, dt),
-                  True: steps_for(robot.min_stance_duration, dt)}
-        for i, foot in enumerate(FOOT_NAMES):
-            column = contact[:, i]
-            changes = np.flatnonzero(column[1:] != column[:-1]) + 1
-            bounds = np.concatenate([[0], changes, [len(column)]])
-            for start, stop in zip(bounds[:-1], bounds[1:]):
-                interior = start > 0 and stop < len(column)
-                if interior and stop - start < limits[bool(column[start])]:
-                    kind = "stance" if column[start] else "swing"
-                    problems.append(f"{foot} {kind} of {(stop - start) * dt:.2f} s at step {start}")
-    return problems

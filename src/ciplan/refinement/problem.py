@@ -30,15 +30,17 @@ from ciplan.costs import N_REF, goal_vector, reference_columns, regularization, 
 from ciplan.discovery.problem import ipopt_options, set_terminal_box
 from ciplan.goal import Goal
 from ciplan.model.srb import LAYOUT, SRBModel
-from ciplan.refinement.modes import (add_mode_constraints, add_swing_clearance,
-                                     closest_valid_schedule, mode_constraint_violations,
-                                     steps_for)
+from ciplan.refinement.modes import (
+    add_mode_constraints,
+    add_swing_clearance,
+    closest_valid_schedule,
+    steps_for,
+)
 from ciplan.robots import FOOT_NAMES
 from ciplan.settings import DiscoverySettings, RefinementSettings, SolverSettings
 from ciplan.terrain import Terrain
 from ciplan.transcription.nlp import NLPBuilder, SolveStats
 from ciplan.transcription.splines import Trajectory
-
 
 BINARY_TOLERANCE = 1e-3
 """How far from 0 or 1 a relaxed mode may end for the plan to count as having binary modes."""
@@ -56,7 +58,6 @@ class RefinementResult:
     inputs: np.ndarray  # (N, 24)
     modes: np.ndarray  # (N, 4)
     stages: list[SolveStats] = field(default_factory=list)
-    mode_violations: list[str] = field(default_factory=list)  # constraints (33) broken
 
     @property
     def success(self) -> bool:
@@ -277,12 +278,9 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
     times = (relaxed or fixed).times
 
     def result(values: dict, modes: np.ndarray) -> RefinementResult:
-        """The plan of the last solve, with the constraints (33) that its modes break (checked
-        independently of the NLP; a user's given modes are taken as they are)."""
-        violations = ([] if given_modes is not None else
-                      mode_constraint_violations(modes, model.robot, (relaxed or fixed).dt,
-                                                 settings))
-        return RefinementResult(times, values["X"].T, values["U"].T, modes, stages, violations)
+        """The plan of the last solve (the verifier judges its modes against (33))."""
+        return RefinementResult(times, values["X"].T, values["U"].T, modes, stages)
+
     if discovery is not None:
         X_init = discovery.state(times).T
         U_init = discovery.input(times[:-1]).T

@@ -155,11 +155,13 @@ def stages_table(stages: list) -> str:
 
 
 def _verification_section(plan) -> tuple[str, str]:
-    """(summary HTML, checks HTML) from the verifier; a failure to run is shown, not raised."""
+    """(summary HTML, checks HTML) of the verifier's report: the plan's own (the planner
+    verified it) or, for a plan without one, a fresh verification; a failure to run is shown,
+    not raised."""
     try:
         from ciplan.verify import verify
 
-        report = verify(plan).to_dict()
+        report = plan.verification or verify(plan).to_dict()
     except Exception as error:  # the report must still be written for a broken plan
         message = f"the verifier could not run on this plan: {type(error).__name__}: {error}"
         return (f'<span class="fail">{html.escape(message)}</span>', "")
