@@ -3,7 +3,13 @@
 import numpy as np
 import pytest
 
-from ciplan.refinement.modes import closest_valid_schedule, steps_for, trot_schedule
+from ciplan.refinement.modes import (
+    add_mode_constraints,
+    closest_valid_schedule,
+    mode_constraints,
+    steps_for,
+    trot_schedule,
+)
 from ciplan.robots import load_robot
 from ciplan.settings import RefinementSettings
 from ciplan.verify import mode_schedule_checks
@@ -12,6 +18,10 @@ from ciplan.verify import mode_schedule_checks
 @pytest.fixture(scope="module")
 def robot():
     return load_robot("anymal_c")
+
+
+def rows(robot, n_steps=50, dt=0.04, settings=None):
+    return mode_constraints(n_steps, robot, dt, settings or RefinementSettings())
 
 
 def failed(modes, robot, dt=0.04, min_feet=2):
@@ -47,7 +57,7 @@ def test_closest_schedule_satisfies_the_mode_constraints(robot, seed):
     """Random costs (a pattern with swings of any length): the verifier finds nothing to fix."""
     rng = np.random.default_rng(seed)
     stance_cost, swing_cost = rng.uniform(0, 1, (2, 50, 4))
-    modes = closest_valid_schedule(stance_cost, swing_cost, robot, 0.04, RefinementSettings())
+    modes = closest_valid_schedule(stance_cost, swing_cost, rows(robot))
     assert set(np.unique(modes)) <= {0.0, 1.0}
     assert failed(modes, robot) == {}
     assert 0 < modes.mean() < 1  # neither all stance nor infeasible
@@ -56,13 +66,46 @@ def test_closest_schedule_satisfies_the_mode_constraints(robot, seed):
 def test_closest_schedule_keeps_a_valid_pattern_and_repairs_a_short_swing(robot):
     trot = trot_schedule(50, 0.04, robot)
     stance_cost, swing_cost = 1.0 - trot, trot  # the trot itself costs nothing
-    kept = closest_valid_schedule(stance_cost, swing_cost, robot, 0.04, RefinementSettings())
+    kept = closest_valid_schedule(stance_cost, swing_cost, rows(robot))
     np.testing.assert_array_equal(kept, trot)
     broken = trot.copy()
     broken[20:22, 0] = 0.0  # a stance of 3 steps between two swings: too short
     stance_cost, swing_cost = 1.0 - broken, broken
-    repaired = closest_valid_schedule(stance_cost, swing_cost, robot, 0.04, RefinementSettings())
+    repaired = closest_valid_schedule(stance_cost, swing_cost, rows(robot))
     assert failed(repaired, robot) == {}
     # the cheapest repair changes at most the 3-step stance, nothing far away
     changed = np.argwhere(repaired != broken)
     assert 1 <= len(changed) <= 3 and set(changed[:, 1]) == {0}
+
+
+@pytest.mark.parametrize("min_feet", [2, 4])
+def test_three_forms_of_33_agree_on_every_schedule(robot, min_feet):
+    """One foot (LH) over 8 steps of 0.07 s (shortest swing and stance: 3 steps), the other
+    feet in stance: on all 256 schedules the NLP rows (evaluated by CasADi), the integer
+    program (which returns a schedule unchanged exactly when it is feasible: its cost is the
+    number of steps changed) and the verifier's own checks agree."""
+    import itertools
+
+    from ciplan.transcription.nlp import NLPBuilder
+
+    n_steps, dt = 8, 0.07
+    settings = RefinementSettings(min_feet_in_contact=min_feet)
+    constraints = mode_constraints(n_steps, robot, dt, settings)
+    builder = NLPBuilder()
+    Z = builder.variable("Z", 4, n_steps, lb=0.0, ub=1.0)
+    add_mode_constraints(builder, Z, constraints)
+    builder.build()
+    verdicts = {"nlp": [], "integer program": [], "verifier": []}
+    for column in itertools.product((0.0, 1.0), repeat=n_steps):
+        modes = np.ones((n_steps, 4))
+        modes[:, 0] = column
+        worst = max(v["value"] for v in builder.check({"Z": modes.T}).values())
+        verdicts["nlp"].append(worst <= 1e-12)
+        closest = closest_valid_schedule(1.0 - modes, modes, constraints)
+        verdicts["integer program"].append(bool((closest == modes).all()))
+        verdicts["verifier"].append(failed(modes, robot, dt, min_feet) == {})
+    assert verdicts["nlp"] == verdicts["integer program"] == verdicts["verifier"]
+    feasible = sum(verdicts["nlp"])
+    # stance at both ends; interior swings of ≥ 3 steps apart by stances of ≥ 3 steps (by
+    # hand: all stance, one swing of 3..6 steps in steps 1..6: 1 + 4 + 3 + 2 + 1 = 11)
+    assert feasible == (11 if min_feet == 2 else 1)

@@ -17,19 +17,22 @@ impose phase-dependent clearance): with a direct handle on the modes it is linea
 which binds only where a foot is in swing on three consecutive steps, i.e. away from lift-off
 and touch-down, and is slack (right side ≤ 0) everywhere else.
 
-``closest_valid_schedule`` writes the same constraints as a small integer program, to turn the
-discovered contact pattern into the nearest binary schedule that satisfies them (the start of
-the refinement; see its docstring for why).
+``mode_constraints`` writes them once, as named sparse rows lower ≤ A·z ≤ upper on the modes
+flattened step by step (z[k, i] at 4k + i) and lower bounds on z (stance at the ends); the
+NLP (``add_mode_constraints``) and the integer program (``closest_valid_schedule``, which
+turns the discovered contact pattern into the nearest binary schedule that satisfies them,
+the start of the refinement) both use these rows. The verifier checks (33) with its own code.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 from scipy.optimize import Bounds, LinearConstraint, milp
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix
 
 from ciplan.robots import FOOT_NAMES, Robot
 from ciplan.settings import RefinementSettings
@@ -41,82 +44,89 @@ def steps_for(duration: float, dt: float) -> int:
     return max(1, math.ceil(duration / dt - 1e-9))
 
 
-def add_mode_constraints(builder: NLPBuilder, Z: ca.MX, robot: Robot, dt: float,
-                         settings: RefinementSettings) -> None:
-    n_steps = Z.size2()
-    if settings.stance_at_start:
-        builder.set_bounds("Z", lb=1.0, cols=0)
-    if settings.stance_at_end:
-        builder.set_bounds("Z", lb=1.0, cols=n_steps - 1)
+@dataclass(frozen=True)
+class ModeConstraints:
+    """Eq. (33) for N steps: rows lower ≤ A·z ≤ upper and bounds z ≥ z_lower (N, 4).
+
+    ``z`` is the modes (N, 4) flattened step by step, z[k, i] at 4k + i (CasADi's ``vec`` of
+    the NLP's Z (4, N)); ``names`` says what each row is, e.g. ``min_swing[LF, k=3, j=2]``
+    (k: the step the swing starts at). Row order: fewest feet per step, then per foot the
+    swing and the stance rows by j and step (the integer program breaks ties between
+    schedules of equal cost by row order; this is the order its schedules were measured with).
+    """
+
+    matrix: csr_matrix
+    lower: np.ndarray
+    upper: np.ndarray
+    names: tuple[str, ...]
+    z_lower: np.ndarray
+
+
+def mode_constraints(n_steps: int, robot: Robot, dt: float,
+                     settings: RefinementSettings) -> ModeConstraints:
+    """The constraints (33) switched on by ``settings`` for ``n_steps`` steps of ``dt`` s."""
+    index = np.arange(n_steps * 4).reshape(n_steps, 4)
+    rows, cols, values, lower, upper, names = [], [], [], [], [], []
+
+    def add(entries: list[tuple[int, float]], lo: float, hi: float, name: str) -> None:
+        for col, value in entries:
+            rows.append(len(lower)), cols.append(col), values.append(value)
+        lower.append(lo), upper.append(hi), names.append(name)
+
     if settings.min_feet_in_contact > 0:
-        builder.constraint("min_feet_in_contact", ca.sum1(Z), lb=settings.min_feet_in_contact,
-                           ub=np.inf, grid="step")
+        for k in range(n_steps):
+            add([(index[k, i], 1.0) for i in range(4)], settings.min_feet_in_contact, np.inf,
+                f"min_feet_in_contact[k={k}]")
     if settings.min_phase_durations:
-        n_swing = steps_for(robot.min_swing_duration, dt)
-        n_stance = steps_for(robot.min_stance_duration, dt)
-        for j in range(1, n_swing):
-            if j + 1 >= n_steps:
-                break
-            expr = Z[:, 0:n_steps - 1 - j] - Z[:, 1:n_steps - j] + Z[:, 1 + j:n_steps]
-            builder.constraint(f"min_swing[j={j}]", expr, lb=-np.inf, ub=1.0, grid="step",
-                               labels=FOOT_NAMES)
-        for j in range(1, n_stance):
-            if j + 1 >= n_steps:
-                break
-            expr = Z[:, 1:n_steps - j] - Z[:, 0:n_steps - 1 - j] - Z[:, 1 + j:n_steps]
-            builder.constraint(f"min_stance[j={j}]", expr, lb=-np.inf, ub=0.0, grid="step",
-                               labels=FOOT_NAMES)
+        for i, foot in enumerate(FOOT_NAMES):
+            for kind, duration, sign, bound in (("swing", robot.min_swing_duration, 1.0, 1.0),
+                                                ("stance", robot.min_stance_duration, -1.0, 0.0)):
+                # swing:  z(m) − z(m+1) + z(m+1+j) ≤ 1;  stance: z(m+1) − z(m) − z(m+1+j) ≤ 0
+                for j in range(1, steps_for(duration, dt)):
+                    for m in range(n_steps - 1 - j):
+                        add([(index[m, i], sign), (index[m + 1, i], -sign),
+                             (index[m + 1 + j, i], sign)], -np.inf, bound,
+                            f"min_{kind}[{foot}, k={m + 1}, j={j}]")
+    z_lower = np.zeros((n_steps, 4))
+    if settings.stance_at_start:
+        z_lower[0] = 1.0
+    if settings.stance_at_end:
+        z_lower[-1] = 1.0
+    matrix = coo_matrix((values, (rows, cols)), shape=(len(lower), 4 * n_steps)).tocsr()
+    return ModeConstraints(matrix, np.array(lower), np.array(upper), tuple(names), z_lower)
 
 
-def closest_valid_schedule(stance_cost: np.ndarray, swing_cost: np.ndarray, robot: Robot,
-                           dt: float, settings: RefinementSettings,
-                           time_limit: float = 10.0) -> np.ndarray:
+def add_mode_constraints(builder: NLPBuilder, Z: ca.MX, constraints: ModeConstraints) -> None:
+    """The rows of (33) on the NLP's modes Z (4, N), and the stance at the ends as bounds."""
+    builder.set_bounds("Z", lb=constraints.z_lower.T)
+    if constraints.names:
+        rows = ca.DM(constraints.matrix.tocsc()) @ ca.vec(Z)
+        builder.constraint("mode_constraints", rows, lb=constraints.lower[:, None],
+                           ub=constraints.upper[:, None], grid="row", labels=constraints.names)
+
+
+def closest_valid_schedule(stance_cost: np.ndarray, swing_cost: np.ndarray,
+                           constraints: ModeConstraints, time_limit: float = 10.0) -> np.ndarray:
     """Binary modes (N, 4) that satisfy (33) at the least total cost (an integer program).
 
     ``stance_cost[k, i]`` is the price of putting foot i in stance on step k, ``swing_cost``
     the price of a swing there; the schedule minimises Σ z·stance_cost + (1 − z)·swing_cost
-    under the same constraints as ``add_mode_constraints`` (stance at the ends, fewest feet
-    down, shortest swing and stance). Solved by HiGHS through SciPy in well under a second for
-    a few hundred binaries; all-stance is always feasible, so a solution always exists. If
-    HiGHS stops at ``time_limit`` (s) its best schedule is returned.
+    under ``constraints`` (those of the NLP). Solved by HiGHS through SciPy in well under a
+    second for a few hundred binaries; all-stance is always feasible, so a solution always
+    exists. If HiGHS stops at ``time_limit`` (s) its best schedule is returned.
     """
     n_steps = stance_cost.shape[0]
-    index = np.arange(n_steps * 4).reshape(n_steps, 4)
-    rows, cols, values, lower, upper = [], [], [], [], []
-
-    def add(entries: list[tuple[int, float]], lo: float, hi: float) -> None:
-        row = len(lower)
-        for col, value in entries:
-            rows.append(row), cols.append(col), values.append(value)
-        lower.append(lo), upper.append(hi)
-
-    if settings.min_feet_in_contact > 0:
-        for k in range(n_steps):
-            add([(index[k, i], 1.0) for i in range(4)], settings.min_feet_in_contact, 4)
-    if settings.min_phase_durations:
-        n_swing = steps_for(robot.min_swing_duration, dt)
-        n_stance = steps_for(robot.min_stance_duration, dt)
-        for i in range(4):
-            for j in range(1, n_swing):        # z(m) − z(m+1) + z(m+1+j) ≤ 1
-                for m in range(n_steps - 1 - j):
-                    add([(index[m, i], 1.0), (index[m + 1, i], -1.0), (index[m + 1 + j, i], 1.0)],
-                        -np.inf, 1.0)
-            for j in range(1, n_stance):       # z(m+1) − z(m) − z(m+1+j) ≤ 0
-                for m in range(n_steps - 1 - j):
-                    add([(index[m + 1, i], 1.0), (index[m, i], -1.0), (index[m + 1 + j, i], -1.0)],
-                        -np.inf, 0.0)
-    lb, ub = np.zeros((n_steps, 4)), np.ones((n_steps, 4))
-    if settings.stance_at_start:
-        lb[0] = 1.0
-    if settings.stance_at_end:
-        lb[-1] = 1.0
-    constraints = []
-    if lower:
-        matrix = coo_matrix((values, (rows, cols)), shape=(len(lower), 4 * n_steps)).tocsr()
-        constraints.append(LinearConstraint(matrix, lower, upper))
+    # An unbounded row's upper end becomes the most the row can reach on binaries (no
+    # schedule is cut off): HiGHS breaks ties between schedules of equal cost differently
+    # with an infinite bound, and this keeps the schedules that the benchmarks measured.
+    reach = np.asarray(constraints.matrix.maximum(0).sum(axis=1)).ravel()
+    upper = np.where(np.isinf(constraints.upper), reach, constraints.upper)
+    linear = ([LinearConstraint(constraints.matrix, constraints.lower, upper)]
+              if constraints.names else [])
     result = milp((np.asarray(stance_cost) - np.asarray(swing_cost)).ravel(),
-                  constraints=constraints, integrality=np.ones(4 * n_steps),
-                  bounds=Bounds(lb.ravel(), ub.ravel()), options={"time_limit": time_limit})
+                  constraints=linear, integrality=np.ones(4 * n_steps),
+                  bounds=Bounds(constraints.z_lower.ravel(), np.ones(4 * n_steps)),
+                  options={"time_limit": time_limit})
     if result.x is None:
         raise RuntimeError(f"mode schedule integer program failed: {result.message}")
     return np.round(result.x).reshape(n_steps, 4)

@@ -34,6 +34,7 @@ from ciplan.refinement.modes import (
     add_mode_constraints,
     add_swing_clearance,
     closest_valid_schedule,
+    mode_constraints,
     steps_for,
 )
 from ciplan.robots import FOOT_NAMES
@@ -138,6 +139,7 @@ class RefinementProblem(EulerTask):
         contact = ContactConditions(robot, terrain)
         M_f, M_phi, M_v = robot.max_normal_force, contact.max_gap, robot.max_foot_velocity
         self.big_m = {"force": M_f, "gap": M_phi, "velocity": M_v}
+        self.mode_constraints = mode_constraints(N, robot, dt, settings)
 
         # ---- limits (16)-(18), dynamics (24), friction (26)
         X_next = add_dynamics_and_limits(builder, model, terrain, contact, X, U, dt)
@@ -160,7 +162,7 @@ class RefinementProblem(EulerTask):
         if not fixed_modes:
             builder.constraint("mode_orthogonality", Z * (1 - Z) - self.epsilon, lb=-np.inf,
                                ub=0.0, grid="step", labels=FOOT_NAMES)
-            add_mode_constraints(builder, Z, robot, dt, settings)
+            add_mode_constraints(builder, Z, self.mode_constraints)
 
         # ---- kinematics (32), costs (21)-(23)
         add_kinematics_and_costs(builder, model, contact, costs, X, U, dt, self.reference,
@@ -173,11 +175,7 @@ class RefinementProblem(EulerTask):
     def fix_modes(self, modes: np.ndarray | None) -> None:
         """Fix Z to given binary modes (N, 4), or free it again (None)."""
         if modes is None:
-            self.builder.set_bounds("Z", lb=0.0, ub=1.0)
-            if self.settings.stance_at_start:
-                self.builder.set_bounds("Z", lb=1.0, cols=0)
-            if self.settings.stance_at_end:
-                self.builder.set_bounds("Z", lb=1.0, cols=self.n_steps - 1)
+            self.builder.set_bounds("Z", lb=self.mode_constraints.z_lower.T, ub=1.0)
         else:
             self.builder.set_bounds("Z", lb=modes.T, ub=modes.T)
 
@@ -214,8 +212,9 @@ def initial_modes(discovery: Trajectory, times: np.ndarray, robot, settings: Ref
         stance_cost = np.minimum(1.0, np.clip(gaps, 0.0, None) / (swing_height / 2)
                                  + speeds / (robot.max_foot_velocity / 2))
         swing_cost = np.minimum(1.0, np.clip(forces, 0.0, None) / (robot.weight / 2))
-        return closest_valid_schedule(stance_cost, swing_cost, robot, times[1] - times[0],
-                                      settings)
+        dt = times[1] - times[0]
+        return closest_valid_schedule(stance_cost, swing_cost,
+                                      mode_constraints(n, robot, dt, settings))
     contact = forces > settings.mode_init_threshold * robot.weight
     # A swing cut short by the stance required at either end cannot be lengthened once the
     # modes are nearly binary (ε-orthogonality keeps them near 0 or 1): drop it from the start.

@@ -271,8 +271,7 @@ class NLPBuilder:
         """Solve from ``initial`` (values by variable name); returns (values, stats, multipliers)."""
         if self._solver is None:
             raise RuntimeError("build() first")
-        p = (np.concatenate([v.ravel(order="F") for _, v in self._params.values()])
-             if self._params else np.zeros(0))
+        p = self._parameter_vector()
         args = {"x0": self._pack(initial, "init"), "p": p,
                 "lbx": self._pack(None, "lb"), "ubx": self._pack(None, "ub"),
                 "lbg": self._lbg, "ubg": self._ubg}
@@ -310,6 +309,18 @@ class NLPBuilder:
         lam = {"lam_x": np.asarray(result["lam_x"]).ravel(),
                "lam_g": np.asarray(result["lam_g"]).ravel()}
         return values, solve_stats, lam
+
+    def _parameter_vector(self) -> np.ndarray:
+        return (np.concatenate([v.ravel(order="F") for _, v in self._params.values()])
+                if self._params else np.zeros(0))
+
+    def check(self, values: dict[str, np.ndarray]) -> dict:
+        """Worst violation of each constraint group and of the variable bounds at the given
+        variable values (by name; a missing one at its initial value), as after a solve."""
+        if self._solver is None:
+            raise RuntimeError("build() first")
+        return self.violations(self._pack(values, "init"), self._parameter_vector(),
+                               self._pack(None, "lb"), self._pack(None, "ub"))
 
     def violations(self, w, p, lbx, ubx) -> dict:
         """Worst violation of each constraint group and of the variable bounds, with where."""
