@@ -25,18 +25,22 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ciplan.contact import (AXIS_LABELS, FRICTION_LABELS, ContactConditions,
-                            relaxed_log_barrier, smooth_step)
+from ciplan.contact import (
+    AXIS_LABELS,
+    FRICTION_LABELS,
+    ContactConditions,
+    relaxed_log_barrier,
+    smooth_step,
+)
 from ciplan.costs import N_REF, goal_vector, reference_columns, regularization, terminal
 from ciplan.discovery.initialization import knot_count, periodic_initial_guess
 from ciplan.goal import Goal
-from ciplan.model.srb import LAYOUT, SRBModel
+from ciplan.model.srb import INPUT_LABELS, LAYOUT, STATE_LABELS, SRBModel
 from ciplan.settings import DiscoverySettings, SolverSettings
 from ciplan.terrain import Terrain
 from ciplan.transcription.hermite_simpson import HermiteSimpson
 from ciplan.transcription.nlp import NLPBuilder, SolveStats
 from ciplan.transcription.splines import Trajectory
-
 
 
 def ipopt_options(solver: SolverSettings, **overrides) -> dict:
@@ -73,7 +77,8 @@ class DiscoveryProblem:
         soft = (settings.w_soft_constraints
                 if preliminary and settings.preliminary_soft_dynamics else None)
         hs = HermiteSimpson(builder, model.f_ct, self.n_intervals, horizon,
-                            soft_dynamics_weight=soft)
+                            soft_dynamics_weight=soft, state_labels=STATE_LABELS,
+                            input_labels=INPUT_LABELS)
         self.transcription = hs
         n_points = 2 * self.n_intervals + 1
         self.reference = builder.parameter("reference", N_REF, n_points)

@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from ciplan.model.rotations import euler_rate_matrix, rotation_matrix
-from ciplan.robots import Robot
+from ciplan.robots import FOOT_NAMES, Robot
 
 N_FEET = 4
 
@@ -51,6 +51,18 @@ class StateLayout:
 
 
 LAYOUT = StateLayout()
+
+STATE_LABELS = tuple(
+    [f"base_position {a}" for a in "xyz"]
+    + [f"base_euler_zyx {a}" for a in ("yaw", "pitch", "roll")]
+    + [f"base_linear_velocity {a}" for a in "xyz"]
+    + [f"base_angular_velocity {a}" for a in "xyz"]
+    + [f"{block} {foot} {a}" for block in ("foot_position", "foot_velocity")
+       for foot in FOOT_NAMES for a in "xyz"])
+"""Name of each state entry, "quantity component" (e.g. "foot_velocity LH x")."""
+INPUT_LABELS = tuple(f"{block} {foot} {a}" for block in ("foot_force", "foot_acceleration")
+                     for foot in FOOT_NAMES for a in "xyz")
+"""Name of each input entry (e.g. "foot_force RF z")."""
 
 
 def pack_state(base_position, base_euler, base_linear_velocity, base_angular_velocity,

@@ -29,7 +29,7 @@ from ciplan.contact import AXIS_LABELS, FRICTION_LABELS, TANGENT_LABELS, Contact
 from ciplan.costs import N_REF, goal_vector, reference_columns, regularization, terminal
 from ciplan.discovery.problem import ipopt_options, set_terminal_box
 from ciplan.goal import Goal
-from ciplan.model.srb import LAYOUT, SRBModel
+from ciplan.model.srb import INPUT_LABELS, LAYOUT, STATE_LABELS, SRBModel
 from ciplan.refinement.modes import (
     add_mode_constraints,
     add_swing_clearance,
@@ -81,7 +81,7 @@ def add_dynamics_and_limits(builder: NLPBuilder, model: SRBModel, terrain: Terra
         builder.set_bounds("U", lb=0.0, ub=robot.max_normal_force,
                            rows=LAYOUT.foot(i, LAYOUT.foot_force).start + 2)
     x_next = model.f_dt.map(n_steps)(X[:, :-1], U, dt)
-    builder.constraint("dynamics", X[:, 1:] - x_next, grid="step")
+    builder.constraint("dynamics", X[:, 1:] - x_next, grid="step", labels=STATE_LABELS)
     X_next = X[:, 1:]
     builder.constraint("friction_pyramid", contact.friction_margin.map(n_steps)(U, X_next),
                        lb=0.0, ub=np.inf, grid="step", labels=FRICTION_LABELS)
@@ -130,9 +130,12 @@ class RefinementProblem(EulerTask):
         dt = self.dt
         builder = NLPBuilder()
         self.builder = builder
-        X = builder.variable("X", LAYOUT.nx, N + 1)
-        U = builder.variable("U", LAYOUT.nu, N)
-        Z = builder.variable("Z", 4, N, lb=0.0, ub=1.0)
+        builder.set_grid("knot", self.times)
+        builder.set_grid("step", self.times[:-1])  # a step's inputs act from its start
+        X = builder.variable("X", LAYOUT.nx, N + 1, labels=STATE_LABELS, grid="knot")
+        U = builder.variable("U", LAYOUT.nu, N, labels=INPUT_LABELS, grid="step")
+        Z = builder.variable("Z", 4, N, lb=0.0, ub=1.0,
+                             labels=tuple(f"mode {foot}" for foot in FOOT_NAMES), grid="step")
         self.epsilon = builder.parameter("epsilon", 1, 1, settings.epsilons[0])
         self.reference = builder.parameter("reference", N_REF, N)
         self.goal_parameter = builder.parameter("goal", 4, 1)

@@ -20,8 +20,12 @@ import casadi as ca
 import numpy as np
 
 from ciplan.transcription.nlp import NLPBuilder
-from ciplan.transcription.splines import (HermiteSpline, Trajectory, hermite_midpoint,
-                                          hermite_midpoint_slope)
+from ciplan.transcription.splines import (
+    HermiteSpline,
+    Trajectory,
+    hermite_midpoint,
+    hermite_midpoint_slope,
+)
 
 
 @dataclass
@@ -39,7 +43,10 @@ class HermiteSimpson:
     """Transcribe ẋ = f(x, u) on [0, horizon] with K intervals into ``builder``."""
 
     def __init__(self, builder: NLPBuilder, dynamics: ca.Function, n_intervals: int,
-                 horizon: float, soft_dynamics_weight: ca.MX | float | None = None):
+                 horizon: float, soft_dynamics_weight: ca.MX | float | None = None,
+                 state_labels: tuple[str, ...] | None = None,
+                 input_labels: tuple[str, ...] | None = None):
+        """``state_labels``/``input_labels`` name the rows ("quantity component") for reports."""
         self.builder = builder
         self.K = n_intervals
         self.h = horizon / n_intervals
@@ -47,11 +54,18 @@ class HermiteSimpson:
         nx, nu = dynamics.size1_in(0), dynamics.size1_in(1)
         self.nx, self.nu = nx, nu
         K, h = self.K, self.h
-        X = builder.variable("X", nx, K + 1)
-        U = builder.variable("U", nu, K + 1)
-        Ud = builder.variable("Udot", nu, K + 1)
-        Xm = builder.variable("Xm", nx, K)
-        Um = builder.variable("Um", nu, K)
+        midpoint_times = self.knot_times[:-1] + h / 2
+        builder.set_grid("knot", self.knot_times)
+        builder.set_grid("midpoint", midpoint_times)
+        builder.set_grid("interval", midpoint_times)  # a residual of the interval, at its middle
+        builder.set_grid("point", np.linspace(0.0, horizon, 2 * K + 1))
+        rate_labels = None if input_labels is None else tuple(  # "foot_force_rate LH x"
+            "{0}_rate {2}".format(*label.partition(" ")) for label in input_labels)
+        X = builder.variable("X", nx, K + 1, labels=state_labels, grid="knot")
+        U = builder.variable("U", nu, K + 1, labels=input_labels, grid="knot")
+        Ud = builder.variable("Udot", nu, K + 1, labels=rate_labels, grid="knot")
+        Xm = builder.variable("Xm", nx, K, labels=state_labels, grid="midpoint")
+        Um = builder.variable("Um", nu, K, labels=input_labels, grid="midpoint")
         F = dynamics.map(K + 1)(X, U)
         Fm = dynamics.map(K)(Xm, Um)
         X0, X1, F0, F1 = X[:, :-1], X[:, 1:], F[:, :-1], F[:, 1:]
@@ -59,20 +73,23 @@ class HermiteSimpson:
         collocation = Fm - hermite_midpoint_slope(X0, X1, F0, F1, h)
         builder.constraint("input_interpolation",
                            Um - hermite_midpoint(U[:, :-1], U[:, 1:], Ud[:, :-1], Ud[:, 1:], h),
-                           grid="interval")
+                           grid="interval", labels=input_labels)
         if soft_dynamics_weight is None:
-            builder.constraint("state_interpolation", state_interp, grid="interval")
-            builder.constraint("collocation", collocation, grid="interval")
+            builder.constraint("state_interpolation", state_interp, grid="interval",
+                               labels=state_labels)
+            builder.constraint("collocation", collocation, grid="interval", labels=state_labels)
         else:
             # Quadratic penalty form, used by the preliminary sub-stage (rates scaled by h so
             # that both residuals are in state units), written with slack variables:
             # residual = slack, cost w·‖slack‖². The same problem as w·‖residual‖², but its
             # derivatives build in 0.7 s instead of 3.9 s (the symbolic Hessian of one big
             # sum of squares is what cost the time).
-            slack_interp = builder.variable("state_interpolation_slack", nx, K)
-            slack_collocation = builder.variable("collocation_slack", nx, K)
-            builder.constraint("state_interpolation", state_interp - slack_interp, grid="interval")
-            builder.constraint("collocation", h * collocation - slack_collocation, grid="interval")
+            slack_interp = builder.variable("state_interpolation_slack", nx, K, grid="interval")
+            slack_collocation = builder.variable("collocation_slack", nx, K, grid="interval")
+            builder.constraint("state_interpolation", state_interp - slack_interp,
+                               grid="interval", labels=state_labels)
+            builder.constraint("collocation", h * collocation - slack_collocation,
+                               grid="interval", labels=state_labels)
             builder.cost("dynamics_penalty", soft_dynamics_weight * (
                 ca.sumsqr(slack_interp) + ca.sumsqr(slack_collocation)))
         Udm = hermite_midpoint_slope(U[:, :-1], U[:, 1:], Ud[:, :-1], Ud[:, 1:], h)

@@ -2,8 +2,11 @@
 
 Every decision variable block, constraint group and cost term has a name; after a solve the
 values are read back by name and the worst violation of each constraint group is reported
-with its location (e.g. ``kinematic_box[LF, k=17]``). The builder is transcription-agnostic:
-Hermite-Simpson and forward-Euler transcriptions both fill one.
+with its location by row label and time, never by index: ``friction_pyramid`` at
+"LF +t1, t=0.68 s", a variable bound as "foot_velocity[LH x, t=0.68 s]". Row labels come
+with each variable and constraint; the times of each grid's columns (knots, steps,
+midpoints, ...) from ``set_grid``. The builder is transcription-agnostic: Hermite-Simpson and
+forward-Euler transcriptions both fill one.
 """
 
 from __future__ import annotations
@@ -26,6 +29,8 @@ class _Block:
     lb: np.ndarray
     ub: np.ndarray
     init: np.ndarray
+    labels: tuple[str, ...] | None  # row labels: "quantity component", e.g. "foot_velocity LH x"
+    grid: str  # the grid of the columns
 
 
 @dataclass
@@ -163,15 +168,23 @@ class NLPBuilder:
         self._gub: list[np.ndarray] = []
         self._g_size = 0
         self._costs: dict[str, ca.MX] = {}
+        self._grids: dict[str, np.ndarray] = {}
         self._solver = None
 
     # ---- declaration -------------------------------------------------------------------
-    def variable(self, name: str, rows: int, cols: int = 1, lb=-np.inf, ub=np.inf) -> ca.MX:
+    def set_grid(self, grid: str, times) -> None:
+        """Times (s) of the columns of a grid (e.g. "knot", "step"), for reports by time."""
+        self._grids[grid] = np.asarray(times, dtype=float)
+
+    def variable(self, name: str, rows: int, cols: int = 1, lb=-np.inf, ub=np.inf,
+                 labels: tuple[str, ...] | None = None, grid: str = "") -> ca.MX:
+        """A block of variables; ``labels`` name its rows ("quantity component"), ``grid``
+        its columns."""
         symbol = ca.MX.sym(name, rows, cols)
         size = rows * cols
         full = lambda v: np.broadcast_to(np.asarray(v, dtype=float), (rows, cols)).copy()  # noqa: E731
         self._blocks[name] = _Block(name, (rows, cols), self._offset, full(lb), full(ub),
-                                    np.zeros((rows, cols)))
+                                    np.zeros((rows, cols)), labels, grid)
         self._symbols.append(symbol)
         self._offset += size
         return symbol
@@ -333,18 +346,33 @@ class NLPBuilder:
             excess = np.maximum(excess, 0.0)
             index = int(np.argmax(excess)) if excess.size else 0
             row, col = index % group.shape[0], index // group.shape[0]
-            label = group.labels[row] if group.labels else f"row {row}"
+            label = group.labels[row] if group.labels else ""
             report[group.name] = {"value": float(excess.max(initial=0.0)),
-                                  "where": f"{label}, {group.grid} {col}"}
+                                  "where": self._at(label, group.grid, col, group.shape[1])}
         bound_excess = np.maximum(np.maximum(lbx - w, w - ubx), 0.0)
         report["variable_bounds"] = {"value": float(bound_excess.max(initial=0.0)),
                                      "where": self._locate(int(np.argmax(bound_excess)))}
         return report
 
+    def _at(self, label: str, grid: str, col: int, n_cols: int) -> str:
+        """"label, t=0.68 s" (the column's time on its grid); a grid without times: its name
+        and the column; a single column: the label alone."""
+        times = self._grids.get(grid)
+        if times is not None and col < len(times):
+            place = f"t={times[col]:.2f} s"
+        else:
+            place = f"{grid or 'column'} {col}" if n_cols > 1 else ""
+        return ", ".join(part for part in (label, place) if part) or "—"
+
     def _locate(self, index: int) -> str:
+        """A variable entry as "quantity[component, t=…]", e.g. "foot_velocity[LH x, t=0.68 s]"
+        (the block's name stands for the quantity when its rows carry no labels)."""
         for name, block in self._blocks.items():
             size = block.shape[0] * block.shape[1]
             if block.offset <= index < block.offset + size:
-                local = index - block.offset
-                return f"{name}[row {local % block.shape[0]}, col {local // block.shape[0]}]"
+                col, row = divmod(index - block.offset, block.shape[0])
+                quantity, component = name, f"row {row}"
+                if block.labels:
+                    quantity, _, component = block.labels[row].partition(" ")
+                return f"{quantity}[{self._at(component, block.grid, col, block.shape[1])}]"
         return "?"
