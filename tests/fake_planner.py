@@ -39,7 +39,6 @@ def install(monkeypatch_setattr, failing: set[int]) -> list[str]:
         report = verify(plan)
         plan.status = "verified" if report.passed else "failed_verification"
         plan.verification = report.to_dict()
-        plan.settings["mode_constraint_violations"] = []
         return plan
 
     monkeypatch_setattr(ciplan.pipeline, "_plan_once", plan_once)

@@ -1,8 +1,9 @@
 """goal → Plan: the continuation MD preliminary → MD main → MR, with progress and timing.
 
 ``plan(goal, robot, ...)`` validates the input, rejects plainly unreachable goals before any
-solve, runs the stages, verifies the result with the independent verifier and returns a
-Plan whose ``status`` is "verified" or "failed_verification".
+solve, runs the stages, verifies the result once with the independent verifier and returns a
+Plan whose ``status`` is exactly the verdict ("verified" when ``verify(plan).passed``, else
+"failed_verification") and whose ``verification`` holds the report (``to_dict``).
 
 Retry policy (``retry_schedule``): when the plan fails verification, the refinement runs
 again from the periodic guess itself (no discovery), then the whole continuation with the
@@ -150,15 +151,13 @@ def _attempt_record(attempt: int, start: str, seed: int, result: Plan) -> dict:
             "verdict": verification.get("summary"),
             "failed_checks": [check for check in verification.get("checks", [])
                               if not check.get("passed")],
-            "mode_constraint_violations": result.settings.get("mode_constraint_violations", []),
             "wall_time": result.settings["wall_time"], "stages": result.stages}
 
 
 def attempt_failures(record: dict) -> list[str]:
     """Why an attempt (an entry of ``Plan.attempts``) failed: one phrase per failed check."""
-    return ([f"{check['name']} {check['value']:.2g} {check['unit']} at {check['where']}"
-             for check in record.get("failed_checks", [])]
-            + [f"mode constraint: {text}" for text in record.get("mode_constraint_violations", [])])
+    return [f"{check['name']} {check['value']:.2g} {check['unit']} at {check['where']}"
+            for check in record.get("failed_checks", [])]
 
 
 def progress_reporter(progress: Callable[[str], None] | bool | None):
@@ -235,9 +234,7 @@ def _plan_once(model: SRBModel, goal: Goal, settings: PlannerSettings, seed: int
         discovery=discovery_arrays)
     from ciplan.verify import verify
 
-    report = verify(result)
-    result.status = ("verified" if report.passed and not mr.mode_violations
-                     else "failed_verification")
+    report = verify(result)  # the single judge, run once: callers reuse plan.verification
+    result.status = "verified" if report.passed else "failed_verification"
     result.verification = report.to_dict()
-    result.settings["mode_constraint_violations"] = mr.mode_violations
     return result

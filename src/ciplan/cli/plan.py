@@ -116,9 +116,9 @@ def plan_command(
                                            seed=seed, gait=gait, terrain=terrain_model), show,
                           started, make_plan,
                           state)
-    from ciplan.verify import verify
+    from ciplan.verify import VerificationReport
 
-    verification = verify(result)
+    verification = VerificationReport.from_dict(result.verification)  # the planner's verdict
     if show:
         _print_tables(result, verification)
         console.print(f"total wall time {time.perf_counter() - started:.1f} s")

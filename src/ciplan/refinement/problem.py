@@ -30,16 +30,19 @@ from ciplan.contact import (AXIS_LABELS, FRICTION_LABELS, TANGENT_LABELS, Contac
 from ciplan.costs import N_GOAL, N_REF, goal_vector, reference_columns, regularization, terminal
 from ciplan.discovery.problem import ipopt_options, set_terminal_box
 from ciplan.goal import Goal
-from ciplan.model.srb import LAYOUT, SRBModel
-from ciplan.refinement.modes import (add_mode_constraints, add_swing_clearance,
-                                     closest_valid_schedule, mode_constraint_violations,
-                                     steps_for)
+from ciplan.model.srb import INPUT_LABELS, LAYOUT, STATE_LABELS, SRBModel
+from ciplan.refinement.modes import (
+    add_mode_constraints,
+    add_swing_clearance,
+    closest_valid_schedule,
+    mode_constraints,
+    steps_for,
+)
 from ciplan.robots import FOOT_NAMES
 from ciplan.settings import DiscoverySettings, RefinementSettings, SolverSettings
 from ciplan.terrain import Terrain
 from ciplan.transcription.nlp import NLPBuilder, SolveStats
 from ciplan.transcription.splines import Trajectory
-
 
 BINARY_TOLERANCE = 1e-3
 """How far from 0 or 1 a relaxed mode may end for the plan to count as having binary modes."""
@@ -57,7 +60,6 @@ class RefinementResult:
     inputs: np.ndarray  # (N, 24)
     modes: np.ndarray  # (N, 4)
     stages: list[SolveStats] = field(default_factory=list)
-    mode_violations: list[str] = field(default_factory=list)  # constraints (33) broken
 
     @property
     def success(self) -> bool:
@@ -83,7 +85,7 @@ def add_dynamics_and_limits(builder: NLPBuilder, model: SRBModel, terrain: Terra
     velocity_limit = np.tile(robot.foot_velocity_limits, 4)[:, None]
     builder.set_bounds("X", lb=-velocity_limit, ub=velocity_limit, rows=LAYOUT.foot_velocity)
     x_next = model.f_dt.map(n_steps)(X[:, :-1], U, dt)
-    builder.constraint("dynamics", X[:, 1:] - x_next, grid="step")
+    builder.constraint("dynamics", X[:, 1:] - x_next, grid="step", labels=STATE_LABELS)
     X_next = X[:, 1:]
     if terrain.is_level:
         ground = terrain.level_height
@@ -165,9 +167,12 @@ class RefinementProblem(EulerTask):
         dt = self.dt
         builder = NLPBuilder()
         self.builder = builder
-        X = builder.variable("X", LAYOUT.nx, N + 1)
-        U = builder.variable("U", LAYOUT.nu, N)
-        Z = builder.variable("Z", 4, N, lb=0.0, ub=1.0)
+        builder.set_grid("knot", self.times)
+        builder.set_grid("step", self.times[:-1])  # a step's inputs act from its start
+        X = builder.variable("X", LAYOUT.nx, N + 1, labels=STATE_LABELS, grid="knot")
+        U = builder.variable("U", LAYOUT.nu, N, labels=INPUT_LABELS, grid="step")
+        Z = builder.variable("Z", 4, N, lb=0.0, ub=1.0,
+                             labels=tuple(f"mode {foot}" for foot in FOOT_NAMES), grid="step")
         self.epsilon = builder.parameter("epsilon", 1, 1, settings.epsilons[0])
         self.reference = builder.parameter("reference", N_REF, N)
         self.goal_parameter = builder.parameter("goal", N_GOAL, 1)
@@ -177,6 +182,7 @@ class RefinementProblem(EulerTask):
         # the terrain over the task's region, set with the task)
         M_f, M_v = robot.max_normal_force, robot.max_foot_velocity
         M_phi = builder.parameter("gap_big_m", 1, 1, contact.max_gap)
+        self.mode_constraints = mode_constraints(N, robot, dt, settings)
 
         # ---- limits (16)-(18), dynamics (24), friction (26)
         X_next = add_dynamics_and_limits(builder, model, terrain, contact, X, U, dt)
@@ -199,7 +205,7 @@ class RefinementProblem(EulerTask):
         if not fixed_modes:
             builder.constraint("mode_orthogonality", Z * (1 - Z) - self.epsilon, lb=-np.inf,
                                ub=0.0, grid="step", labels=FOOT_NAMES)
-            add_mode_constraints(builder, Z, robot, dt, settings)
+            add_mode_constraints(builder, Z, self.mode_constraints)
 
         # ---- kinematics (32), costs (21)-(23)
         add_kinematics_and_costs(builder, model, contact, costs, X, U, dt, self.reference,
@@ -212,11 +218,7 @@ class RefinementProblem(EulerTask):
     def fix_modes(self, modes: np.ndarray | None) -> None:
         """Fix Z to given binary modes (N, 4), or free it again (None)."""
         if modes is None:
-            self.builder.set_bounds("Z", lb=0.0, ub=1.0)
-            if self.settings.stance_at_start:
-                self.builder.set_bounds("Z", lb=1.0, cols=0)
-            if self.settings.stance_at_end:
-                self.builder.set_bounds("Z", lb=1.0, cols=self.n_steps - 1)
+            self.builder.set_bounds("Z", lb=self.mode_constraints.z_lower.T, ub=1.0)
         else:
             self.builder.set_bounds("Z", lb=modes.T, ub=modes.T)
 
@@ -253,8 +255,9 @@ def initial_modes(discovery: Trajectory, times: np.ndarray, robot, settings: Ref
         stance_cost = np.minimum(1.0, np.clip(gaps, 0.0, None) / (swing_height / 2)
                                  + speeds / (robot.max_foot_velocity / 2))
         swing_cost = np.minimum(1.0, np.clip(forces, 0.0, None) / (robot.weight / 2))
-        return closest_valid_schedule(stance_cost, swing_cost, robot, times[1] - times[0],
-                                      settings)
+        dt = times[1] - times[0]
+        return closest_valid_schedule(stance_cost, swing_cost,
+                                      mode_constraints(n, robot, dt, settings))
     contact = forces > settings.mode_init_threshold * robot.weight
     # A swing cut short by the stance required at either end cannot be lengthened once the
     # modes are nearly binary (ε-orthogonality keeps them near 0 or 1): drop it from the start.
@@ -320,12 +323,9 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
     times = (relaxed or fixed).times
 
     def result(values: dict, modes: np.ndarray) -> RefinementResult:
-        """The plan of the last solve, with the constraints (33) that its modes break (checked
-        independently of the NLP; a user's given modes are taken as they are)."""
-        violations = ([] if given_modes is not None else
-                      mode_constraint_violations(modes, model.robot, (relaxed or fixed).dt,
-                                                 settings))
-        return RefinementResult(times, values["X"].T, values["U"].T, modes, stages, violations)
+        """The plan of the last solve (the verifier judges its modes against (33))."""
+        return RefinementResult(times, values["X"].T, values["U"].T, modes, stages)
+
     if discovery is not None:
         X_init = discovery.state(times).T
         U_init = discovery.input(times[:-1]).T

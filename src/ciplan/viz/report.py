@@ -164,8 +164,6 @@ def attempts_section(plan) -> str:
     for record in attempts:
         failed = "; ".join(f"{c.get('name')} {_format(c.get('value'))} {c.get('unit', '')} at "
                            f"{c.get('where', '')}" for c in record.get("failed_checks") or [])
-        failed += "".join(f"; mode constraint: {text}"
-                          for text in record.get("mode_constraint_violations") or [])
         status = str(record.get("status"))
         verdict = "pass" if status == "verified" else "fail"
         rows.append([_cell(int(record.get("attempt", 0)) + 1), _cell(record.get("start")),
@@ -183,11 +181,13 @@ def attempts_section(plan) -> str:
 
 
 def _verification_section(plan) -> tuple[str, str]:
-    """(summary HTML, checks HTML) from the verifier; a failure to run is shown, not raised."""
+    """(summary HTML, checks HTML) of the verifier's report: the plan's own (the planner
+    verified it) or, for a plan without one, a fresh verification; a failure to run is shown,
+    not raised."""
     try:
         from ciplan.verify import verify
 
-        report = verify(plan).to_dict()
+        report = plan.verification or verify(plan).to_dict()
     except Exception as error:  # the report must still be written for a broken plan
         message = f"the verifier could not run on this plan: {type(error).__name__}: {error}"
         return (f'<span class="fail">{html.escape(message)}</span>', "")
