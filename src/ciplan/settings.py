@@ -69,11 +69,15 @@ class DiscoverySettings(BaseModel):
     clearance_gate_offset: float = Field(-2.0, description="b of g(−f_N) in L_GC")
     swing_height: float = Field(0.08, gt=0, description="h_nominal: desired swing foot height, m")
     barrier_relaxation: float = Field(0.05, gt=0, description="δ of the relaxed log barrier, m")
-    terrain_smoothing: tuple[float, float] = Field(
-        (0.02, 0.005), description="σ of the terrain the preliminary and the main sub-stage see, "
-        "m: the softplus width of the edge corners (0: the terrain as written). A smooth "
-        "terrain lets the solver feel a step or a gap before a foot reaches it; refinement "
-        "always sees the terrain as written. Level ground is never smoothed")
+    terrain_smoothing: tuple[float, ...] = Field(
+        (0.02, 0.005, 0.001, 0.0), min_length=1,
+        description="σ of the terrain that discovery sees, m: the softplus width of the edge "
+        "corners (0: the terrain as written), first for the preliminary sub-stage, then one "
+        "per main solve of the w_contact continuation (the last repeats). A smooth terrain "
+        "lets the solver feel a step or a gap before a foot reaches it; sharpening it to the "
+        "terrain as written keeps the discovered footholds off the steep edge ramps, where "
+        "refinement (which sees the terrain as written) cannot load a foot. Level ground is "
+        "never smoothed")
     # --- preliminary sub-stage
     preliminary_limit_factor: float = Field(2.0, ge=1, description="factor on f_N,limit and v_limit in the preliminary sub-stage")
     preliminary_soft_dynamics: bool = Field(

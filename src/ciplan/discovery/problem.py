@@ -68,7 +68,8 @@ class DiscoveryResult:
 
 class DiscoveryProblem:
     def __init__(self, model: SRBModel, terrain: Terrain, horizon: float,
-                 settings: DiscoverySettings, solver: SolverSettings, preliminary: bool):
+                 settings: DiscoverySettings, solver: SolverSettings, preliminary: bool,
+                 smoothing: float = 0.0):
         start = time.perf_counter()
         self.model, self.terrain, self.settings = model, terrain, settings
         self.horizon, self.preliminary = horizon, preliminary
@@ -86,9 +87,8 @@ class DiscoveryProblem:
         self.reference = builder.parameter("reference", N_REF, n_points)
         self.goal_parameter = builder.parameter("goal", N_GOAL, 1)
         self.contact_weight = builder.parameter("contact_weight", 1, 1, settings.w_contact[0])
-        # the terrain continuation: discovery sees the terrain smoothed, sharper in the main
-        # sub-stage; refinement sees it as written
-        smoothing = settings.terrain_smoothing[0 if preliminary else 1]
+        # the terrain continuation: discovery sees the terrain smoothed by σ = ``smoothing`` m,
+        # sharper solve after solve; refinement sees it as written
         self.stage_terrain = terrain if terrain.is_level else terrain.smoothed(smoothing)
         contact = ContactConditions(robot, self.stage_terrain)
         self.contact = contact
@@ -236,23 +236,29 @@ def discover(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
     problems = problems if problems is not None else {}
     stages: list[SolveStats] = []
 
-    def problem(preliminary: bool) -> DiscoveryProblem:
-        key = ("MD", preliminary, goal.horizon, terrain.fingerprint(), settings, solver)
+    def problem(preliminary: bool, smoothing: float) -> DiscoveryProblem:
+        smoothing = 0.0 if terrain.is_level else smoothing
+        key = ("MD", preliminary, smoothing, goal.horizon, terrain.fingerprint(), settings, solver)
         if key not in problems:
             if progress:
                 progress(f"building MD {'preliminary' if preliminary else 'main'} problem")
             problems[key] = DiscoveryProblem(model, terrain, goal.horizon, settings, solver,
-                                             preliminary)
+                                             preliminary, smoothing)
             problems[key].fresh_build_time = problems[key].build_time
         else:
             problems[key].fresh_build_time = 0.0
         return problems[key]
 
-    preliminary = problem(True)
-    if not terrain.is_level:
-        x0 = standing_on(x0, preliminary.stage_terrain)
-    preliminary.set_task(x0, goal)
-    guess = periodic_initial_guess(model, x0, goal, preliminary.transcription.knot_times,
+    def task_of(stage: DiscoveryProblem) -> np.ndarray:
+        """The start standing on the terrain the stage sees, the stage's task set."""
+        start = x0 if terrain.is_level else standing_on(x0, stage.stage_terrain)
+        stage.set_task(start, goal)
+        return start
+
+    smoothing = settings.terrain_smoothing
+    preliminary = problem(True, smoothing[0])
+    start = task_of(preliminary)
+    guess = periodic_initial_guess(model, start, goal, preliminary.transcription.knot_times,
                                    settings, seed, preliminary.stage_terrain)
     if progress:
         progress("MD preliminary: solving")
@@ -261,14 +267,15 @@ def discover(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
     stats.build_time = preliminary.fresh_build_time
     stages.append(stats)
 
-    main = problem(False)
-    main.set_task(x0, goal)
     multipliers = None
     for j, weight in enumerate(settings.w_contact):
+        main = problem(False, smoothing[min(j + 1, len(smoothing) - 1)])
+        task_of(main)
         if progress:
             progress(f"MD main: contact weight {weight:g}")
-        values, stats, multipliers = main.solve(f"MD main (w_CP={weight:g})", values, weight,
-                                                multipliers, warm=j > 0)
-        stats.build_time = main.fresh_build_time if j == 0 else 0.0
+        sharpness = "" if terrain.is_level else f", σ={main.stage_terrain.smoothing:g}"
+        values, stats, multipliers = main.solve(f"MD main (w_CP={weight:g}{sharpness})", values,
+                                                weight, multipliers, warm=j > 0)
+        stats.build_time = main.fresh_build_time
         stages.append(stats)
     return DiscoveryResult(main.transcription.trajectory(values), stages)
