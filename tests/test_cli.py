@@ -444,3 +444,16 @@ def test_simulate_checks_the_video_before_the_simulation(plan_file, tmp_path, ca
                            (str(tmp_path / "no" / "out.gif"), "does not exist")):
         code, _, err = run_cli(["simulate", str(plan_file), "--video", video], capsys)
         assert code == 2 and message in err, err
+
+
+def test_base_install_plans_verifies_and_plots_without_any_extra(tmp_path):
+    """The quick start's path needs no extra: plan (a quick fixed trot), verify, plot."""
+    from ciplan.extras import EXTRA_MODULES
+
+    absent = sorted({module for modules in EXTRA_MODULES.values() for module in modules})
+    for argv in (["plan", "--goal", "0.3", "0", "--horizon", "1", "--gait", "trot", "-q"],
+                 ["verify", "plan.npz", "-q"], ["plot", "plan.npz", "--format", "png"],
+                 ["robots"], ["config", "--defaults"]):
+        result = run_without(absent, argv, tmp_path)
+        assert result.returncode == 0, (argv, result.stderr)
+    assert (tmp_path / "plan.npz").is_file() and list((tmp_path / "figures").glob("*.png"))
