@@ -12,7 +12,6 @@ import errno
 import importlib
 import os
 import sys
-from typing import Optional
 
 import typer
 from rich.markup import escape
@@ -112,12 +111,15 @@ def _unexpected_error_line(error: BaseException) -> str:
             "'ciplan --debug ...' for the traceback and report it)")
 
 
-def main(argv: Optional[list[str]] = None) -> None:
+def main(argv: list[str] | None = None) -> None:
     """Entry point: run the app, turning every error into a one-line message and an exit code.
 
     * the project's errors (:class:`CiplanError`): ``error: <message>``, exit code 2 for bad
       input (:class:`InputError` and its subclasses), 1 otherwise;
-    * usage errors (unknown option, value of the wrong type): Typer's message, exit code 2;
+    * usage errors (unknown option, value of the wrong type): one line with the closest
+      option and where the help is, exit code 2;
+    * an optional extra that is not installed: one line naming it and the pip command,
+      exit code 2 (the commands check their extras first; this catches the rest);
     * Ctrl-C (SIGINT): ``interrupted (Ctrl-C): ...``, exit code 130, in every command (Typer
       and click would turn it into exit code 130 without a word, or "Aborted!" with 1);
     * an operating-system error no command anticipated (``OSError``): one line, exit code 2;
