@@ -146,7 +146,7 @@ def test_toml_goal_list_and_grid(tmp_path):
     ("x,horizon\n0.5,-1\n", "goals.csv row 1: field 'horizon'"),
     ("x,speed\n0.5,2\n", "goals.csv row 1: unknown field 'speed'"),
     ("x,robot\n0.5,anymal_z\n", "goals.csv row 1: field 'robot'"),
-    ("x,refinement.dtt\n0.5,0.1\n", "goals.csv row 1: config: field 'refinement.dtt'"),
+    ("x,refinement.dtt\n0.5,0.1\n", "goals.csv row 1: config: unknown key 'refinement.dtt' (did you mean 'refinement.dt'?)"),
     ("x,solver.max_iterations\n0.5,-3\n", "row 1: config: field 'solver.max_iterations'"),
     ("x,gait\n0.5,gallop\n", "goals.csv row 1: field 'gait'"),
     ("x,seed\n0.5,1.5\n", "goals.csv row 1: field 'seed': expected an integer"),
