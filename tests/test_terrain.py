@@ -213,3 +213,26 @@ def test_cli_bad_terrain_file_exits_2_with_one_line_and_no_plan(tmp_path, text):
     assert result.returncode == 2
     assert len(result.stderr.strip().splitlines()) == 1 and str(path) in result.stderr
     assert not out.exists()
+
+
+@pytest.mark.sim
+@pytest.mark.parametrize("name", ["stairs", "gap", "v_trough", "left_ledge"])
+def test_mujoco_height_field_is_the_terrain(name):
+    mujoco = pytest.importorskip("mujoco")
+    from ciplan.sim.terrain import add_terrain
+
+    terrain = (Terrain((Box(x=(0.5, 2.0), y=(0.3, math.inf), height=0.2),)) if name == "left_ledge"
+               else builtin_terrain(name))  # the ledge tells the field's rows from its columns
+    spec = mujoco.MjSpec()
+    add_terrain(spec, terrain, np.array([[0.0, 0.0, 0.5], [3.0, 0.2, 0.5]]),
+                {"contype": 0, "conaffinity": 1})
+    model = spec.compile()
+    nrow, ncol = model.hfield_nrow[0], model.hfield_ncol[0]
+    size = model.hfield_size[0]
+    geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    centre = model.geom_pos[geom]
+    elevation = centre[2] + size[2] * model.hfield_data.reshape(nrow, ncol)
+    xs = centre[0] + np.linspace(-size[0], size[0], ncol)
+    ys = centre[1] + np.linspace(-size[1], size[1], nrow)
+    expected = terrain.height(*np.meshgrid(xs, ys))
+    np.testing.assert_allclose(elevation, expected, atol=1e-5)
