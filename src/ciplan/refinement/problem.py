@@ -66,10 +66,14 @@ class RefinementResult:
         return bool(self.stages) and self.stages[-1].success
 
 
-SWING_PATH_SAMPLES = (0.25, 0.5, 0.75)
+SWING_PATH_SAMPLES = tuple(j / 8 for j in range(1, 8))
 """Where between two grid points (fractions of a step) a foot's straight path must clear
-non-level terrain, so that a swing does not cut through a step edge between samples."""
-
+non-level terrain, so that a swing does not cut through a step edge between samples.
+Between two samples a straight path can still dip below a convex edge, by at most (slope
+change)·(spacing)/4: measured with samples in quarters, a trot up a 0.1 m step passed 3.5 mm
+through the edge, which the verifier rejected; eighths halve the bound. A clearance margin on
+the samples of pure swing steps (1 cm) removed the dip in theory but made MR infeasible on the
+same step, from the trot and from the periodic guess, so it is not used."""
 
 def add_dynamics_and_limits(builder: NLPBuilder, model: SRBModel, terrain: Terrain,
                             contact: ContactConditions, X: ca.MX, U: ca.MX, dt: float) -> ca.MX:
