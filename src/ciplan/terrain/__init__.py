@@ -224,10 +224,16 @@ def terrain_from_description(description: dict | None) -> Terrain:
     """The terrain a plan records (None or {"name": "flat"}: flat ground, as old plans load)."""
     if not description:
         return FlatGround()
-    if set(description) <= {"name", "ground_height"} and description.get("name") in BUILTINS:
-        if description.get("name") != "flat":
-            return builtin_terrain(description["name"])
-    return terrain_from_dict(description, "plan terrain")
+    if not isinstance(description, dict):
+        raise InputError(f"plan terrain: expected a table, got {type(description).__name__}")
+    name = description.get("name")
+    if isinstance(name, str) and name in BUILTINS and name != "flat" and set(description) <= {
+            "name", "ground_height"}:
+        return builtin_terrain(name)
+    try:
+        return terrain_from_dict(description, "plan terrain")
+    except (TypeError, ValueError) as error:  # damaged entries of a plan file
+        raise InputError(f"plan terrain: invalid description ({error})") from None
 
 
 __all__ = ["Terrain", "FlatGround", "Box", "Ramp", "Grid", "gap", "GAP_DEPTH", "BUILTINS",
