@@ -276,3 +276,22 @@ def test_cli_errors_are_one_line_with_exit_code_2(args, message, plan_file, tmp_
     assert message in result.stderr
     assert "Traceback" not in result.stderr
     assert not (tmp_path / "a.html").exists()
+
+
+def test_viewer_draws_the_terrain_finely():
+    """On terrain the ground surface is sampled every 2 cm and follows the terrain's heights
+    (a standing plan at the origin, in front of the stairs)."""
+    pytest.importorskip("plotly")
+    from ciplan.terrain import builtin_terrain
+    from ciplan.testing import standing_plan
+    from ciplan.viz.viewer import viewer_figure
+
+    plan = standing_plan()
+    plan.terrain = builtin_terrain("stairs").describe()
+    plan.goal = dict(plan.goal, x=2.0)
+    figure = viewer_figure(plan)
+    ground = next(trace for trace in figure.data if trace.name == "ground")
+    x, z = np.asarray(ground.x), np.asarray(ground.z)
+    assert x.shape[1] > 50
+    np.testing.assert_allclose(z, builtin_terrain("stairs").height(x, np.asarray(ground.y)))
+    assert z.max() == pytest.approx(0.4)

@@ -24,6 +24,7 @@ from ciplan.viz._common import (
     ground_height,
     nominal_feet,
     rotation_matrices,
+    terrain_of,
 )
 
 VIEWER_DIV_ID = "ciplan-viewer"
@@ -130,10 +131,17 @@ def viewer_figure(plan, force_scale: float = 0.001, max_frames: int = MAX_FRAMES
     if goal is not None:
         xy_points = np.vstack([xy_points, [[goal["x"], goal["y"]]]])
     lo, hi = xy_points.min(axis=0) - 0.3, xy_points.max(axis=0) + 0.3
-    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 12), np.linspace(lo[1], hi[1], 12))
+    # level ground: a coarse patch; terrain: every 2 cm (at most 250 samples a side), so
+    # that step edges and gaps are drawn where they are
+    terrain = terrain_of(plan)
+    samples = [12, 12] if terrain.is_level else [
+        int(np.clip((hi[i] - lo[i]) / 0.02, 12, 250)) for i in range(2)]
+    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], samples[0]),
+                         np.linspace(lo[1], hi[1], samples[1]))
     gz = ground_height(plan, np.stack([gx, gy], axis=-1))
     static.append(go.Surface(x=gx, y=gy, z=gz, showscale=False, opacity=0.6,
-                             colorscale=[[0, "#dcdcd2"], [1, "#dcdcd2"]], name="ground",
+                             colorscale=([[0, "#dcdcd2"], [1, "#dcdcd2"]] if terrain.is_level
+                                         else [[0, "#9c9c8c"], [1, "#e8e8dc"]]), name="ground",
                              hoverinfo="skip", showlegend=False))
     static.append(go.Scatter3d(x=base[:, 0], y=base[:, 1], z=base[:, 2], mode="lines",
                                line=dict(color="black", width=3, dash="dot"),
