@@ -36,7 +36,7 @@ from ciplan.discovery.initialization import periodic_guess
 from ciplan.discovery.problem import ipopt_options
 from ciplan.goal import Goal
 from ciplan.model.srb import LAYOUT, SRBModel, unpack_input, unpack_state
-from ciplan.pipeline import discovery_contact
+from ciplan.pipeline import default_planner, discovery_contact
 from ciplan.plan import Plan
 from ciplan.refinement import refine
 from ciplan.refinement.problem import (EulerTask, add_dynamics_and_limits,
@@ -213,10 +213,9 @@ def _setup(robot_name: str):
 
 
 def _problems(robot: Robot) -> dict:
-    """The built-problem cache of ciplan.plan for this robot, shared by all methods."""
-    from ciplan import pipeline
-
-    return pipeline._PROBLEM_CACHE.setdefault(robot.model_dump_json(), {})
+    """The built problems of ciplan.plan's default Planner for this robot, shared by all
+    methods."""
+    return default_planner().problems.for_robot(robot)
 
 
 def no_mode_constraints(settings: PlannerSettings) -> PlannerSettings:

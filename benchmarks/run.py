@@ -45,6 +45,7 @@ import numpy as np
 import ciplan
 from benchmarks.methods import DESCRIPTIONS, METHODS, run_method
 from ciplan._atomic import write_bytes_atomic, write_text_atomic
+from ciplan.batch.goals import load_goals as load_goal_list
 from ciplan.discovery.initialization import initial_contact_pattern
 from ciplan.goal import make_goal
 from ciplan.model.srb import SRBModel
@@ -62,13 +63,14 @@ CHECKS = ("dynamics", "contact_gap", "contact_slip", "friction_pyramid", "unilat
 
 
 def load_goals(path: Path) -> tuple[list[dict], list[str]]:
+    """The suite's goals (validated by the project's goal-list loader, ``ciplan.batch``, with
+    each goal's name as its id) and the names of the quick set."""
     data = tomllib.loads(path.read_text(encoding="utf-8"))
-    goals = []
-    for entry in data["goal"]:
-        goals.append({"name": entry["name"], "robot": entry.get("robot", "anymal_c"),
-                      "x": float(entry["x"]), "y": float(entry.get("y", 0.0)),
-                      "yaw": None if entry.get("yaw") is None else float(entry["yaw"]),
-                      "horizon": float(entry.get("horizon", 2.0))})
+    rows = [{("id" if key == "name" else key): value for key, value in entry.items()}
+            for entry in data["goal"]]
+    goals = [{"name": spec.id, "robot": spec.robot, "x": spec.goal.x, "y": spec.goal.y,
+              "yaw": spec.goal.yaw, "horizon": spec.goal.horizon}
+             for spec in load_goal_list(rows)]
     return goals, list(data.get("quick", {}).get("goals", []))
 
 

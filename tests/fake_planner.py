@@ -1,4 +1,4 @@
-"""A stand-in for one attempt of the planner (``ciplan.pipeline._plan_once``), so the retry
+"""A stand-in for one attempt of the planner (``ciplan.pipeline.Planner._plan_once``), so the
 policy and the ``plan`` command's output can be tested in a second, without a solve.
 
 Attempt k returns a standing plan that passes verification, or, for the attempts listed in
@@ -29,7 +29,7 @@ def install(monkeypatch_setattr, failing: set[int]) -> list[str]:
     starts: list[str] = []
     counter = itertools.count()
 
-    def plan_once(model, goal, settings, seed, terrain, modes, start, progress):
+    def plan_once(self, model, goal, settings, seed, terrain, modes, start):
         attempt = next(counter)
         starts.append(start)
         plan = standing_plan("anymal_c", horizon=0.4)
@@ -41,5 +41,5 @@ def install(monkeypatch_setattr, failing: set[int]) -> list[str]:
         plan.verification = report.to_dict()
         return plan
 
-    monkeypatch_setattr(ciplan.pipeline, "_plan_once", plan_once)
+    monkeypatch_setattr(ciplan.pipeline.Planner, "_plan_once", plan_once)
     return starts

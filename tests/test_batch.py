@@ -218,7 +218,7 @@ def test_resume_redoes_only_missing_plans(tmp_path, cluster):
 
 
 def test_interrupted_batch_keeps_what_it_did(tmp_path, cluster, monkeypatch):
-    import ciplan.batch as batch
+    import ciplan.batch.cluster as batch
 
     out = tmp_path / "out"
     planner = StandIn(tmp_path / "calls")

@@ -336,7 +336,7 @@ def test_ctrl_c_in_plan_exits_130_with_one_line(monkeypatch, tmp_path, capsys):
     def interrupted_plan(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(ciplan.pipeline, "plan", interrupted_plan)
+    monkeypatch.setattr(ciplan.pipeline.Planner, "plan", interrupted_plan)
     out = tmp_path / "plan.npz"
     code, _, err = run_cli(["plan", "--out", str(out)], capsys)
     assert code == 130
@@ -345,23 +345,29 @@ def test_ctrl_c_in_plan_exits_130_with_one_line(monkeypatch, tmp_path, capsys):
 
 
 def test_ctrl_c_swallowed_by_the_solver_still_stops_the_plan(monkeypatch, tmp_path, capsys):
-    """CasADi turns a Ctrl-C inside IPOPT into a failed solve; the plan command must still
-    stop at the next stage (not run the remaining stages) and report the interruption."""
+    """CasADi turns a Ctrl-C inside IPOPT into a failed solve; the planner's one Ctrl-C
+    mechanism must still stop the plan at its next solve (not run the remaining stages), and
+    the plan command report the interruption."""
+    from ciplan.transcription.nlp import NLPBuilder
+
     stages_started = []
 
-    def plan_with_swallowing_solver(*args, progress=None, **kwargs):
-        progress("building MD preliminary problem")
+    def plan_once_with_swallowing_solver(self, *args):
         stages_started.append("MD preliminary")
         try:  # what CasADi does: the handler raises inside the solve, the solve "fails"
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.1)
         except KeyboardInterrupt:
             pass
-        progress("building MD main problem")  # must raise KeyboardInterrupt
+        builder = NLPBuilder()  # the next solve, a real (tiny) one: must raise
+        x = builder.variable("x", 1)
+        builder.cost("square", (x - 1) ** 2)
+        builder.build()
+        builder.solve("MD main", {}, monitor=self.monitor)
         stages_started.append("MD main")
         raise SolveError("MD main: did not converge")
 
-    monkeypatch.setattr(ciplan.pipeline, "plan", plan_with_swallowing_solver)
+    monkeypatch.setattr(ciplan.pipeline.Planner, "_plan_once", plan_once_with_swallowing_solver)
     handler_before = signal.getsignal(signal.SIGINT)  # not the default under `nohup ... &`
     code, _, err = run_cli(["plan", "--out", str(tmp_path / "plan.npz")], capsys)
     assert code == 130, err

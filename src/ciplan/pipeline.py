@@ -1,6 +1,8 @@
 """goal → Plan: the continuation MD preliminary → MD main → MR, with progress and timing.
 
-``plan(goal, robot, ...)`` validates the input, rejects plainly unreachable goals before any
+A :class:`Planner` holds what lasts from one plan to the next (the built problems, the
+progress listeners, the interrupt flag); ``plan(goal, robot, ...)`` is the convenience that
+uses the default one. Planning validates the input, rejects plainly unreachable goals before any
 solve, runs the stages, verifies the result once with the independent verifier and returns a
 Plan whose ``status`` is exactly the verdict ("verified" when ``verify(plan).passed``, else
 "failed_verification") and whose ``verification`` holds the report (``to_dict``).
@@ -16,9 +18,13 @@ stored in the plan, sampled on the refinement grid, for comparison (the paper's 
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import logging
 import math
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 
@@ -37,13 +43,10 @@ from ciplan.robots import Robot, load_robot
 from ciplan.settings import PlannerSettings, load_settings
 from ciplan.terrain import Terrain, load_terrain
 from ciplan.terrain.support import DETOUR, unsupported_point
+from ciplan.transcription.nlp import SolveMonitor
 
 logger = logging.getLogger("ciplan")
 """Progress of the Python API (INFO: stages and retries)."""
-
-_PROBLEM_CACHE: dict = {}
-"""Built CasADi problems by (robot, structure) key, reused across calls in one process."""
-
 
 def check_reachable(robot: Robot, goal: Goal) -> None:
     """Reject goals that no plan can reach, before any solve.
@@ -105,43 +108,13 @@ def plan(goal: Goal | tuple = (1.0, 0.0, 0.0), robot: str | Robot = "anymal_c",
     ``progress``: True (default) reports each stage and retry as an INFO record of the
     ``logging`` logger "ciplan", printed on stderr when logging is not configured (so a
     script or a notebook shows it); False is silent; a function is called with each
-    message instead.
+    message instead. The planner is the default one (its problems live as long as the
+    process); a :class:`Planner` of one's own keeps them apart.
     """
-    progress = progress_reporter(progress)
-    robot = load_robot(robot)
-    if not isinstance(goal, Goal):
-        values = tuple(goal)
-        if not 2 <= len(values) <= 3:
-            raise InputError(f"goal must be (x, y) or (x, y, yaw), got {values!r}")
-        goal = make_goal(*values[:2], values[2] if len(values) == 3 else None,
-                         horizon=2.0 if horizon is None else horizon)
-    elif horizon is not None:
-        goal = goal.model_copy(update={"horizon": horizon})
-    if not isinstance(seed, int) or seed < 0:
-        raise InputError(f"seed must be a non-negative integer, got {seed!r}")
-    settings = config if isinstance(config, PlannerSettings) else load_settings(config)
-    terrain = load_terrain(terrain)
-    check_reachable(robot, goal)
-    check_supported(robot, goal, terrain)
-    if modes is None and gait != "discover":
-        modes = fixed_gait(gait, robot, goal.horizon, settings)
-    model = SRBModel(robot)
-    started = time.perf_counter()
-    schedule = retry_schedule(seed, settings.solver.retries if modes is None else 0)
-    attempts = []
-    for attempt, (start, attempt_seed) in enumerate(schedule):
-        if attempt and progress:
-            progress(f"retry {attempt}/{len(schedule) - 1}: the plan failed verification ("
-                     f"{'; '.join(attempt_failures(attempts[-1]))}); now {start} start, "
-                     f"seed {attempt_seed}")
-        result = _plan_once(model, goal, settings, attempt_seed, terrain, modes, start, progress)
-        result.settings.update(wall_time=time.perf_counter() - started, attempt=attempt,
-                               start=start)
-        attempts.append(_attempt_record(attempt, start, attempt_seed, result))
-        if result.status == "verified":
-            break
-    result.attempts = attempts
-    return result
+    planner = default_planner()
+    if progress is not True:
+        planner = Planner(progress=progress, problems=planner.problems)
+    return planner.plan(goal, robot, horizon, config, seed, terrain, modes, gait)
 
 
 def _attempt_record(attempt: int, start: str, seed: int, result: Plan) -> dict:
@@ -195,46 +168,164 @@ def discovery_contact(discovery, times: np.ndarray, robot: Robot,
     return (forces > settings.refinement.mode_init_threshold * robot.weight).astype(float)
 
 
-def _plan_once(model: SRBModel, goal: Goal, settings: PlannerSettings, seed: int,
-               terrain: Terrain, modes: np.ndarray | None, start: str, progress) -> Plan:
-    """One run of the continuation, verified (status "verified" or "failed_verification").
+class ProblemCache:
+    """Built CasADi problems by robot, then by the stages' structure keys (terrain, horizon,
+    settings): one build of a structure serves every later goal of it. ``lock``: one plan at
+    a time uses the cache (a built problem is not safe to share between threads)."""
 
-    ``start`` "discovery": MD → MR (the method); "periodic": MR from the periodic guess.
+    def __init__(self):
+        self._by_robot: dict[str, dict] = {}
+        self.lock = threading.Lock()
+
+    def for_robot(self, robot: Robot) -> dict:
+        """The problems of one robot, by the stages' structure keys."""
+        return self._by_robot.setdefault(robot.model_dump_json(), {})
+
+    def __len__(self) -> int:
+        """The number of problems built so far."""
+        return sum(len(problems) for problems in self._by_robot.values())
+
+
+class Planner:
+    """Plans goals: owns the problem cache, the progress listeners and the interrupt flag.
+
+    ``progress``: True reports each stage and retry as an INFO record of the ``logging``
+    logger "ciplan", printed on stderr when logging is not configured (so a script or a
+    notebook shows it); False or None is silent; a function is called with each message
+    instead. ``iterations(solve, iteration, objective, infeasibility)`` hears IPOPT during a
+    solve. Ctrl-C has one mechanism: while the planner runs in the main thread its SIGINT
+    handler sets ``monitor.interrupted`` and raises KeyboardInterrupt; a solve that CasADi
+    stopped quietly raises it again (see ``SolveMonitor``), so an interrupted plan never goes
+    on to its next stage. Planners may share one ``problems`` cache.
     """
-    robot = model.robot
-    x0 = model.nominal_state(terrain=terrain)
-    cache = _PROBLEM_CACHE.setdefault(robot.model_dump_json(), {})
-    started = time.perf_counter()
 
-    discovery = None
-    stages = []
-    if modes is None and start == "discovery":
-        md = discover(model, terrain, x0, goal, settings.discovery, settings.solver, seed,
-                      problems=cache, progress=progress)
-        discovery = md.trajectory
-        stages += [dict(s.to_dict(), stage="MD") for s in md.stages]
-        start_trajectory = discovery
-    else:  # the periodic fallback and a fixed gait (base interpolated to the goal)
-        start_trajectory = periodic_guess(model, x0, goal, settings.discovery, seed, terrain)
-    mr = refine(model, terrain, x0, goal, start_trajectory, settings.refinement,
-                settings.discovery, settings.solver, problems=cache, given_modes=modes,
-                progress=progress)
-    stages += [dict(s.to_dict(), stage="MR") for s in mr.stages]
+    def __init__(self, progress: Callable[[str], None] | bool | None = None,
+                 iterations: Callable[[str, int, float, float], None] | None = None,
+                 problems: ProblemCache | None = None):
+        self.progress = progress_reporter(progress)
+        self.monitor = SolveMonitor(listener=iterations)
+        self.problems = problems if problems is not None else ProblemCache()
 
-    discovery_arrays = None
-    if discovery is not None:
-        discovery_arrays = {**unpack_state(discovery.state(mr.times)),
-                            **unpack_input(discovery.input(mr.times[:-1])),
-                            "contact": discovery_contact(discovery, mr.times, robot, settings)}
-    result = Plan(
-        t=mr.times, **unpack_state(mr.states), **unpack_input(mr.inputs), contact=mr.modes,
-        robot=robot.summary(), goal=goal.model_dump(), terrain=terrain.describe(),
-        stages=stages, settings={**settings.model_dump(mode="json"), "seed": seed,
-                                 "wall_time": time.perf_counter() - started},
-        discovery=discovery_arrays)
-    from ciplan.verify import verify
+    @property
+    def interrupted(self) -> bool:
+        """True when Ctrl-C stopped the last plan."""
+        return self.monitor.interrupted.is_set()
 
-    report = verify(result)  # the single judge, run once: callers reuse plan.verification
-    result.status = "verified" if report.passed else "failed_verification"
-    result.verification = report.to_dict()
-    return result
+    @contextlib.contextmanager
+    def _interruptible(self):
+        self.monitor.interrupted.clear()
+        previous = signal.getsignal(signal.SIGINT)
+        if threading.current_thread() is not threading.main_thread() or previous is signal.SIG_IGN:
+            yield
+            return
+
+        def handler(signum, frame):
+            self.monitor.interrupted.set()
+            raise KeyboardInterrupt
+
+        signal.signal(signal.SIGINT, handler)
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGINT, previous)
+
+    def plan(self, goal: Goal | tuple = (1.0, 0.0, 0.0), robot: str | Robot = "anymal_c",
+             horizon: float | None = None, config: PlannerSettings | str | None = None,
+             seed: int = 0, terrain: Terrain | str | None = None,
+             modes: np.ndarray | None = None, gait: str = "discover") -> Plan:
+        """Plan a motion to ``goal`` = Goal or (x, y[, yaw]) with yaw in rad (None: free yaw).
+
+        ``gait`` "discover" runs the method; a named fixed gait ("trot") or explicit
+        ``modes`` (N, 4) on the refinement grid fix the contact schedule and skip discovery
+        (MR alone is then a fixed-gait planner). ``terrain`` is a Terrain, a built-in name or
+        a TOML file (None: flat ground); the robot starts standing on it at the origin,
+        facing +x. The plan's status is the verifier's verdict.
+        """
+        progress = self.progress
+        robot = load_robot(robot)
+        if not isinstance(goal, Goal):
+            values = tuple(goal)
+            if not 2 <= len(values) <= 3:
+                raise InputError(f"goal must be (x, y) or (x, y, yaw), got {values!r}")
+            goal = make_goal(*values[:2], values[2] if len(values) == 3 else None,
+                             horizon=2.0 if horizon is None else horizon)
+        elif horizon is not None:
+            goal = goal.model_copy(update={"horizon": horizon})
+        if not isinstance(seed, int) or seed < 0:
+            raise InputError(f"seed must be a non-negative integer, got {seed!r}")
+        settings = config if isinstance(config, PlannerSettings) else load_settings(config)
+        terrain = load_terrain(terrain)
+        check_reachable(robot, goal)
+        check_supported(robot, goal, terrain)
+        if modes is None and gait != "discover":
+            modes = fixed_gait(gait, robot, goal.horizon, settings)
+        model = SRBModel(robot)
+        started = time.perf_counter()
+        schedule = retry_schedule(seed, settings.solver.retries if modes is None else 0)
+        attempts = []
+        with self.problems.lock, self._interruptible():
+            for attempt, (start, attempt_seed) in enumerate(schedule):
+                if attempt and progress:
+                    progress(f"retry {attempt}/{len(schedule) - 1}: the plan failed "
+                             f"verification ({'; '.join(attempt_failures(attempts[-1]))}); now "
+                             f"{start} start, seed {attempt_seed}")
+                result = self._plan_once(model, goal, settings, attempt_seed, terrain, modes,
+                                         start)
+                result.settings.update(wall_time=time.perf_counter() - started,
+                                       attempt=attempt, start=start)
+                attempts.append(_attempt_record(attempt, start, attempt_seed, result))
+                if result.status == "verified":
+                    break
+        result.attempts = attempts
+        return result
+
+    def _plan_once(self, model: SRBModel, goal: Goal, settings: PlannerSettings, seed: int,
+                   terrain: Terrain, modes: np.ndarray | None, start: str) -> Plan:
+        """One run of the continuation, verified (status "verified" or "failed_verification").
+
+        ``start`` "discovery": MD → MR (the method); "periodic": MR from the periodic guess.
+        """
+        robot, progress, monitor = model.robot, self.progress, self.monitor
+        x0 = model.nominal_state(terrain=terrain)
+        cache = self.problems.for_robot(robot)
+        started = time.perf_counter()
+
+        discovery = None
+        stages = []
+        if modes is None and start == "discovery":
+            md = discover(model, terrain, x0, goal, settings.discovery, settings.solver, seed,
+                          problems=cache, progress=progress, monitor=monitor)
+            discovery = md.trajectory
+            stages += [dict(s.to_dict(), stage="MD") for s in md.stages]
+            start_trajectory = discovery
+        else:  # the periodic fallback and a fixed gait (base interpolated to the goal)
+            start_trajectory = periodic_guess(model, x0, goal, settings.discovery, seed, terrain)
+        mr = refine(model, terrain, x0, goal, start_trajectory, settings.refinement,
+                    settings.discovery, settings.solver, problems=cache, given_modes=modes,
+                    progress=progress, monitor=monitor)
+        stages += [dict(s.to_dict(), stage="MR") for s in mr.stages]
+
+        discovery_arrays = None
+        if discovery is not None:
+            discovery_arrays = {**unpack_state(discovery.state(mr.times)),
+                                **unpack_input(discovery.input(mr.times[:-1])),
+                                "contact": discovery_contact(discovery, mr.times, robot, settings)}
+        result = Plan(
+            t=mr.times, **unpack_state(mr.states), **unpack_input(mr.inputs), contact=mr.modes,
+            robot=robot.summary(), goal=goal.model_dump(), terrain=terrain.describe(),
+            stages=stages, settings={**settings.model_dump(mode="json"), "seed": seed,
+                                     "wall_time": time.perf_counter() - started},
+            discovery=discovery_arrays)
+        from ciplan.verify import verify
+
+        report = verify(result)  # the single judge, run once: callers reuse plan.verification
+        result.status = "verified" if report.passed else "failed_verification"
+        result.verification = report.to_dict()
+        return result
+
+
+@functools.cache
+def default_planner() -> Planner:
+    """The Planner behind :func:`plan` (progress to the "ciplan" logger); its problem cache
+    lives as long as the process (each batch worker's too)."""
+    return Planner(progress=True)

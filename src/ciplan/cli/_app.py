@@ -6,9 +6,6 @@ so ``ciplan --help`` stays fast.
 
 from __future__ import annotations
 
-import contextlib
-import signal
-import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated
@@ -66,29 +63,3 @@ def _options(
 console = Console(log_path=False)
 """stdout (Rich looks up ``sys.stdout`` at each write, so captured output works)."""
 error_console = Console(stderr=True)
-
-
-@contextlib.contextmanager
-def interruptible(state: RunState):
-    """Ctrl-C during a solve: remember it, and raise KeyboardInterrupt as Python would.
-
-    CasADi catches the KeyboardInterrupt raised inside IPOPT and returns a failed solve
-    ("NonIpopt_Exception_Thrown") instead, so the planner would go on with its next stage;
-    the event lets the plan command stop at the next stage boundary and lets ``main`` tell
-    an interruption from a failed solve.
-    """
-    event = threading.Event()
-    if threading.current_thread() is not threading.main_thread():
-        yield event
-        return
-
-    def handler(signum, frame):
-        event.set()
-        state.interrupted = True
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGINT, handler)
-    try:
-        yield event
-    finally:
-        signal.signal(signal.SIGINT, previous)

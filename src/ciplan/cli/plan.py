@@ -9,7 +9,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from ciplan.cli._app import RunState, app, console, error_console, interruptible, run_state
+from ciplan.cli._app import RunState, app, console, error_console, run_state
 from ciplan.cli._paths import output_file
 from ciplan.errors import InputError
 from ciplan.extras import require_extra
@@ -91,7 +91,6 @@ def plan_command(
     import json
     import time
 
-    from ciplan.pipeline import plan as make_plan
 
     if yaw is not None and free_yaw:
         raise InputError("--yaw and --free-yaw contradict each other")
@@ -114,8 +113,7 @@ def plan_command(
     state = run_state(context)
     result = _run_planner(goal_tuple, dict(robot=robot, horizon=horizon, config=config,
                                            seed=seed, gait=gait, terrain=terrain_model), show,
-                          started, make_plan,
-                          state)
+                          started, state)
     from ciplan.verify import VerificationReport
 
     verification = VerificationReport.from_dict(result.verification)  # the planner's verdict
@@ -158,19 +156,19 @@ def plan_command(
             raise typer.Exit(1)
 
 
-def _run_planner(goal: tuple, options: dict, show: bool, started: float, make_plan,
-                 state: RunState):
-    """The planner with a live status line (and one log line per stage) when ``show``."""
+def _run_planner(goal: tuple, options: dict, show: bool, started: float, state: RunState):
+    """The planner with a live status line (and one log line per stage) when ``show``.
+
+    Ctrl-C: the planner's own handler raises KeyboardInterrupt (``main`` reports it); the run
+    state records it, so that a solve error caused by it is reported as the interruption.
+    """
     import contextlib
     import time
 
-    from ciplan.transcription.nlp import set_iteration_listener
+    from ciplan.pipeline import Planner
 
-    with interruptible(state) as interrupted, (
-            console.status("planning") if show else contextlib.nullcontext()) as status:
+    with console.status("planning") if show else contextlib.nullcontext() as status:
         def progress(message: str) -> None:
-            if interrupted.is_set():  # the solver swallowed the Ctrl-C: stop at the next stage
-                raise KeyboardInterrupt
             if show:
                 status.update(f"[{time.perf_counter() - started:6.1f} s] {message}")
                 console.log(message, highlight=False)
@@ -181,14 +179,11 @@ def _run_planner(goal: tuple, options: dict, show: bool, started: float, make_pl
                               f"{count}, objective {objective:.4g}, infeasibility "
                               f"{infeasibility:.1e}")
 
-        set_iteration_listener(iteration)
+        planner = Planner(progress=progress, iterations=iteration)
         try:
-            result = make_plan(goal, progress=progress, **options)
+            return planner.plan(goal, **options)
         finally:
-            set_iteration_listener(None)
-        if interrupted.is_set():
-            raise KeyboardInterrupt
-    return result
+            state.interrupted = state.interrupted or planner.interrupted
 
 
 def _print_tables(result, verification) -> None:

@@ -41,7 +41,7 @@ from ciplan.robots import FOOT_NAMES
 from ciplan.settings import DiscoverySettings, SolverSettings
 from ciplan.terrain import Terrain
 from ciplan.transcription.hermite_simpson import HermiteSimpson
-from ciplan.transcription.nlp import NLPBuilder, SolveStats
+from ciplan.transcription.nlp import NLPBuilder, SolveMonitor, SolveStats
 from ciplan.transcription.splines import Trajectory
 
 
@@ -179,13 +179,14 @@ class DiscoveryProblem:
         return self.transcription.initial_guess(trajectory)
 
     def solve(self, name: str, initial: dict, contact_weight: float,
-              multipliers: dict | None = None, warm: bool = False):
+              multipliers: dict | None = None, warm: bool = False,
+              monitor: SolveMonitor | None = None):
         self.builder.set_parameter("contact_weight", contact_weight)
         overrides = ({"warm_start_init_point": "yes", "mu_init": 1e-4,
                       "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6}
                      if warm else None)
         values, stats, lam = self.builder.solve(name, initial, multipliers if warm else None,
-                                                ipopt_overrides=overrides)
+                                                ipopt_overrides=overrides, monitor=monitor)
         return values, stats, lam
 
 
@@ -228,10 +229,12 @@ def standing_on(x0: np.ndarray, terrain: Terrain) -> np.ndarray:
 
 def discover(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
              settings: DiscoverySettings, solver: SolverSettings, seed: int = 0,
-             problems: dict | None = None, progress=None) -> DiscoveryResult:
+             problems: dict | None = None, progress=None,
+             monitor: SolveMonitor | None = None) -> DiscoveryResult:
     """Initialization → preliminary sub-stage → main sub-stage (contact-weight continuation).
 
-    ``problems`` caches built problems by structure key, so repeated calls reuse them.
+    ``problems`` caches built problems by structure key, so repeated calls reuse them;
+    ``monitor`` hears the solver's iterations and its interruption.
     """
     problems = problems if problems is not None else {}
     stages: list[SolveStats] = []
@@ -263,7 +266,7 @@ def discover(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
     if progress:
         progress("MD preliminary: solving")
     values, stats, _ = preliminary.solve("MD preliminary", preliminary.initial_values(guess),
-                                         settings.w_contact[0])
+                                         settings.w_contact[0], monitor=monitor)
     stats.build_time = preliminary.fresh_build_time
     stages.append(stats)
 
@@ -275,7 +278,8 @@ def discover(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
             progress(f"MD main: contact weight {weight:g}")
         sharpness = "" if terrain.is_level else f", σ={main.stage_terrain.smoothing:g}"
         values, stats, multipliers = main.solve(f"MD main (w_CP={weight:g}{sharpness})", values,
-                                                weight, multipliers, warm=j > 0)
+                                                weight, multipliers, warm=j > 0,
+                                                monitor=monitor)
         stats.build_time = main.fresh_build_time
         stages.append(stats)
     return DiscoveryResult(main.transcription.trajectory(values), stages)

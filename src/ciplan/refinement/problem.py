@@ -41,7 +41,7 @@ from ciplan.refinement.modes import (
 from ciplan.robots import FOOT_NAMES
 from ciplan.settings import DiscoverySettings, RefinementSettings, SolverSettings
 from ciplan.terrain import Terrain
-from ciplan.transcription.nlp import NLPBuilder, SolveStats
+from ciplan.transcription.nlp import NLPBuilder, SolveMonitor, SolveStats
 from ciplan.transcription.splines import Trajectory
 
 BINARY_TOLERANCE = 1e-3
@@ -297,11 +297,12 @@ def _match_guess_to_modes(X: np.ndarray, U: np.ndarray, modes: np.ndarray, weigh
 def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
            discovery: Trajectory | None, settings: RefinementSettings, costs: DiscoverySettings,
            solver: SolverSettings, problems: dict | None = None, given_modes: np.ndarray | None = None,
-           progress=None) -> RefinementResult:
+           progress=None, monitor: SolveMonitor | None = None) -> RefinementResult:
     """ε continuation from the MD solution, then the fixed-mode re-solve.
 
     ``given_modes`` (N, 4) fixes the gait instead of discovering it (a fixed-gait planner).
-    ``discovery`` None starts from the standing state (used by ablations).
+    ``discovery`` None starts from the standing state (used by ablations). ``monitor`` hears
+    the solver's iterations and its interruption.
     """
     problems = problems if problems is not None else {}
 
@@ -353,7 +354,7 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
                           "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6}
                          if j > 0 else None)
             values, stats, multipliers = relaxed.builder.solve(
-                f"MR (ε={epsilon:g})", values, multipliers if j > 0 else None, overrides)
+                f"MR (ε={epsilon:g})", values, multipliers if j > 0 else None, overrides, monitor)
             stats.build_time = relaxed.fresh_build_time if j == 0 else 0.0
             stages.append(stats)
             if not stats.success:
@@ -377,7 +378,8 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
         progress("MR: fixed-mode re-solve")
     # from a converged relaxed solution: start with a small barrier parameter
     warm = {"mu_init": 1e-4} if given_modes is None else None
-    values, stats, _ = fixed.builder.solve("MR (modes fixed)", values, ipopt_overrides=warm)
+    values, stats, _ = fixed.builder.solve("MR (modes fixed)", values, ipopt_overrides=warm,
+                                           monitor=monitor)
     stats.build_time = fixed.fresh_build_time
     stages.append(stats)
     return result(values, modes)

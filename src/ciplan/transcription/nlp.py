@@ -11,10 +11,9 @@ forward-Euler transcriptions both fill one.
 
 from __future__ import annotations
 
-import contextlib
-import signal
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -69,44 +68,19 @@ class SolveStats:
         }
 
 
-_SIGINT_SEEN = {"flag": False}
+@dataclass
+class SolveMonitor:
+    """What a running solve reports to and listens for (one per planner, no process state).
 
-
-@contextlib.contextmanager
-def _watch_sigint():
-    """Record a SIGINT during a solve (IPOPT then stops), chaining to the previous handler."""
-    previous = signal.getsignal(signal.SIGINT)
-    if threading.current_thread() is not threading.main_thread() or previous is signal.SIG_IGN:
-        yield
-        return
-
-    def handler(signum, frame):
-        _SIGINT_SEEN["flag"] = True
-        if callable(previous):
-            previous(signum, frame)
-
-    _SIGINT_SEEN["flag"] = False
-    signal.signal(signal.SIGINT, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
-def _interrupted() -> bool:
-    """True once a SIGINT arrived during a solve (see NLPBuilder.solve)."""
-    return _SIGINT_SEEN["flag"]
-
-
-_LISTENER: dict = {"function": None}
-
-
-def set_iteration_listener(function) -> None:
-    """Report IPOPT iterations live: ``function(solve_name, iteration, objective, infeasibility)``.
-
-    None switches reporting off. Calls are throttled to about five per second.
+    ``listener(solve_name, iteration, objective, infeasibility)`` hears IPOPT's iterations,
+    throttled to about five calls per second (None: silent). ``interrupted`` is set by the
+    planner's Ctrl-C handler: CasADi catches the KeyboardInterrupt raised inside IPOPT and
+    returns a failed solve instead, so ``NLPBuilder.solve`` raises it again when the event is
+    set.
     """
-    _LISTENER["function"] = function
+
+    listener: Callable[[str, int, float, float], None] | None = None
+    interrupted: threading.Event = field(default_factory=threading.Event)
 
 
 class _IterationCallback(ca.Callback):
@@ -117,6 +91,7 @@ class _IterationCallback(ca.Callback):
         self.n_variables, self.n_constraints = n_variables, n_constraints
         self.lbg, self.ubg = lbg, ubg
         self.solve_name, self.iteration, self.last_report = "", 0, 0.0
+        self.listener: Callable[[str, int, float, float], None] | None = None
         self.construct("iteration_progress", {})
 
     def get_n_in(self):
@@ -143,7 +118,7 @@ class _IterationCallback(ca.Callback):
 
     def eval(self, arg):
         self.iteration += 1
-        listener = _LISTENER["function"]
+        listener = self.listener
         now = time.perf_counter()
         if listener is not None and now - self.last_report > 0.2:
             self.last_report = now
@@ -280,8 +255,12 @@ class NLPBuilder:
                 for name, b in self._blocks.items()}
 
     def solve(self, name: str, initial: dict[str, np.ndarray], multipliers: dict | None = None,
-              ipopt_overrides: dict | None = None) -> tuple[dict, SolveStats, dict]:
-        """Solve from ``initial`` (values by variable name); returns (values, stats, multipliers)."""
+              ipopt_overrides: dict | None = None,
+              monitor: SolveMonitor | None = None) -> tuple[dict, SolveStats, dict]:
+        """Solve from ``initial`` (values by variable name); returns (values, stats, multipliers).
+
+        ``monitor`` hears the iterations and turns an interrupted solve into KeyboardInterrupt.
+        """
         if self._solver is None:
             raise RuntimeError("build() first")
         p = self._parameter_vector()
@@ -301,13 +280,13 @@ class NLPBuilder:
                 self._variants[key] = ca.nlpsol("nlp", "ipopt", self._nlp, options)
             solver = self._variants[key]
         self._callback.solve_name, self._callback.iteration = name, 0
+        self._callback.listener = monitor.listener if monitor else None
         start = time.perf_counter()
-        with _watch_sigint():
-            result = solver(**args)
+        result = solver(**args)
         solve_time = time.perf_counter() - start
         stats = solver.stats()
-        if stats.get("return_status") == "NonIpopt_Exception_Thrown" and _interrupted():
-            raise KeyboardInterrupt  # CasADi swallows Ctrl-C inside IPOPT: re-raise it here
+        if monitor is not None and monitor.interrupted.is_set():
+            raise KeyboardInterrupt  # CasADi swallows Ctrl-C inside IPOPT: raise it again
         w = np.asarray(result["x"]).ravel()
         values = self.unpack(w)
         cost_values = np.asarray(self._cost_function(w, p)).ravel()
