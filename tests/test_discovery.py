@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from ciplan.contact import relaxed_log_barrier, smooth_step
-from ciplan.discovery.initialization import DIAGONAL_PHASE, knot_count, periodic_initial_guess
+from ciplan.discovery.initialization import knot_count, periodic_initial_guess
 from ciplan.goal import make_goal
 from ciplan.model import SRBModel
 from ciplan.model.srb import LAYOUT
@@ -37,7 +37,7 @@ def test_pattern_alternates_and_is_shifted_by_one_knot_between_diagonal_pairs(mo
     np.testing.assert_allclose(lh, rf, atol=1e-2)
     np.testing.assert_allclose(rh, lf, atol=1e-2)
     np.testing.assert_allclose(lh[1:], rh[:-1], atol=1e-2)  # shifted by one knot
-    assert DIAGONAL_PHASE == (0, 1, 1, 0)
+    assert np.all(np.sign(lh) == -np.sign(rh))  # the two diagonal pairs alternate
     # the foot height bulges in anti-phase with the force (a foot rises while unloaded)
     heights = guess.state(mid)[:, LAYOUT.foot_position].reshape(len(mid), 4, 3)[..., 2]
     assert np.all(np.sign(heights[:, 0]) == -np.sign(lh))

@@ -217,7 +217,9 @@ def test_changed_meta_fields(plan_bytes, tmp_path, data):
 @settings(max_examples=4, deadline=None, derandomize=True)
 @given(x=st.floats(-0.3, 0.3), y=st.floats(-0.1, 0.1), yaw=st.floats(-0.2, 0.2),
        horizon=st.sampled_from([1.0, 1.2]))
-def test_random_reachable_goals_plan_or_fail_cleanly(x, y, yaw, horizon):
+def test_random_reachable_goals_plan_with_the_verdict_as_status(x, y, yaw, horizon):
+    """Small goals on a fixed trot: planning raises nothing (every goal is reachable and the
+    input valid), and the plan's status is exactly the verifier's verdict."""
     from ciplan.pipeline import plan
     from ciplan.refinement.modes import trot_schedule
     from ciplan.robots import load_robot
@@ -225,10 +227,7 @@ def test_random_reachable_goals_plan_or_fail_cleanly(x, y, yaw, horizon):
     robot = load_robot("anymal_c")
     dt = PlannerSettings().refinement.dt
     modes = trot_schedule(round(horizon / dt), dt, robot)
-    try:
-        result = plan((x, y, yaw), horizon=horizon, modes=modes)
-    except CiplanError:
-        return
+    result = plan((x, y, yaw), horizon=horizon, modes=modes)
     assert result.status in ("verified", "failed_verification")
     assert verify(result).passed == (result.status == "verified")
 
