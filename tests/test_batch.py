@@ -170,7 +170,7 @@ def test_bad_rows_name_row_and_field(tmp_path, text, expected):
      "grid point 2 (x=0.5, horizon=0.0): field 'horizon'"),
     ("[[goals]]\nx = 0.5\n[grid]\nx = [1]\n", "either [[goals]] tables or one [grid]"),
     ("[[goals]]\nx = 0.5\n[[goals]]\nx = 'far'\n", "goals.toml goal 2: field 'x'"),
-    ("[config]\nsolver = {tol = 1}\n[[goals]]\nx = 0.5\n", "config: field 'solver.tol'"),
+    ("[config]\nsolver = {tol = 1}\n[[goals]]\nx = 0.5\n", "config: unknown key 'solver.tol'"),
 ])
 def test_bad_toml_goal_lists(tmp_path, text, expected):
     path = tmp_path / "goals.toml"

@@ -224,9 +224,11 @@ def terrain_from_description(description: dict | None) -> Terrain:
     """The terrain a plan records (None or {"name": "flat"}: flat ground, as old plans load)."""
     if not description:
         return FlatGround()
-    if set(description) <= {"name", "ground_height"} and description.get("name") in BUILTINS:
-        if description.get("name") != "flat":
-            return builtin_terrain(description["name"])
+    name = description.get("name")
+    named = isinstance(name, str) and name in BUILTINS  # a damaged file may hold any value
+    if set(description) <= {"name", "ground_height"} and named:
+        if name != "flat":
+            return builtin_terrain(name)
     return terrain_from_dict(description, "plan terrain")
 
 
