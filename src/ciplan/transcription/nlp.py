@@ -258,6 +258,26 @@ class NLPBuilder:
         self._g_function = ca.Function("g", [w, p], [g])
         return time.perf_counter() - start
 
+    def _variant(self, ipopt_overrides: dict):
+        """The built solver with other IPOPT options, reusing its functions and derivatives.
+
+        Building the derivatives is nearly all of a build (measured 6.4 of 6.5 s for the
+        relaxed MR problem on a loaded machine); a variant that takes them from the built
+        solver, with f and g as calls of its expanded functions, builds in about 20 ms and
+        evaluates at the same speed.
+        """
+        built = self._solver
+        x = ca.MX.sym("x", self._offset)
+        p = ca.MX.sym("p", self._nlp["p"].numel())
+        nlp = {"x": x, "p": p, "f": built.get_function("nlp_f").call({"x": x, "p": p})["f"],
+               "g": built.get_function("nlp_g").call({"x": x, "p": p})["g"]}
+        options = {**self._options, "expand": False,
+                   "ipopt": {**self._options["ipopt"], **ipopt_overrides},
+                   "grad_f": built.get_function("nlp_grad_f"),
+                   "jac_g": built.get_function("nlp_jac_g"),
+                   "hess_lag": built.get_function("nlp_hess_l")}
+        return ca.nlpsol("nlp", "ipopt", nlp, options)
+
     @property
     def n_variables(self) -> int:
         return self._offset
@@ -296,9 +316,7 @@ class NLPBuilder:
             # warm-start options differ per solve: a solver with those options is built once
             key = tuple(sorted(ipopt_overrides.items()))
             if key not in self._variants:
-                options = dict(self._options)
-                options["ipopt"] = {**options["ipopt"], **ipopt_overrides}
-                self._variants[key] = ca.nlpsol("nlp", "ipopt", self._nlp, options)
+                self._variants[key] = self._variant(ipopt_overrides)
             solver = self._variants[key]
         self._callback.solve_name, self._callback.iteration = name, 0
         start = time.perf_counter()
