@@ -151,6 +151,26 @@ class SolverSettings(BaseModel):
     constraint_tolerance: float = Field(1e-8, gt=0, description="IPOPT constr_viol_tol")
     linear_solver_ordering: Literal["metis", "amd", "auto"] = Field(
         "metis", description="MUMPS pivot ordering; METIS measured 2.8x cheaper per iteration than auto")
+    mumps_scaling: Literal["auto", "none", "diagonal", "column", "row_column",
+                           "row_column_iterative", "row_column_rigorous"] = Field(
+        "row_column_rigorous", description="MUMPS scaling of the KKT matrix (ICNTL(8) = 77, "
+        "0, 1, 3, 4, 7, 8; 'auto', MUMPS chooses, is IPOPT's default). With 'auto' and the "
+        "permuting scaling on, the fixed trot of (1, 0.5, 0) and (0.8, -0.4, 0.3) took 300 "
+        "and 346 IPOPT iterations (the solve crawls at the smallest barrier parameter); with "
+        "'row_column_rigorous' and no permuting scaling 31 and 29 (benchmarks/README.md)")
+    mumps_permuting_scaling: Literal["auto", "off"] = Field(
+        "off", description="MUMPS permuting scaling (ICNTL(6) = 7 or 0; 'auto' is IPOPT's "
+        "default); see mumps_scaling")
+    mu_strategy: Literal["monotone", "adaptive"] = Field(
+        "adaptive", description="IPOPT barrier parameter update (mu_strategy; 'monotone' is "
+        "IPOPT's default). 'adaptive' together with nlp_scaling 'none' measured fewer "
+        "iterations on the seven goals of benchmarks/speed.py; either one alone was worse "
+        "on the (1, 1, π/2) goal in 3 s (MD main 331 → 689 and 547 iterations)")
+    nlp_scaling: Literal["gradient-based", "none"] = Field(
+        "none", description="IPOPT NLP scaling (nlp_scaling_method; 'gradient-based' is "
+        "IPOPT's default). That scaling only scales the objective and constraints down, so "
+        "without it IPOPT's tolerance applies to the unscaled problem and is, if anything, "
+        "stricter; constraint_tolerance is absolute either way")
     print_level: int = Field(0, ge=0, le=12, description="IPOPT print_level (0: silent, 5: per iteration)")
     retries: int = Field(1, ge=0, le=5, description="extra attempts with another seed when the plan fails")
 

@@ -45,11 +45,20 @@ from ciplan.transcription.nlp import NLPBuilder, SolveStats
 from ciplan.transcription.splines import Trajectory
 
 
+MUMPS_SCALING = {"auto": 77, "none": 0, "diagonal": 1, "column": 3, "row_column": 4,
+                 "row_column_iterative": 7, "row_column_rigorous": 8}
+"""MUMPS ICNTL(8) code of each ``solver.mumps_scaling`` choice."""
+
+
 def ipopt_options(solver: SolverSettings, **overrides) -> dict:
     ordering = {"metis": 5, "amd": 0, "auto": 7}[solver.linear_solver_ordering]
     options = {"max_iter": solver.max_iterations, "max_wall_time": solver.max_wall_time,
                "tol": solver.tolerance, "constr_viol_tol": solver.constraint_tolerance,
-               "mumps_pivot_order": ordering, "print_level": solver.print_level, "sb": "yes"}
+               "mumps_pivot_order": ordering,
+               "mumps_scaling": MUMPS_SCALING[solver.mumps_scaling],
+               "mumps_permuting_scaling": {"auto": 7, "off": 0}[solver.mumps_permuting_scaling],
+               "mu_strategy": solver.mu_strategy, "nlp_scaling_method": solver.nlp_scaling,
+               "print_level": solver.print_level, "sb": "yes"}
     options.update(overrides)
     return {"ipopt": options}
 
