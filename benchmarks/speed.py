@@ -38,8 +38,7 @@ GOALS = ["1,0,0,2", "1,0.5,0,2", "0,0,1.5708,2", "1,1,1.5708,3", "2,0,0,4",
          "0.8,-0.4,0.3,2", "-0.6,0,0,2"]
 """The seven goals of the speed targets (x m, y m, yaw rad, horizon s)."""
 
-BASELINE = {"solver": {"mumps_scaling": "auto", "mumps_permuting_scaling": "auto",
-                       "mu_strategy": "monotone", "nlp_scaling": "gradient-based"}}
+BASELINE = {"solver": {"mumps_scaling": "auto", "mumps_permuting_scaling": "auto"}}
 """The configuration before the speed work: every solver setting that it changed, at its old value."""
 
 STAGES = ("MD prelim", "MD main", "MR relaxed", "MR fixed")

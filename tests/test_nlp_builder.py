@@ -51,3 +51,27 @@ def test_unlabelled_variable_is_named_by_block_and_grid():
     b.build()
     assert b.check({"slack": np.array([[0.0, 0.0], [0.0, 1.0]])})["variable_bounds"]["where"] \
         == "slack[row 1, interval 1]"
+
+
+def test_warm_start_variant_solves_the_same_problem():
+    """A solve with other IPOPT options (a variant reusing the built derivatives) reaches the
+    optimum of the same NLP, with the current parameter values: min (x−a)² + (y−2)² subject
+    to x + y ≤ 1, whose optimum for a = 3 is x = 1, y = 0 and for a = 0 is x = −0.5, y = 1.5."""
+    builder = NLPBuilder()
+    x = builder.variable("x", 1)
+    y = builder.variable("y", 1)
+    a = builder.parameter("a", 1, 1, 3.0)
+    builder.constraint("sum", x + y, lb=-np.inf, ub=1.0)
+    builder.cost("distance", (x - a) ** 2 + (y - 2) ** 2)
+    builder.build()
+    cold, cold_stats, multipliers = builder.solve("cold", {})
+    warm_options = {"warm_start_init_point": "yes", "mu_init": 1e-5}
+    warm, warm_stats, _ = builder.solve("warm", cold, multipliers, ipopt_overrides=warm_options)
+    assert cold_stats.success and warm_stats.success
+    for values in (cold, warm):
+        np.testing.assert_allclose([values["x"][0, 0], values["y"][0, 0]], [1.0, 0.0], atol=1e-6)
+    builder.set_parameter("a", 0.0)
+    moved, moved_stats, _ = builder.solve("moved", {}, ipopt_overrides=warm_options)
+    assert moved_stats.success
+    np.testing.assert_allclose([moved["x"][0, 0], moved["y"][0, 0]], [-0.5, 1.5], atol=1e-6)
+    assert moved_stats.costs["distance"] == pytest.approx(0.5, abs=1e-6)

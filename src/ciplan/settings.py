@@ -162,15 +162,15 @@ class SolverSettings(BaseModel):
         "off", description="MUMPS permuting scaling (ICNTL(6) = 7 or 0; 'auto' is IPOPT's "
         "default); see mumps_scaling")
     mu_strategy: Literal["monotone", "adaptive"] = Field(
-        "adaptive", description="IPOPT barrier parameter update (mu_strategy; 'monotone' is "
-        "IPOPT's default). 'adaptive' together with nlp_scaling 'none' measured fewer "
-        "iterations on the seven goals of benchmarks/speed.py; either one alone was worse "
-        "on the (1, 1, π/2) goal in 3 s (MD main 331 → 689 and 547 iterations)")
+        "monotone", description="IPOPT barrier parameter update (mu_strategy). 'adaptive' "
+        "with nlp_scaling 'none' took fewer iterations on 6 of the 7 goals of "
+        "benchmarks/speed.py (fixed trot median 27 against 32), but MD → MR lost the 4 s goal "
+        "to the fallback, so both stay at IPOPT's defaults; either one alone was worse on "
+        "(1, 1, π/2) in 3 s (MD main 331 → 689 and 547 iterations)")
     nlp_scaling: Literal["gradient-based", "none"] = Field(
-        "none", description="IPOPT NLP scaling (nlp_scaling_method; 'gradient-based' is "
-        "IPOPT's default). That scaling only scales the objective and constraints down, so "
-        "without it IPOPT's tolerance applies to the unscaled problem and is, if anything, "
-        "stricter; constraint_tolerance is absolute either way")
+        "gradient-based", description="IPOPT NLP scaling (nlp_scaling_method); see "
+        "mu_strategy. The gradient-based scaling only scales down, so with 'none' IPOPT's "
+        "tolerance applies to the unscaled problem; constraint_tolerance is absolute either way")
     print_level: int = Field(0, ge=0, le=12, description="IPOPT print_level (0: silent, 5: per iteration)")
     retries: int = Field(1, ge=0, le=5, description="extra attempts with another seed when the plan fails")
 
