@@ -92,7 +92,7 @@ def commented_toml(values: BaseModel, title: str, width: int = 79) -> str:
             if len(comment[-1]) + 1 + len(facts) <= width - 2:
                 comment[-1] = f"{comment[-1]} {facts}".strip()
             else:
-                comment.append(facts)
+                comment += textwrap.wrap(facts, width - 2, break_on_hyphens=False)
             lines += [""] + [f"# {line}" for line in comment]
             lines.append(f"{name} = {_toml_value(value)}")
     return "\n".join(lines) + "\n"
