@@ -1,4 +1,4 @@
-"""MuJoCo tracking of plans on the full ANYmal C (the ``sim`` extra)."""
+"""MuJoCo tracking of plans on the full robots (the ``sim`` extra)."""
 
 from __future__ import annotations
 
@@ -114,7 +114,7 @@ def test_feet_joints_and_limits_agree_between_models(models):
     pin.framesForwardKinematics(models.pin_model, pdata, q)
     for i, frame in enumerate(models.foot_frame_ids):
         placement = pdata.oMf[frame]
-        expected = placement.translation + placement.rotation @ models.foot_offset
+        expected = placement.translation + placement.rotation @ models.foot_offsets[i]
         np.testing.assert_allclose(data.site_xpos[models.foot_site_ids[i]], expected, atol=1e-9)
     np.testing.assert_allclose(models.effort_limit, 80.0)
     ranges = models.mj_model.actuator_ctrlrange[models.mj_actuator_index]
@@ -122,6 +122,26 @@ def test_feet_joints_and_limits_agree_between_models(models):
     joint_ranges = models.mj_model.jnt_range[1:]
     assert np.all(joint_ranges[:, 0] < joint_ranges[:, 1])
     assert models.mj_model.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
+
+
+@pytest.mark.parametrize("robot", ["anymal_b", "hyq", "go1"])
+def test_every_shipped_robot_has_a_mujoco_model_that_stands(robot):
+    models = load_models(robot, mu=0.7, physics_dt=SimSettings().physics_dt)
+    assert models.mass == pytest.approx(pin.computeTotalMass(models.pin_model), rel=1e-9)
+    joints = models.standing_q + 0.1
+    data = _mujoco_at(models, joints)
+    q, pdata = _pinocchio_at(models, joints)
+    pin.framesForwardKinematics(models.pin_model, pdata, q)
+    for i, frame in enumerate(models.foot_frame_ids):
+        placement = pdata.oMf[frame]
+        expected = placement.translation + placement.rotation @ models.foot_offsets[i]
+        np.testing.assert_allclose(data.site_xpos[models.foot_site_ids[i]], expected, atol=1e-9)
+    plan = standing_plan(robot, horizon=1.0, dt=0.02)
+    report = simulate(plan, settings=SimSettings(settle_time=0.5))  # the plan's robot
+    assert report.robot == robot
+    assert report.success, report.failed_checks
+    drift = np.linalg.norm(report.final_base_position - plan.base_position[-1])
+    assert drift < STANDING_DRIFT_TOLERANCE
 
 
 def test_standing_plan_holds_the_robot_for_two_seconds():

@@ -56,6 +56,10 @@ class Robot(BaseModel):
     max_foot_vertical_velocity: float = Field(gt=0, description="vertical foot speed limit, m/s")
     min_swing_duration: float = Field(gt=0, description="shortest swing phase, s")
     min_stance_duration: float = Field(gt=0, description="shortest stance phase, s")
+    urdf: str = Field("", description="the full robot's URDF: a path inside example-robot-data's "
+                                      "robots folder, or a file path (empty: SRB only)")
+    srdf: str = Field("", description="its SRDF (with the 'standing' state), same convention")
+    foot_frames: tuple[str, ...] = Field((), description="URDF foot frames, foot order LH, RH, LF, RF")
     feet: dict[str, FootLimits]
 
     @field_validator("feet")
@@ -64,6 +68,14 @@ class Robot(BaseModel):
         if tuple(feet) != FOOT_NAMES:
             raise ValueError(f"feet must be exactly {FOOT_NAMES} in that order, got {tuple(feet)}")
         return feet
+
+    @field_validator("foot_frames")
+    @classmethod
+    def _four_foot_frames(cls, frames: tuple[str, ...]) -> tuple[str, ...]:
+        if frames and len(frames) != len(FOOT_NAMES):
+            raise ValueError(f"foot_frames must name {len(FOOT_NAMES)} frames ({FOOT_NAMES}), "
+                             f"got {len(frames)}")
+        return frames
 
     @field_validator("inertia")
     @classmethod

@@ -208,6 +208,28 @@ def erd_models_dir() -> Path:
                      f"{install_hint('robots')}")
 
 
+def description_files(robot: Robot) -> tuple[Path, Path | None]:
+    """The full robot's URDF and SRDF (None if the file names none) of a robot file.
+
+    Relative paths are inside example-robot-data's ``robots`` folder. InputError when the
+    robot file names no URDF or the files are missing.
+    """
+    if not robot.urdf or not robot.foot_frames:
+        raise InputError(f"robot '{robot.name}' names no URDF and foot frames (SRB only); "
+                         "regenerate it with `ciplan robot import`")
+
+    def resolve(entry: str) -> Path:
+        path = Path(entry)
+        return path if path.is_absolute() else erd_models_dir() / path
+
+    urdf = resolve(robot.urdf)
+    if not urdf.is_file():
+        raise InputError(f"robot '{robot.name}': URDF not found: {urdf}; install "
+                         "example-robot-data (pip install 'ciplan[robots]')")
+    srdf = resolve(robot.srdf) if robot.srdf else None
+    return urdf, (srdf if srdf is not None and srdf.is_file() else None)
+
+
 def erd_version() -> str:
     try:
         return importlib.metadata.version("example-robot-data")
@@ -447,7 +469,8 @@ class _Importer:
     # --- derivation -----------------------------------------------------------------------
 
     def derive(self, name: str, description: str, source: str, *, mu: float,
-               max_normal_force: float | None, max_foot_velocity: float | None) -> Derivation:
+               max_normal_force: float | None, max_foot_velocity: float | None,
+               urdf: str, srdf: str) -> Derivation:
         pin, model, data, q0 = self.pin, self.model, self.data, self.q0
         link_mass_sum = float(sum(inertia.mass for inertia in model.inertias))
         pin.ccrba(model, data, q0, np.zeros(model.nv))
@@ -510,6 +533,9 @@ class _Importer:
             "max_foot_vertical_velocity": vertical_speed,
             "min_swing_duration": swing,
             "min_stance_duration": swing,
+            "urdf": urdf,
+            "srdf": srdf,
+            "foot_frames": [leg.frame for leg in self.legs],
             "feet": feet,
         }
         robot = robot_from_dict(values, f"derived robot '{name}'")
@@ -647,6 +673,11 @@ def derive_robot(robot: str | Path, *, name: str | None = None, srdf: str | Path
         name = name or urdf_path.stem
         description = description if description is not None else f"robot from {urdf_path.name}"
         urdf_label, srdf_label = urdf_path.name, srdf_path.name if srdf_path else None
+    urdf_entry = known.urdf if text in ERD_ROBOTS else str(urdf_path.resolve())
+    if text in ERD_ROBOTS and not srdf:
+        srdf_entry = known.srdf
+    else:
+        srdf_entry = str(srdf_path.resolve()) if srdf_path else ""
     missing = [foot for foot in FOOT_NAMES if foot not in feet]
     extra = [foot for foot in feet if foot not in FOOT_NAMES]
     if missing or extra:
@@ -663,7 +694,8 @@ def derive_robot(robot: str | Path, *, name: str | None = None, srdf: str | Path
     description = (f"{description}; SRB parameters derived from the URDF by "
                    f"`ciplan robot import` (see docs/robots.md)")
     return importer.derive(name, description, source, mu=mu,
-                           max_normal_force=max_normal_force, max_foot_velocity=max_foot_velocity)
+                           max_normal_force=max_normal_force, max_foot_velocity=max_foot_velocity,
+                           urdf=urdf_entry, srdf=srdf_entry)
 
 
 def _toml_value(value) -> str:

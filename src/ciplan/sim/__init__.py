@@ -20,9 +20,11 @@ if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
     os.environ["MUJOCO_GL"] = "egl"
 
 
-def simulate(plan, robot: str = "anymal_c", video=None, settings: SimSettings | None = None,
+def simulate(plan, robot: str | None = None, video=None, settings: SimSettings | None = None,
              record: bool = False):
     """Track `plan` on the full robot in MuJoCo; returns a :class:`TrackingReport`.
+
+    `robot` defaults to the plan's robot.
 
     `video` is an ``.mp4`` or ``.gif`` path (or None); `settings` a :class:`SimSettings`;
     `record` keeps the control-rate time series in ``report.timeline``.

@@ -237,7 +237,7 @@ class Kinematics:
         jacobians = np.zeros((4, 3, self.model.nv))
         for i, frame in enumerate(self.models.foot_frame_ids):
             placement = self.data.oMf[frame]
-            offset = placement.rotation @ self.models.foot_offset
+            offset = placement.rotation @ self.models.foot_offsets[i]
             positions[i] = placement.translation + offset
             jac = pin.getFrameJacobian(self.model, self.data, frame,
                                        pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)

@@ -3,21 +3,25 @@
 The URDF comes from ``example-robot-data``. MuJoCo cannot take it as it is; the fixes made
 here, in memory (the installed file is never changed), are:
 
-* visuals are dropped: their ``.dae`` meshes are not readable by MuJoCo, and the collision
-  shapes are primitives (boxes, cylinders, spheres), which is all the simulation needs;
+* visuals are dropped: their ``.dae`` meshes are not readable by MuJoCo;
+* collision meshes (HyQ's trunk and upper legs are ``.dae``) become their bounding boxes
+  (loaded with coal, the mesh library pinocchio uses); the other collision shapes are
+  primitives (boxes, cylinders, spheres), which is all the simulation needs;
 * inertials are merged per rigid body: every link hanging from a moving body by fixed joints
   gets its ``<inertial>`` added (parallel-axis theorem, exactly) into one inertial on that
   moving body, as pinocchio does when it parses the URDF. Some single links carry tensors
-  that MuJoCo rejects (the ``hatch`` link's tensor has all six entries 0.001, which is
-  singular; the depth cameras' tensors break the triangle inequality); their merged sums
+  that MuJoCo rejects (ANYmal C's ``hatch`` link's tensor has all six entries 0.001, which
+  is singular; the depth cameras' tensors break the triangle inequality); their merged sums
   are valid, so no mass or inertia is changed or dropped;
 * inertia is never computed from geoms (``inertiafromgeom="false"``): links without an
-  ``<inertial>`` are massless, as in the URDF (MuJoCo would otherwise give the robot 81.5 kg
+  ``<inertial>`` are massless, as in the URDF (MuJoCo would otherwise give ANYmal C 81.5 kg
   instead of the URDF's 52.1 kg);
-* the import gives a fixed base: a free joint is added to ``base``; a ground plane with the
-  plan's friction, one torque motor per joint (``ctrlrange`` = the URDF effort limit), a
+* the import gives a fixed base: a free joint is added to the root link; a ground plane with
+  the plan's friction, one torque motor per joint (``ctrlrange`` = the URDF effort limit), a
   site at each foot sphere's centre and a tracking camera are added.
 
+The robot's URDF, SRDF and foot frames come from its robot file (``urdf``, ``srdf``,
+``foot_frames``); every shipped robot (ANYmal C, ANYmal B, HyQ, Go1) names them.
 Self-collisions between the robot's own geoms are off; every robot geom collides with the
 ground, and contacts of anything other than the foot spheres are reported as failures.
 """
@@ -37,47 +41,20 @@ from ciplan.errors import InputError
 
 FOOT_ORDER = ("LH", "RH", "LF", "RF")
 """Plan foot order (left hind, right hind, left front, right front)."""
-LEG_JOINTS = ("HAA", "HFE", "KFE")
 CONTACT_SOLREF = [0.004, 1.0]
 """MuJoCo contact time constant (s) and damping ratio: stiffer than the default (0.02 s),
 so that a loaded foot sinks about a millimetre, not a centimetre, into the ground."""
 
-_URDF_PATHS = {
-    "anymal_c": "anymal_c_simple_description/urdf/anymal.urdf",
-}
-_SRDF_PATHS = {
-    "anymal_c": "anymal_c_simple_description/srdf/anymal.srdf",
-}
-
-
-def _robots_dirs() -> list[Path]:
-    dirs = []
-    env = os.environ.get("EXAMPLE_ROBOT_DATA_MODEL_DIR")
-    if env:
-        dirs.append(Path(env))
-    try:
-        for entry in importlib.metadata.files("example-robot-data") or ():
-            text = str(entry)
-            if text.endswith("package.xml") and "example-robot-data" in text:
-                dirs.append(Path(entry.locate()).parent / "robots")
-                break
-    except importlib.metadata.PackageNotFoundError:
-        pass
-    return dirs
-
 
 def locate_description(robot: str) -> tuple[Path, Path | None]:
-    """Paths of the robot's URDF and SRDF from example-robot-data; InputError if missing."""
-    if robot not in _URDF_PATHS:
-        raise InputError(f"simulation: robot '{robot}' cannot be simulated yet (no MuJoCo "
-                         f"model; robots that can: {', '.join(sorted(_URDF_PATHS))})")
-    for base in _robots_dirs():
-        urdf = base / _URDF_PATHS[robot]
-        if urdf.is_file():
-            srdf = base / _SRDF_PATHS[robot]
-            return urdf, (srdf if srdf.is_file() else None)
-    raise InputError("simulation: the ANYmal C URDF was not found; install the sim extra "
-                     "(pip install 'ciplan[sim]', which brings example-robot-data)")
+    """Paths of the robot's URDF and SRDF (from its robot file); InputError if missing."""
+    from ciplan.robots import load_robot
+    from ciplan.robots.urdf_import import description_files
+
+    try:
+        return description_files(load_robot(robot))
+    except InputError as error:
+        raise InputError(f"simulation: {error}") from None
 
 
 # --- URDF preprocessing ------------------------------------------------------------------
@@ -167,12 +144,52 @@ def merge_fixed_inertials(root: ET.Element) -> dict[str, tuple[float, np.ndarray
     return merged
 
 
+def _mesh_file(filename: str, urdf: Path) -> Path:
+    """A URDF mesh reference (``package://name/rest`` or a path) as a file path."""
+    if filename.startswith("package://"):
+        package, _, rest = filename.removeprefix("package://").partition("/")
+        for folder in urdf.resolve().parents:
+            if folder.name == package and (folder / rest).is_file():
+                return folder / rest
+        raise InputError(f"{urdf}: mesh {filename} not found in a folder '{package}' above it")
+    path = Path(filename.removeprefix("file://"))
+    return path if path.is_absolute() else urdf.parent / path
+
+
+def mesh_collisions_to_boxes(root: ET.Element, urdf: Path) -> int:
+    """Replace every collision mesh by its axis-aligned bounding box (in place); the count."""
+    import coal
+
+    replaced = 0
+    for collision in root.iter("collision"):
+        geometry = collision.find("geometry")
+        mesh = geometry.find("mesh") if geometry is not None else None
+        if mesh is None:
+            continue
+        scale = _floats(mesh.get("scale"), 3) if mesh.get("scale") else np.ones(3)
+        bvh = coal.MeshLoader().load(str(_mesh_file(mesh.get("filename"), urdf)), scale)
+        bvh.computeLocalAABB()
+        low, high = np.asarray(bvh.aabb_local.min_), np.asarray(bvh.aabb_local.max_)
+        rot, pos = _origin(collision)
+        centre = pos + rot @ (0.5 * (low + high))
+        origin = collision.find("origin")
+        if origin is None:
+            origin = ET.SubElement(collision, "origin")
+        origin.set("xyz", " ".join(f"{v:.9g}" for v in centre))
+        geometry.remove(mesh)
+        ET.SubElement(geometry, "box", size=" ".join(f"{v:.9g}" for v in high - low))
+        replaced += 1
+    return replaced
+
+
 def mujoco_ready_urdf(urdf: Path) -> str:
-    """The URDF text with the fixes above (visuals dropped, inertials merged per body)."""
+    """The URDF text with the fixes above (visuals dropped, collision meshes as boxes,
+    inertials merged per body)."""
     root = ET.parse(urdf).getroot()
     for link in root.findall("link"):
         for visual in link.findall("visual"):
             link.remove(visual)
+    mesh_collisions_to_boxes(root, urdf)
     merge_fixed_inertials(root)
     return ET.tostring(root, encoding="unicode")
 
@@ -214,7 +231,8 @@ class RobotModels:
     position_lower: np.ndarray
     position_upper: np.ndarray
     foot_frame_ids: list[int]
-    foot_offset: np.ndarray
+    foot_offsets: np.ndarray
+    """Foot-sphere centres in their foot frames, (4, 3), m."""
     foot_radius: float
     foot_geom_ids: list[int]
     foot_site_ids: list[int]
@@ -229,7 +247,27 @@ class RobotModels:
         return float(np.sum(self.mj_model.body_mass))
 
 
-def _build_mujoco(urdf_text: str, mu: float, physics_dt: float, foot_bodies, foot_offset):
+def _root_link(root: ET.Element) -> str:
+    """The URDF link that is no joint's child (the floating base)."""
+    children = {joint.find("child").get("link") for joint in root.findall("joint")}
+    roots = [link.get("name") for link in root.findall("link") if link.get("name") not in children]
+    if len(roots) != 1:
+        raise InputError(f"simulation: the URDF has {len(roots)} root links, expected one")
+    return roots[0]
+
+
+def _foot_sphere(root: ET.Element, link_name: str) -> tuple[np.ndarray, float]:
+    """Centre (link frame) and radius of the collision sphere of a foot link."""
+    link = root.find(f"link[@name='{link_name}']")
+    spheres = [] if link is None else [
+        c for c in link.findall("collision") if c.find("geometry/sphere") is not None]
+    if not spheres:
+        raise InputError(f"simulation: foot link '{link_name}' has no collision sphere")
+    return _origin(spheres[0])[1], float(spheres[0].find("geometry/sphere").get("radius"))
+
+
+def _build_mujoco(urdf_text: str, mu: float, physics_dt: float, base_link: str,
+                  foot_sites: dict[str, tuple[str, np.ndarray]]):
     from ciplan.sim._gl import import_mujoco
 
     mujoco = import_mujoco()
@@ -241,8 +279,7 @@ def _build_mujoco(urdf_text: str, mu: float, physics_dt: float, foot_bodies, foo
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.noslip_iterations = 0
-    base = spec.body("base")
-    base.add_freejoint(name="root")
+    spec.body(base_link).add_freejoint(name="root")
     for geom in spec.geoms:
         geom.contype, geom.conaffinity = 1, 0
         geom.friction = [mu, 0.005, 0.0001]
@@ -267,8 +304,8 @@ def _build_mujoco(urdf_text: str, mu: float, physics_dt: float, foot_bodies, foo
     world.add_light(pos=[0, 0, 4], dir=[0, 0, -1], diffuse=[0.6, 0.6, 0.6], castshadow=False)
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
     spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
-    for name, body in foot_bodies.items():
-        spec.body(body).add_site(name=f"{name}_foot", pos=list(foot_offset), size=[0.01, 0, 0])
+    for name, (body, offset) in foot_sites.items():
+        spec.body(body).add_site(name=f"{name}_foot", pos=list(offset), size=[0.01, 0, 0])
     # Tracking camera: keeps its offset to the CoM (the offset is taken at the model's
     # reference pose, base at the origin), from the front right, looking slightly down.
     eye, target = np.array([1.2, -1.9, 0.55]), np.array([0.0, 0.0, -0.05])
@@ -296,19 +333,32 @@ def _cached(robot: str, mu: float, physics_dt: float) -> RobotModels:
     mujoco = import_mujoco()
     import pinocchio as pin
 
+    from ciplan.robots import load_robot
+
     urdf, srdf = locate_description(robot)
+    foot_frames = load_robot(robot).foot_frames
     pin_model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
-    names = [f"{foot}_{j}" for foot in FOOT_ORDER for j in LEG_JOINTS]
+    names = []
+    for frame_name in foot_frames:
+        chain, joint = [], pin_model.frames[pin_model.getFrameId(frame_name)].parentJoint
+        while joint > 1:  # joint 1 is the free flyer
+            chain.append(pin_model.names[joint])
+            joint = pin_model.parents[joint]
+        if len(chain) != 3:
+            raise InputError(f"simulation: foot frame '{frame_name}' is not on a leg of three "
+                             "joints")
+        names += chain[::-1]
 
     # The foot point: the centre of each foot's collision sphere (in the foot link frame).
     root = ET.parse(urdf).getroot()
-    foot_link = root.find("link[@name='LF_FOOT']")
-    sphere = [c for c in foot_link.findall("collision") if c.find("geometry/sphere") is not None]
-    foot_offset = _origin(sphere[0])[1]
-    radius = float(sphere[0].find("geometry/sphere").get("radius"))
-    foot_bodies = {foot: f"{foot}_FOOT" for foot in FOOT_ORDER}
+    spheres = [_foot_sphere(root, frame_name) for frame_name in foot_frames]
+    foot_offsets = np.array([centre for centre, _ in spheres])
+    radius = float(np.mean([r for _, r in spheres]))
+    base_link = _root_link(root)
 
-    spec = _build_mujoco(mujoco_ready_urdf(urdf), mu, physics_dt, foot_bodies, foot_offset)
+    spec = _build_mujoco(mujoco_ready_urdf(urdf), mu, physics_dt, base_link,
+                         {foot: (frame_name, offset) for foot, frame_name, offset
+                          in zip(FOOT_ORDER, foot_frames, foot_offsets)})
     mj_model = spec.compile()
 
     jid = [mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
@@ -336,7 +386,7 @@ def _cached(robot: str, mu: float, physics_dt: float) -> RobotModels:
     floor = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
     robot_geoms = np.array([g for g in range(mj_model.ngeom) if g != floor])
 
-    frame_ids = [pin_model.getFrameId(f"{foot}_FOOT") for foot in FOOT_ORDER]
+    frame_ids = [pin_model.getFrameId(frame_name) for frame_name in foot_frames]
     standing = standing_joint_angles(srdf, names)
     q = pin.neutral(pin_model)
     for n, value in standing.items():
@@ -356,10 +406,10 @@ def _cached(robot: str, mu: float, physics_dt: float) -> RobotModels:
                                  for i in pid]),
         position_upper=np.array([pin_model.upperPositionLimit[pin_model.joints[i].idx_q]
                                  for i in pid]),
-        foot_frame_ids=frame_ids, foot_offset=foot_offset, foot_radius=radius,
+        foot_frame_ids=frame_ids, foot_offsets=foot_offsets, foot_radius=radius,
         foot_geom_ids=foot_geoms, foot_site_ids=site_ids, robot_geom_ids=robot_geoms,
         floor_geom_id=floor, base_body_id=mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY,
-                                                            "base"),
+                                                            base_link),
         standing_q=np.array([q[pin_model.joints[i].idx_q] for i in pid]),
         com_offset=com_offset,
     )

@@ -23,14 +23,15 @@ def _wrap(angle):
     return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
 
 
-def simulate(plan, robot: str = "anymal_c", video: str | Path | None = None,
+def simulate(plan, robot: str | None = None, video: str | Path | None = None,
              settings: SimSettings | None = None, record: bool = False) -> TrackingReport:
     """Track `plan` on the full robot in MuJoCo and report how it went.
 
     The robot starts at the plan's initial state on flat ground with the plan's friction
     (``plan.robot['mu']``), the whole-body controller tracks the plan for its horizon plus
     ``settings.settle_time`` (holding the final state), and a video from a tracking camera
-    is written to `video` (``.mp4`` or ``.gif``) when an OpenGL backend works. With
+    is written to `video` (``.mp4`` or ``.gif``) when an OpenGL backend works. `robot`
+    defaults to the plan's robot (ANYmal C for a plan that names none). With
     `record`, the report's ``timeline`` holds the control-rate time series (see
     :class:`TrackingReport`).
     """
@@ -42,6 +43,7 @@ def simulate(plan, robot: str = "anymal_c", video: str | Path | None = None,
     mujoco = import_mujoco()
     settings = settings or SimSettings()
     wall_start = time.perf_counter()
+    robot = robot or (plan.robot or {}).get("name") or "anymal_c"
     robot_params = plan.robot or load_robot(robot).summary()
     if robot_params.get("name", robot) != robot:
         raise InputError(f"simulation: the plan is for robot '{robot_params['name']}', "
