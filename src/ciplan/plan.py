@@ -1,6 +1,6 @@
 """The Plan type and its file format.
 
-File format (version 1): a NumPy ``.npz`` archive (no pickles) with one array per field
+File format (version 2; version 1 files, which cannot hold joints, still load): a NumPy ``.npz`` archive (no pickles) with one array per field
 below and a ``meta`` entry holding a UTF-8 JSON document::
 
     meta = {"format": "ciplan-plan", "format_version": 1, "software_version": ...,
@@ -21,6 +21,12 @@ Arrays (SI units, world frame; N intervals, N+1 time samples; feet LH, RH, LF, R
     foot_acceleration      (N, 4, 3)  m/s^2
     contact                (N, 4)     contact mode z in [0, 1]
     discovery/<name>       optional: the discovery-stage solution sampled on the same grid
+Polished plans (``ciplan polish``, full robot) add the meta entry ``joint_names`` (URDF joint
+names, n_j of them) and the arrays
+    joint_position         (N+1, n_j) rad
+    joint_velocity         (N+1, n_j) rad/s
+    joint_torque           (N, n_j)   N m; input k acts on [t_k, t_k+1)
+with base, feet, forces and contact those of the polished motion.
 """
 
 from __future__ import annotations
@@ -37,12 +43,13 @@ from ciplan._atomic import atomic_path
 from ciplan.errors import PlanFileError
 
 FORMAT_NAME = "ciplan-plan"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 STATE_FIELDS = ("base_position", "base_euler_zyx", "base_linear_velocity",
                 "base_angular_velocity", "foot_position", "foot_velocity")
 INPUT_FIELDS = ("foot_force", "foot_acceleration")
 TRAJECTORY_FIELDS = STATE_FIELDS + INPUT_FIELDS + ("contact",)
+JOINT_FIELDS = ("joint_position", "joint_velocity", "joint_torque")
 
 
 @dataclass
@@ -70,6 +77,10 @@ class Plan:
     discovery: dict | None = None
     verification: dict | None = None  # the verifier's report (to_dict) when the planner ran it
     attempts: list = field(default_factory=list)  # every attempt of the planner (see pipeline)
+    joint_names: list | None = None  # polished plans: the joint arrays below, URDF names
+    joint_position: np.ndarray | None = None
+    joint_velocity: np.ndarray | None = None
+    joint_torque: np.ndarray | None = None
 
     def __post_init__(self):
         self._check_shapes()
@@ -102,6 +113,18 @@ class Plan:
             setattr(self, name, value)
         if np.any(np.diff(self.t) <= 0):
             raise PlanFileError("plan: 't' must be strictly increasing")
+        present = [name for name in JOINT_FIELDS if getattr(self, name) is not None]
+        if present and (len(present) < len(JOINT_FIELDS) or not self.joint_names):
+            raise PlanFileError("plan: joint arrays need all of joint_names, "
+                                f"{', '.join(JOINT_FIELDS)}; got {', '.join(present)}")
+        if present:
+            n_j = len(self.joint_names)
+            for name, rows in zip(JOINT_FIELDS, (n + 1, n + 1, n)):
+                value = np.asarray(getattr(self, name), dtype=float)
+                if value.shape != (rows, n_j) or not np.all(np.isfinite(value)):
+                    raise PlanFileError(f"plan: '{name}' has shape {value.shape} or non-finite "
+                                        f"values, expected finite ({rows}, {n_j})")
+                setattr(self, name, value)
         for name, arrays in (self.discovery or {}).items():
             if np.shape(arrays) != expected.get(name, np.shape(arrays)):
                 raise PlanFileError(f"plan: 'discovery/{name}' has shape {np.shape(arrays)}")
@@ -119,8 +142,14 @@ class Plan:
         return np.concatenate([self.foot_force.reshape(n, 12),
                                self.foot_acceleration.reshape(n, 12)], axis=1)
 
+    @property
+    def polished(self) -> bool:
+        """True for a full-robot plan (joint trajectories and torques)."""
+        return self.joint_position is not None
+
     def meta(self) -> dict:
-        return {
+        joints = {"joint_names": list(self.joint_names)} if self.polished else {}
+        return joints | {
             "format": FORMAT_NAME, "format_version": FORMAT_VERSION,
             "software_version": self.software_version, "robot": self.robot, "goal": self.goal,
             "terrain": self.terrain, "status": self.status, "integrator": self.integrator,
@@ -134,6 +163,8 @@ class Plan:
         arrays = {name: getattr(self, name) for name in ("t",) + TRAJECTORY_FIELDS}
         for name, value in (self.discovery or {}).items():
             arrays[f"discovery/{name}"] = np.asarray(value, dtype=float)
+        if self.polished:
+            arrays.update({name: getattr(self, name) for name in JOINT_FIELDS})
         meta = json.dumps(self.meta(), default=_json_default)
         arrays["meta"] = np.frombuffer(meta.encode(), dtype=np.uint8)
         with atomic_path(path, suffix=".npz") as tmp:
@@ -156,7 +187,7 @@ _NPY_MAGIC = b"\x93NUMPY"
 # Types of the meta entries (the goal's numbers are checked one by one below).
 _META_TYPES = {"robot": dict, "goal": dict, "terrain": dict, "status": str, "integrator": str,
                "stages": list, "settings": dict, "software_version": str, "verification": dict,
-               "attempts": list}
+               "attempts": list, "joint_names": list}
 _GOAL_NUMBERS = ("x", "y", "yaw", "horizon", "position_tolerance", "yaw_tolerance")
 
 
@@ -283,6 +314,8 @@ def load_plan(path: str | Path) -> Plan:
             stages=meta.get("stages") or [], settings=meta.get("settings") or {},
             software_version=meta.get("software_version") or "unknown", discovery=discovery,
             verification=meta.get("verification"), attempts=meta.get("attempts") or [],
+            joint_names=meta.get("joint_names"),
+            **{name: contents.get(name) for name in JOINT_FIELDS},
         )
     except PlanFileError as error:
         raise PlanFileError(f"{path}: {error}") from None

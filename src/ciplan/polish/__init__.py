@@ -1,0 +1,95 @@
+"""Polishing on the full robot (the paper's Sec. V-C): ``polish_plan(plan) -> Plan``.
+
+An SRB plan (from MD → MR) is re-optimized on the robot's URDF with its contact schedule
+fixed: full kinematics and rigid-body dynamics, RK4, multiple shooting, SQP
+(:mod:`ciplan.polish.problem`). The result is a plan with joint trajectories and torques
+(plan format version 2) whose base, feet, forces and contact are those of the polished
+motion. Needs the ``robots`` extra (pinocchio, example-robot-data) and the ``sim`` extra's
+MuJoCo-free parts (the URDF reading shared with the simulation).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from ciplan.errors import InputError
+from ciplan.polish.problem import PolishProblem, PolishSettings, Schedule
+
+STANCE_THRESHOLD = 0.5
+"""A foot is in stance on an interval when the plan's contact mode exceeds this."""
+
+
+def _import_model():
+    try:
+        import pinocchio  # noqa: F401
+
+        from ciplan.polish.model import SymbolicRobot, full_robot
+    except ImportError:
+        raise InputError("polishing needs pinocchio and example-robot-data: "
+                         "pip install 'ciplan[sim]'") from None
+    return SymbolicRobot, full_robot
+
+
+def polish_plan(plan, settings: PolishSettings | None = None, solver: str = "sqpmethod"):
+    """The plan polished on the full robot (a new Plan; `plan` is not changed).
+
+    The returned plan's ``stages`` gain a ``polish`` entry (solver status, iterations, time);
+    its status is ``unverified`` until the verifier runs.
+    """
+    from ciplan.polish.seed import seed_from_plan
+    from ciplan.sim.model import load_models
+    from ciplan.terrain import terrain_from_description
+
+    if plan.polished:
+        raise InputError("the plan is already polished; polish its SRB plan instead")
+    settings = settings or PolishSettings()
+    if not np.allclose(plan.dt, plan.dt[0], rtol=1e-9):
+        raise InputError("polishing needs a uniform time grid")
+    name = (plan.robot or {}).get("name")
+    if not name:
+        raise InputError("the plan names no robot; polishing needs the robot's URDF")
+    start = time.perf_counter()
+    symbolic_robot, full_robot = _import_model()
+    robot = full_robot(name)
+    symbolic = symbolic_robot(robot)
+    models = load_models(name)
+    stance = plan.contact > STANCE_THRESHOLD
+    schedule = Schedule.from_plan(stance, plan.foot_position)
+    seed = seed_from_plan(plan, models, symbolic, schedule, settings.swing_clearance)
+    terrain = terrain_from_description(plan.terrain)
+    problem = PolishProblem(symbolic, seed, schedule, float(plan.dt[0]),
+                            float(plan.robot["mu"]), terrain, plan.goal or {}, settings)
+    solution = problem.solve(solver)
+    stats = solution.stats | {"stage": "polish", "wall_time": time.perf_counter() - start,
+                              "settings": settings.to_dict()}
+    return polished_plan(plan, symbolic, solution, stance, stats)
+
+
+def polished_plan(plan, symbolic, solution, stance: np.ndarray, stats: dict):
+    """The Plan of a polishing solution (base = whole-body CoM, feet from the joints)."""
+    from ciplan.polish.model import euler_rate_to_world_angular_velocity
+
+    n = plan.n_intervals
+    q, qd = solution.q, solution.qd
+    feet = np.array(symbolic.feet.map(n + 1)(q.T)).reshape(3, n + 1, 4).transpose(1, 2, 0)
+    feet_velocity = np.array(symbolic.feet_velocity.map(n + 1)(q.T, qd.T)).reshape(
+        3, n + 1, 4).transpose(1, 2, 0)
+    com = np.array(symbolic.com.map(n + 1)(q.T)).T
+    com_velocity = np.array(symbolic.com_velocity.map(n + 1)(q.T, qd.T)).T
+    omega = np.array([np.asarray(euler_rate_to_world_angular_velocity(q[k, 3:6])) @ qd[k, 3:6]
+                      for k in range(n + 1)])
+    return replace(
+        plan, base_position=com, base_euler_zyx=q[:, 3:6].copy(),
+        base_linear_velocity=com_velocity, base_angular_velocity=omega,
+        foot_position=feet, foot_velocity=feet_velocity, foot_force=solution.force.copy(),
+        foot_acceleration=np.diff(feet_velocity, axis=0) / plan.dt[:, None, None],
+        contact=stance.astype(float), status="unverified", integrator="rk4_full_robot",
+        stages=list(plan.stages) + [stats], verification=None, discovery=None,
+        joint_names=list(symbolic.robot.joint_names), joint_position=q[:, 6:].copy(),
+        joint_velocity=qd[:, 6:].copy(), joint_torque=solution.torque.copy())
+
+
+__all__ = ["PolishSettings", "polish_plan"]

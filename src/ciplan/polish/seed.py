@@ -1,0 +1,67 @@
+"""The SRB plan on the full robot: the polishing problem's initial guess and references.
+
+The base link's pose follows from the plan's CoM and orientation (``p = c − R c_B``, ``c_B``
+the CoM in the base frame at the standing joint angles); the joint angles from inverse
+kinematics of the plan's feet (the simulation's leg IK), with swing feet lifted by
+``1.2 · swing_clearance · sin²(π s)`` (s the swing phase) so that the guess already clears
+the terrain; velocities and accelerations by finite differences; forces the plan's (zero in
+swing); torques from the equations of motion at the guess.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ciplan.polish.problem import Schedule, Seed
+from ciplan.sim.controller import Kinematics, euler_zyx_matrix
+
+SEED_LIFT = 1.2
+"""Swing lift of the guess, as a multiple of the required clearance."""
+
+
+def swing_lift(node_stance: np.ndarray, height: float) -> np.ndarray:
+    """(N+1, 4) heights ``height · sin²(π s)`` over each swing (0 at stance nodes), m."""
+    n1 = len(node_stance)
+    lift = np.zeros((n1, 4))
+    for foot in range(4):
+        stance_nodes = np.flatnonzero(node_stance[:, foot])
+        for k in np.flatnonzero(~node_stance[:, foot]):
+            before = stance_nodes[stance_nodes < k]
+            after = stance_nodes[stance_nodes > k]
+            start = before[-1] if len(before) else k - 1
+            end = after[0] if len(after) else k + 1
+            lift[k, foot] = height * np.sin(np.pi * (k - start) / (end - start)) ** 2
+    return lift
+
+
+def seed_from_plan(plan, models, symbolic, schedule: Schedule, clearance: float) -> Seed:
+    """Initial guess of the polishing problem from an SRB plan (see the module docstring)."""
+    robot = symbolic.robot
+    kinematics = Kinematics(models)
+    n = plan.n_intervals
+    euler = plan.base_euler_zyx.copy()
+    euler[:, 0] = np.unwrap(euler[:, 0])
+    feet = plan.foot_position.copy()
+    feet[:, :, 2] += swing_lift(schedule.node_stance, SEED_LIFT * clearance)
+    centres = feet + np.array([0.0, 0.0, robot.foot_radius])
+    q = np.zeros((n + 1, 18))
+    joints = robot.standing.copy()
+    for k in range(n + 1):
+        rotation = euler_zyx_matrix(euler[k])
+        base = plan.base_position[k] - rotation @ robot.com_in_base
+        joints = kinematics.leg_ik(base, rotation, centres[k], joints, iterations=50)
+        q[k] = np.concatenate([base, euler[k], joints])
+    qd = np.gradient(q, plan.t, axis=0)
+    at_rest = (np.allclose(plan.base_linear_velocity[0], 0, atol=1e-6)
+               and np.allclose(plan.base_angular_velocity[0], 0, atol=1e-6)
+               and np.allclose(plan.foot_velocity[0], 0, atol=1e-6))
+    if at_rest:
+        qd[0] = 0.0
+    qdd = np.repeat((np.diff(qd, axis=0) / plan.dt[:, None])[:, None, :], 4, axis=1)
+    force = plan.foot_force.copy()
+    force[~schedule.stance] = 0.0
+    torque = np.array([
+        np.asarray(symbolic.inverse_dynamics(q[k], qd[k], qdd[k, 0], force[k].T)).ravel()[6:]
+        for k in range(n)])
+    return Seed(q=q, qd=qd, qdd=qdd, torque=torque, force=force,
+                com=plan.base_position.copy(), euler=euler)

@@ -1,0 +1,262 @@
+"""Physical checks of a polished (full-robot) plan, with pinocchio as the model.
+
+Nothing here is shared with the polishing optimizer (``ciplan.polish``): the robot is read
+from its URDF by pinocchio (its own parser, foot spheres from its collision geometry), the
+dynamics are pinocchio's articulated-body algorithm on its free-flyer (quaternion)
+configuration, and the plan is read only through its arrays.
+
+From the plan's arrays (CoM, Euler ZYX angles, joint angles) each node's configuration is
+rebuilt: the base link origin is ``p = c − R c_B(θ)`` with ``c_B(θ)`` the CoM in the base
+frame at joint angles θ; the base's linear velocity follows from the CoM velocity through
+the CoM Jacobian. Checks (strict, each ``value ≤ tolerance``):
+
+* ``fk_feet``: the plan's feet against the contact points (foot-sphere centre − radius ·
+  e_z) of the joint angles, m;
+* ``rk4_dynamics``: from each node, the plan's torques and forces held over the interval,
+  the forward dynamics integrated by RK4 (``rk4_substeps`` steps on the configuration
+  manifold) to the next node: the largest difference to the plan's next node, in position
+  (m, rad) and velocity (m/s, rad/s) separately;
+* ``joint_torque_limit``, ``joint_position_limit``, ``joint_velocity_limit``: excess over
+  the URDF limits (N·m, rad, rad/s);
+* ``swing_clearance``: the lowest mid-swing foot height above the terrain under it, against
+  the clearance the plan was polished for (reported as the shortfall, m).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ciplan.errors import InputError
+
+
+@dataclass(frozen=True)
+class FullRobotTolerances:
+    """Tolerances of the full-robot checks (SI units).
+
+    Attributes:
+        fk_feet: feet from the joint angles against the planned feet, m (1e-6).
+        rk4_position: RK4 re-integration defect of positions and angles per interval, m or
+            rad (1e-3: one millimetre, well below a foot's contact tolerance).
+        rk4_velocity: the same for velocities, m/s or rad/s (2e-2; the SRB plans' defect
+            under the same test is 0.07-0.2 rad/s).
+        rk4_substeps: RK4 steps per interval of the re-integration (4).
+        limit_margin: allowed excess over a URDF limit (1e-6 in its unit).
+        clearance_margin: allowed shortfall of the mid-swing clearance, m (1e-4).
+    """
+
+    fk_feet: float = 1e-6
+    rk4_position: float = 1e-3
+    rk4_velocity: float = 2e-2
+    rk4_substeps: int = 4
+    limit_margin: float = 1e-6
+    clearance_margin: float = 1e-4
+
+
+def _euler_zyx_matrix(euler: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_euler("ZYX", euler).as_matrix()
+
+
+def _matrix_euler_zyx(rotation: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(rotation).as_euler("ZYX")
+
+
+class _PinocchioRobot:
+    """The plan's robot in pinocchio, with the plan's joint order and foot contact points."""
+
+    def __init__(self, plan):
+        import pinocchio as pin
+
+        from ciplan.robots import robot_from_dict
+        from ciplan.robots.urdf_import import description_files
+
+        self.pin = pin
+        robot = robot_from_dict(dict(plan.robot), "plan robot")
+        urdf, _ = description_files(robot)
+        model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+        geometry = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.COLLISION,
+                                         package_dirs=[str(p) for p in urdf.resolve().parents])
+        self.model, self.data = model, model.createData()
+        missing = [name for name in plan.joint_names if not model.existJointName(name)]
+        if missing:
+            raise InputError(f"plan joints {missing} are not in {urdf.name}")
+        joints = [model.getJointId(name) for name in plan.joint_names]
+        self.q_index = np.array([model.joints[j].idx_q for j in joints])
+        self.v_index = np.array([model.joints[j].idx_v for j in joints])
+        self.effort = np.array(model.effortLimit)[self.v_index]
+        self.velocity = np.array(model.velocityLimit)[self.v_index]
+        self.lower = np.array(model.lowerPositionLimit)[self.q_index]
+        self.upper = np.array(model.upperPositionLimit)[self.q_index]
+        self.contact_frames, self.radius = [], []
+        for frame_name in robot.foot_frames:
+            frame_id = model.getFrameId(frame_name)
+            spheres = [g for g in geometry.geometryObjects if g.parentFrame == frame_id
+                       and type(g.geometry).__name__ == "Sphere"]
+            if not spheres:
+                raise InputError(f"foot frame {frame_name} carries no collision sphere")
+            frame = model.frames[frame_id]
+            self.contact_frames.append(model.addFrame(pin.Frame(
+                f"verify_contact_{frame_name}", frame.parentJoint, frame_id,
+                spheres[0].placement, pin.FrameType.OP_FRAME)))
+            self.radius.append(float(spheres[0].geometry.radius))
+        self.data = model.createData()
+        self.radius = np.array(self.radius)
+
+    def configuration(self, com, euler, joints):
+        """Pinocchio q of a node: base origin from the CoM (see the module docstring)."""
+        pin = self.pin
+        q = pin.neutral(self.model)
+        q[self.q_index] = joints
+        c_base = pin.centerOfMass(self.model, self.data, q)  # base at the origin
+        rotation = _euler_zyx_matrix(euler)
+        q[:3] = com - rotation @ c_base
+        q[3:7] = pin.Quaternion(rotation).coeffs()
+        return q
+
+    def velocity_vector(self, q, com_velocity, angular_velocity, joint_velocity):
+        """Pinocchio v (base-local twist, joint rates) with the given CoM velocity."""
+        pin = self.pin
+        rotation = pin.Quaternion(q[3:7]).toRotationMatrix()
+        v = np.zeros(self.model.nv)
+        v[3:6] = rotation.T @ angular_velocity
+        v[self.v_index] = joint_velocity
+        jacobian = pin.jacobianCenterOfMass(self.model, self.data, q)
+        rest = com_velocity - jacobian @ v
+        v[:3] = np.linalg.solve(jacobian[:, :3], rest)
+        return v
+
+    def contact_points(self, q):
+        pin = self.pin
+        pin.framesForwardKinematics(self.model, self.data, q)
+        centres = np.array([self.data.oMf[f].translation for f in self.contact_frames])
+        return centres - self.radius[:, None] * np.array([0.0, 0.0, 1.0])
+
+    def acceleration(self, q, v, torque, forces):
+        """Forward dynamics with joint torques and ground forces on the contact points."""
+        pin = self.pin
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        generalized = np.zeros(self.model.nv)
+        generalized[self.v_index] = torque
+        for frame, force in zip(self.contact_frames, forces):
+            jacobian = pin.getFrameJacobian(self.model, self.data, frame,
+                                            pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+            generalized += jacobian.T @ force
+        return pin.aba(self.model, self.data, q, v, generalized)
+
+    def rk4(self, q, v, torque, forces, dt, substeps):
+        pin = self.pin
+        h = dt / substeps
+        for _ in range(substeps):
+            v1, a1 = v, self.acceleration(q, v, torque, forces)
+            q2, v2 = pin.integrate(self.model, q, 0.5 * h * v1), v + 0.5 * h * a1
+            a2 = self.acceleration(q2, v2, torque, forces)
+            q3, v3 = pin.integrate(self.model, q, 0.5 * h * v2), v + 0.5 * h * a2
+            a3 = self.acceleration(q3, v3, torque, forces)
+            q4, v4 = pin.integrate(self.model, q, h * v3), v + h * a3
+            a4 = self.acceleration(q4, v4, torque, forces)
+            q = pin.integrate(self.model, q, h / 6 * (v1 + 2 * v2 + 2 * v3 + v4))
+            v = v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        return q, v
+
+    def plan_coordinates(self, q, v):
+        """(CoM, Euler ZYX, joints, CoM velocity, world angular velocity, joint rates)."""
+        pin = self.pin
+        com = np.array(pin.centerOfMass(self.model, self.data, q, v))
+        com_velocity = np.array(self.data.vcom[0])
+        rotation = pin.Quaternion(q[3:7]).toRotationMatrix()
+        return (com, _matrix_euler_zyx(rotation), q[self.q_index], com_velocity,
+                rotation @ v[3:6], v[self.v_index])
+
+
+def _mid_swing_nodes(stance: np.ndarray) -> list[tuple[int, int]]:
+    """(node, foot) at the middle of every swing; nodes of a swing touch no stance interval."""
+    n = len(stance)
+    node_stance = np.zeros((n + 1, stance.shape[1]), bool)
+    node_stance[:-1] |= stance
+    node_stance[1:] |= stance
+    result = []
+    for foot in range(stance.shape[1]):
+        swing = np.flatnonzero(~node_stance[:, foot])
+        if len(swing) == 0:
+            continue
+        runs = np.split(swing, np.flatnonzero(np.diff(swing) > 1) + 1)
+        result += [((int(run[0]) + int(run[-1]) + 1) // 2, foot) for run in runs]
+    return result
+
+
+def full_robot_checks(plan, terrain, tolerances: FullRobotTolerances | None = None):
+    """Strict checks (name, value, tolerance, unit, where) and info of a polished plan."""
+    tol = tolerances or FullRobotTolerances()
+    robot = _PinocchioRobot(plan)
+    n = plan.n_intervals
+    checks, info = [], {}
+    euler = plan.base_euler_zyx
+    qs = [robot.configuration(plan.base_position[k], euler[k], plan.joint_position[k])
+          for k in range(n + 1)]
+    vs = [robot.velocity_vector(qs[k], plan.base_linear_velocity[k],
+                                plan.base_angular_velocity[k], plan.joint_velocity[k])
+          for k in range(n + 1)]
+
+    fk_error = np.array([np.abs(robot.contact_points(q) - plan.foot_position[k]).max()
+                         for k, q in enumerate(qs)])
+    k = int(np.argmax(fk_error))
+    checks.append(("fk_feet", fk_error[k], tol.fk_feet, "m", f"k={k}"))
+
+    position_defect, velocity_defect = np.zeros(n), np.zeros(n)
+    for k in range(n):
+        q1, v1 = robot.rk4(qs[k], vs[k], plan.joint_torque[k], plan.foot_force[k],
+                           float(plan.dt[k]), int(tol.rk4_substeps))
+        com, e, joints, com_velocity, omega, joint_velocity = robot.plan_coordinates(q1, v1)
+        yaw_pitch_roll = np.angle(np.exp(1j * (e - euler[k + 1])))
+        position_defect[k] = max(np.abs(com - plan.base_position[k + 1]).max(),
+                                 np.abs(yaw_pitch_roll).max(),
+                                 np.abs(joints - plan.joint_position[k + 1]).max())
+        velocity_defect[k] = max(np.abs(com_velocity - plan.base_linear_velocity[k + 1]).max(),
+                                 np.abs(omega - plan.base_angular_velocity[k + 1]).max(),
+                                 np.abs(joint_velocity - plan.joint_velocity[k + 1]).max())
+    k = int(np.argmax(position_defect))
+    checks.append(("rk4_dynamics_position", position_defect[k], tol.rk4_position, "m, rad",
+                   f"k={k}"))
+    k = int(np.argmax(velocity_defect))
+    checks.append(("rk4_dynamics_velocity", velocity_defect[k], tol.rk4_velocity,
+                   "m/s, rad/s", f"k={k}"))
+    info["rk4_substeps"] = int(tol.rk4_substeps)
+
+    for name, values, lower, upper, unit in (
+            ("joint_torque_limit", plan.joint_torque, -robot.effort, robot.effort, "N·m"),
+            ("joint_position_limit", plan.joint_position, robot.lower, robot.upper, "rad"),
+            ("joint_velocity_limit", plan.joint_velocity, -robot.velocity, robot.velocity,
+             "rad/s")):
+        excess = np.maximum(lower - values, values - upper)
+        k, j = np.unravel_index(int(np.argmax(excess)), excess.shape)
+        checks.append((name, excess[k, j], tol.limit_margin, f"{unit} over the limit",
+                       f"k={k}, {plan.joint_names[j]}"))
+    info["max_torque_ratio"] = float(np.max(np.abs(plan.joint_torque) / robot.effort))
+
+    clearance = _polished_clearance(plan)
+    mid = _mid_swing_nodes(plan.contact > 0.5)
+    if mid:
+        heights = np.array([
+            plan.foot_position[k, i, 2] - float(terrain.height(plan.foot_position[k, i, 0],
+                                                               plan.foot_position[k, i, 1]))
+            for k, i in mid])
+        worst = int(np.argmin(heights))
+        info["min_mid_swing_height_m"] = float(heights[worst])
+        checks.append(("swing_clearance", clearance - heights[worst], tol.clearance_margin,
+                       "m short", f"k={mid[worst][0]}, foot {mid[worst][1]}"))
+    return checks, info
+
+
+def _polished_clearance(plan) -> float:
+    """The mid-swing clearance the plan was polished for (its polish stage's settings), m."""
+    for stage in reversed(plan.stages or []):
+        if stage.get("stage") == "polish":
+            return float(stage["settings"]["swing_clearance"])
+    raise InputError("the plan has joint trajectories but no polish stage (its clearance "
+                     "setting is unknown)")
