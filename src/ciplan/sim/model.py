@@ -29,6 +29,7 @@ ground, and contacts of anything other than the foot spheres are reported as fai
 from __future__ import annotations
 
 import importlib.metadata
+import json
 import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -38,6 +39,8 @@ from pathlib import Path
 import numpy as np
 
 from ciplan.errors import InputError
+from ciplan.sim.terrain import add_terrain
+from ciplan.terrain import FlatGround, Terrain, terrain_from_description
 
 FOOT_ORDER = ("LH", "RH", "LF", "RF")
 """Plan foot order (left hind, right hind, left front, right front)."""
@@ -267,7 +270,7 @@ def _foot_sphere(root: ET.Element, link_name: str) -> tuple[np.ndarray, float]:
 
 
 def _build_mujoco(urdf_text: str, mu: float, physics_dt: float, base_link: str,
-                  foot_sites: dict[str, tuple[str, np.ndarray]]):
+                  foot_sites: dict[str, tuple[str, np.ndarray]], terrain, region: np.ndarray):
     from ciplan.sim._gl import import_mujoco
 
     mujoco = import_mujoco()
@@ -286,11 +289,9 @@ def _build_mujoco(urdf_text: str, mu: float, physics_dt: float, base_link: str,
         geom.condim = 3
         geom.solref = CONTACT_SOLREF
         geom.rgba = [0.55, 0.55, 0.6, 1.0]
-    world = spec.worldbody
-    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
-                           friction=[mu, 0.005, 0.0001], contype=0, conaffinity=1, condim=3,
-                           solref=CONTACT_SOLREF,
-                           rgba=[0.8, 0.8, 0.8, 1], material="grid")
+    add_terrain(spec, terrain, region, dict(friction=[mu, 0.005, 0.0001], contype=0,
+                                            conaffinity=1, condim=3, solref=CONTACT_SOLREF,
+                                            rgba=[0.8, 0.8, 0.8, 1], material="grid"))
     spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
                                builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
                                rgb1=[0.82, 0.82, 0.8], rgb2=[0.62, 0.64, 0.66],
@@ -301,7 +302,7 @@ def _build_mujoco(urdf_text: str, mu: float, physics_dt: float, base_link: str,
     material = spec.add_material(name="grid", texrepeat=[8, 8], reflectance=0.0)
     material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "grid"
     # No shadows: with software OpenGL they cost four times the rest of a frame.
-    world.add_light(pos=[0, 0, 4], dir=[0, 0, -1], diffuse=[0.6, 0.6, 0.6], castshadow=False)
+    spec.worldbody.add_light(pos=[0, 0, 4], dir=[0, 0, -1], diffuse=[0.6, 0.6, 0.6], castshadow=False)
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
     spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
     for name, (body, offset) in foot_sites.items():
@@ -327,7 +328,8 @@ def _build_mujoco(urdf_text: str, mu: float, physics_dt: float, base_link: str,
 
 
 @lru_cache(maxsize=4)
-def _cached(robot: str, mu: float, physics_dt: float) -> RobotModels:
+def _cached(robot: str, mu: float, physics_dt: float, terrain_description: str,
+            region: tuple[float, float, float, float]) -> RobotModels:
     from ciplan.sim._gl import import_mujoco
 
     mujoco = import_mujoco()
@@ -358,7 +360,9 @@ def _cached(robot: str, mu: float, physics_dt: float) -> RobotModels:
 
     spec = _build_mujoco(mujoco_ready_urdf(urdf), mu, physics_dt, base_link,
                          {foot: (frame_name, offset) for foot, frame_name, offset
-                          in zip(FOOT_ORDER, foot_frames, foot_offsets)})
+                          in zip(FOOT_ORDER, foot_frames, foot_offsets)},
+                         terrain_from_description(json.loads(terrain_description)),
+                         np.array([region[:2], region[2:]]))
     mj_model = spec.compile()
 
     jid = [mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
@@ -415,7 +419,13 @@ def _cached(robot: str, mu: float, physics_dt: float) -> RobotModels:
     )
 
 
-def load_models(robot: str = "anymal_c", mu: float = 0.7, physics_dt: float = 0.0005
-                ) -> RobotModels:
-    """Build (once per robot, friction and step) the MuJoCo and pinocchio models."""
-    return _cached(robot, float(mu), float(physics_dt))
+def load_models(robot: str = "anymal_c", mu: float = 0.7, physics_dt: float = 0.0005,
+                terrain: Terrain | None = None, region=(0.0, 0.0, 0.0, 0.0)) -> RobotModels:
+    """Build (once per robot, friction, step and terrain) the MuJoCo and pinocchio models.
+
+    ``terrain`` (None: flat ground) is built over ``region`` = (x_min, y_min, x_max, y_max),
+    m, the plan's base path (``sim.terrain.add_terrain`` widens it); level ground ignores it.
+    """
+    terrain = terrain or FlatGround()
+    region = tuple(round(float(v), 1) for v in region) if not terrain.is_level else (0.0,) * 4
+    return _cached(robot, float(mu), float(physics_dt), json.dumps(terrain.describe()), region)

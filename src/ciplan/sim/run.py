@@ -13,6 +13,7 @@ from ciplan.sim.controller import WholeBodyController, matrix_euler_zyx
 from ciplan.sim.model import FOOT_ORDER, load_models
 from ciplan.sim.report import Check, TrackingReport
 from ciplan.sim.settings import SimSettings
+from ciplan.terrain import terrain_from_description
 
 
 TIMELINE_KEYS = ("t", "com", "com_ref", "euler", "euler_ref", "stance", "planned_stance",
@@ -27,7 +28,7 @@ def simulate(plan, robot: str | None = None, video: str | Path | None = None,
              settings: SimSettings | None = None, record: bool = False) -> TrackingReport:
     """Track `plan` on the full robot in MuJoCo and report how it went.
 
-    The robot starts at the plan's initial state on flat ground with the plan's friction
+    The robot starts at the plan's initial state on the plan's terrain with the plan's friction
     (``plan.robot['mu']``), the whole-body controller tracks the plan for its horizon plus
     ``settings.settle_time`` (holding the final state), and a video from a tracking camera
     is written to `video` (``.mp4`` or ``.gif``) when an OpenGL backend works. `robot`
@@ -51,13 +52,13 @@ def simulate(plan, robot: str | None = None, video: str | Path | None = None,
     mu = float(robot_params.get("mu", load_robot(robot).mu))
     nominal_height = float(robot_params.get("nominal_base_height",
                                             load_robot(robot).nominal_base_height))
-    ground = float((plan.terrain or {}).get("ground_height", 0.0))
-    models = load_models(robot, mu, settings.physics_dt)
+    terrain = terrain_from_description(plan.terrain)
+    path = plan.base_position[:, :2]
+    models = load_models(robot, mu, settings.physics_dt, terrain,
+                         (*path.min(axis=0), *path.max(axis=0)))
     model = models.mj_model
     data = mujoco.MjData(model)
     controller = WholeBodyController(plan, models, settings, mu)
-    if ground != 0.0 or (plan.terrain or {}).get("name", "flat") != "flat":
-        raise InputError("simulation: only flat ground at height 0 is modelled")
 
     # --- initial state: the plan's base pose and velocity, joints from IK of its feet
     ref0 = controller.reference.at(0.0)
@@ -145,7 +146,7 @@ def simulate(plan, robot: str | None = None, video: str | Path | None = None,
             euler = matrix_euler_zyx(rot)
             errors.append(np.linalg.norm(com - ref.com))
             yaw_errors.append(float(_wrap(euler[0] - ref.euler[0])))
-            min_height = min(min_height, com[2] - ground)
+            min_height = min(min_height, com[2] - float(terrain.height(com[0], com[1])))
             max_tilt = max(max_tilt, abs(euler[1]), abs(euler[2]))
             for i in range(4):
                 xy = data.site_xpos[models.foot_site_ids[i]][:2].copy()

@@ -28,7 +28,8 @@ def height_samples(terrain, x_range, y_range, resolution: float = RESOLUTION):
 
 def add_terrain(spec, terrain, base_path: np.ndarray, geom_options: dict) -> None:
     """Add the ground geom "floor" to a MuJoCo spec: a plane for level terrain, else a height
-    field over the plan's region. ``geom_options``: friction, solref, condim, rgba, ... ."""
+    field over the plan's region (the x-y extent of ``base_path`` (P, ≥2) widened by
+    ``MARGIN``). ``geom_options``: friction, solref, condim, rgba, ... ."""
     import mujoco
 
     if terrain.is_level:
