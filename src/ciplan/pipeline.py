@@ -261,7 +261,8 @@ class Planner:
             modes = fixed_gait(gait, robot, goal.horizon, settings)
         model = SRBModel(robot)
         started = time.perf_counter()
-        schedule = retry_schedule(seed, settings.solver.retries if modes is None else 0)
+        schedule = (retry_schedule(seed, settings.solver.retries) if modes is None
+                    else [("fixed_gait", seed)])
         attempts = []
         with self.problems.lock, self._interruptible():
             for attempt, (start, attempt_seed) in enumerate(schedule):
@@ -283,7 +284,8 @@ class Planner:
                    terrain: Terrain, modes: np.ndarray | None, start: str) -> Plan:
         """One run of the continuation, verified (status "verified" or "failed_verification").
 
-        ``start`` "discovery": MD → MR (the method); "periodic": MR from the periodic guess.
+        ``start`` "discovery": MD → MR (the method); "periodic": MR from the periodic guess;
+        "fixed_gait": MR with the given modes, from the periodic guess.
         """
         robot, progress, monitor = model.robot, self.progress, self.monitor
         x0 = model.nominal_state(terrain=terrain)

@@ -22,7 +22,8 @@ _SHORT_STATUS = {
 """IPOPT return statuses as short words for the terminal (the plan file keeps IPOPT's own)."""
 
 
-START_NAMES = {"discovery": "MD → MR", "periodic": "MR from the periodic guess"}
+START_NAMES = {"discovery": "MD → MR", "periodic": "MR from the periodic guess",
+               "fixed_gait": "MR with the fixed gait"}
 """How each start of the retry policy is called on the terminal."""
 
 
