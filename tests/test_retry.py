@@ -49,4 +49,4 @@ def test_a_fixed_gait_is_not_retried(monkeypatch):
 
     monkeypatch.setattr(Planner, "_plan_once", plan_once)
     ciplan.pipeline.plan((0.0, 0.0, 0.0), horizon=1.0, modes=np.ones((25, 4)))
-    assert attempts == ["discovery"]  # one attempt; the given modes skip discovery inside
+    assert attempts == ["fixed_gait"]  # one attempt, named for what it is
