@@ -374,8 +374,9 @@ def test_plan_format_reader_reads_a_plan(tmp_path):
     plan = load_plan(path)
     for name in ("t", "base_position", "foot_force", "contact"):
         np.testing.assert_array_equal(arrays[name], getattr(plan, name))
-    assert meta["goal"] == plan.goal and meta["format_version"] == 1
+    assert meta["goal"] == plan.goal and meta["format_version"] == 2
     documented = set(re.findall(r"^\| `(\w+)` \| \(", text, re.M))
+    documented -= set(re.findall(r"^\| `(\w+)` \| .*\| polished plans only", text, re.M))
     assert documented == set(arrays), "the array table of docs/plan-format.md is stale"
     keys = set(re.findall(r"^\| `(\w+)` \| (?:string|integer|object|list) \|", text, re.M))
     assert keys == set(meta), "the meta table of docs/plan-format.md is stale"

@@ -193,7 +193,6 @@ CASES = [
     ("simulate-video-no-folder", ["simulate", "{good}", "--video", "{tmp}/nowhere/v.gif"], "does not exist; create it first", 2),
     ("simulate-video-under-file", ["simulate", "{good}", "--video", "{a_file}/v.gif"], "is not a folder", 2),
     ("simulate-video-unwritable", ["simulate", "{good}", "--video", "/proc/v.gif"], "cannot write video /proc/v.gif", 2),
-    ("simulate-robot-without-model", ["simulate", "{good_go1}"], "robot 'go1' cannot be simulated yet", 2),
     ("simulate-bad-settings", ["simulate", "{good}", "--settings", "{sim_bad}"], "sim_bad.toml", 2),
     # --- robot import (the checks before the URDF is read)
     ("robot-import-mu-zero", ["robot", "import", "anymal_c", "--out", "{tmp}/r.toml", "--mu", "0"], "--mu must be positive", 2),
