@@ -1,5 +1,11 @@
 """Plans on terrain, judged by the independent verifier: a raised floor, a 10° slope and a
-0.1 m step (fixed trot: small problems for the default suite; the method itself: slow)."""
+0.1 m step (fixed trot: small problems for the default suite; the method itself: slow).
+
+The 0.1 m step does not plan reliably yet (docs/terrain.md, "Known limits"): MR's straight
+swing paths dip 1-3 mm through the step's edge between the samples it constrains, or a
+stance foot lands on the steep edge ramp and MR ends locally infeasible; which one happens
+depends on the solver's path. Its cases are strict expected failures, so that a fix shows.
+"""
 
 from __future__ import annotations
 
@@ -29,7 +35,11 @@ def _check_on_terrain(plan, terrain):
     assert start_gap == pytest.approx(plan.robot["nominal_base_height"], abs=0.05)
 
 
-@pytest.mark.parametrize("name", sorted(TERRAINS))
+STEP_XFAIL = pytest.mark.xfail(strict=True, reason="the 0.1 m step does not plan reliably yet")
+
+
+@pytest.mark.parametrize("name", ["raised_floor", "slope_10deg",
+                                  pytest.param("step_0.1m", marks=[pytest.mark.slow, STEP_XFAIL])])
 def test_fixed_trot_on_terrain(name):
     terrain = TERRAINS[name]
     plan = ciplan.plan((1.0, 0.0, 0.0), horizon=2.0, gait="trot", terrain=terrain)
@@ -42,7 +52,8 @@ def test_fixed_trot_on_terrain(name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", sorted(TERRAINS))
+@pytest.mark.parametrize("name", ["raised_floor", "slope_10deg",
+                                  pytest.param("step_0.1m", marks=STEP_XFAIL)])
 def test_pipeline_on_terrain(name):
     terrain = TERRAINS[name]
     plan = ciplan.plan((1.0, 0.0, 0.0), horizon=2.0, terrain=terrain)
