@@ -63,7 +63,7 @@ def test_grid_bilinear_inside_zero_outside():
 
 @pytest.mark.parametrize("name", sorted(BUILTINS))
 def test_normal_against_finite_differences(name):
-    terrain = builtin_terrain(name)
+    terrain = builtin_terrain(name).faces()  # the faces' exact normals
     rng = np.random.default_rng(3)
     points = rng.uniform([-0.5, -1.0], [3.5, 1.0], size=(200, 2))
     step = 1e-6
@@ -236,3 +236,19 @@ def test_mujoco_height_field_is_the_terrain(name):
     ys = centre[1] + np.linspace(-size[1], size[1], nrow)
     expected = terrain.height(*np.meshgrid(xs, ys))
     np.testing.assert_allclose(elevation, expected, atol=1e-5)
+
+
+def test_contact_frame_blends_across_a_kink_and_is_exact_away_from_it():
+    """The contact normal turns continuously over the edge ramp of a step (no jump between
+    points 1 mm apart) and equals the faces' normal a few blend widths from the kinks."""
+    from ciplan.terrain.surface import FRAME_SMOOTHING
+
+    terrain = Terrain((Box(x=(1.0, 5.0), height=0.1, edge=0.03),))
+    x = np.arange(0.85, 1.2, 0.001)
+    normals = terrain.normal(x, 0 * x)
+    assert np.abs(np.diff(normals, axis=0)).max() < 0.1
+    faces = terrain.faces().normal(x, 0 * x)
+    # the blend's tails decay like exp(−distance/σ): within 1e-3 from 10 σ on
+    away = (np.abs(x - 1.0) > 10 * FRAME_SMOOTHING) & (np.abs(x - 1.03) > 10 * FRAME_SMOOTHING)
+    np.testing.assert_allclose(normals[away], faces[away], atol=1e-3)
+    assert np.abs(np.diff(faces, axis=0)).max() > 0.5  # the faces' normal does jump

@@ -8,6 +8,8 @@ the start, with lateral detours of up to ``DETOUR`` m: if at some point of it no
 position can carry the robot, the task is refused before planning (for instance TOWR's
 chimneys: planes steeper than the friction cone, the same plane under every foot). Bracing
 between walls that face each other passes, since opposite pyramids add up to an upward force.
+The pyramids are those of the terrain's faces (``Terrain.faces``): the contact frame's blend
+at a kink is a line of zero width that no stance can rely on.
 """
 
 from __future__ import annotations
@@ -58,9 +60,10 @@ def unsupported_point(terrain, robot, start_xy, goal_xy, yaw: float = 0.0,
     heading = float(np.arctan2(direction[1], direction[0])) if length > 0 else yaw
     lateral = np.array([-direction[1], direction[0]])
     offsets = np.concatenate([[0.0], np.ravel([[d, -d] for d in np.arange(0.1, DETOUR + 1e-9, 0.1)])])
+    faces = terrain.faces()
     for distance in np.arange(0.0, length + 1e-9, step):
         point = start + distance * direction
-        if not any(can_carry(terrain, robot, point + offset * lateral, heading)
+        if not any(can_carry(faces, robot, point + offset * lateral, heading)
                    for offset in offsets):
             return point
     return None

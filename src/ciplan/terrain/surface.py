@@ -4,8 +4,8 @@ The gap of a foot is VERTICAL: φ(r) = r_z − h(r_x, r_y) (m). It is zero exact
 and positive above it, smooth wherever h is, and needs no closest-point projection (an inner
 optimization) as the normal distance would; complementarity only needs φ = 0 in contact and
 φ ≥ 0 everywhere, which both hold exactly. Forces and velocities are split in the contact
-frame (rows t1, t2, n): n the unit upward normal of the surface, t1 = (1, 0, h_x)/‖·‖ its
-x-direction tangent, t2 = n × t1.
+frame (rows t1, t2, n): n the unit upward normal of the surface (blended over
+``FRAME_SMOOTHING`` at kinks), t1 = (1, 0, h_x)/‖·‖ its x-direction tangent, t2 = n × t1.
 
 Methods take CasADi symbols (SX, or MX when a grid is present) or NumPy arrays (broadcast).
 """
@@ -22,6 +22,15 @@ import numpy as np
 from ciplan.terrain.primitives import Box, Grid, Ramp
 
 
+FRAME_SMOOTHING = 0.005
+"""σ (m) of the surface whose normal is the contact frame's. The height is the terrain as
+written, but the normal of a piecewise-linear surface jumps at its kinks (a step's edge
+ramp meets the flat at an angle): at an edge the physical contact normal can be any
+direction between the two faces', and a softplus blend over a few millimetres picks one
+continuously, which gives the optimizer a direction out of a foothold on a steep ramp.
+More than a few σ from a kink the frame is the exact one."""
+
+
 def _is_symbolic(value) -> bool:
     return isinstance(value, ca.SX | ca.MX)
 
@@ -29,10 +38,12 @@ def _is_symbolic(value) -> bool:
 class Terrain:
     """Height h(x, y) (m) as the sum of ``primitives``, optionally smoothed by σ (m)."""
 
-    def __init__(self, primitives: tuple = (), name: str = "flat", smoothing: float = 0.0):
+    def __init__(self, primitives: tuple = (), name: str = "flat", smoothing: float = 0.0,
+                 frame_smoothing: float = FRAME_SMOOTHING):
         self.primitives = tuple(primitives)
         self.name = name
         self.smoothing = float(smoothing)
+        self.frame_smoothing = float(frame_smoothing)
 
     # ---- structure --------------------------------------------------------------------------
     @property
@@ -60,7 +71,12 @@ class Terrain:
 
     def smoothed(self, sigma: float) -> Terrain:
         """The same terrain with its edges smoothed by σ m (motion discovery's continuation)."""
-        return Terrain(self.primitives, self.name, sigma)
+        return Terrain(self.primitives, self.name, sigma, self.frame_smoothing)
+
+    def faces(self) -> Terrain:
+        """The same terrain with the exact normal of its faces (no blend at kinks): for
+        judging what a face can carry, where a kink line of zero width cannot count."""
+        return Terrain(self.primitives, self.name, self.smoothing, frame_smoothing=0.0)
 
     # ---- symbolic definition, written once ----------------------------------------------------
     def _height_expression(self, x, y):
@@ -70,7 +86,10 @@ class Terrain:
         return total
 
     def _frame_expression(self, x, y):
-        h = self._height_expression(x, y)
+        sigma = max(self.smoothing, self.frame_smoothing)
+        h = 0 * x
+        for primitive in self.primitives:
+            h = h + primitive.height_at(x, y, sigma)
         h_x, h_y = ca.jacobian(h, x), ca.jacobian(h, y)
         normal = ca.vertcat(-h_x, -h_y, 1) / ca.sqrt(1 + h_x ** 2 + h_y ** 2)
         t1 = ca.vertcat(1, 0, h_x) / ca.sqrt(1 + h_x ** 2)
@@ -154,7 +173,8 @@ class Terrain:
 
     def fingerprint(self) -> str:
         """A key that differs when the terrain differs (for caches of built problems)."""
-        return json.dumps({**self.describe(), "smoothing": self.smoothing}, sort_keys=True)
+        return json.dumps({**self.describe(), "smoothing": self.smoothing,
+                           "frame_smoothing": self.frame_smoothing}, sort_keys=True)
 
     def bounding_heights(self, x_range: tuple[float, float], y_range: tuple[float, float],
                          resolution: float = 0.01) -> tuple[float, float]:
