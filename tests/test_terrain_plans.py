@@ -1,10 +1,9 @@
 """Plans on terrain, judged by the independent verifier: a raised floor, a 10° slope and a
 0.1 m step (fixed trot: small problems for the default suite; the method itself: slow).
 
-The 0.1 m step does not plan reliably yet (docs/terrain.md, "Known limits"): MR's straight
-swing paths dip 1-3 mm through the step's edge between the samples it constrains, or a
-stance foot lands on the steep edge ramp and MR ends locally infeasible; which one happens
-depends on the solver's path. Its cases are strict expected failures, so that a fix shows.
+The method itself does not plan the 0.1 m step reliably yet (docs/terrain.md, "Known
+limits"): on the current solver path MR ends at its iteration cap from the discovered motion
+and from the periodic guess. That case is a strict expected failure, so that a fix shows.
 """
 
 from __future__ import annotations
@@ -35,11 +34,10 @@ def _check_on_terrain(plan, terrain):
     assert start_gap == pytest.approx(plan.robot["nominal_base_height"], abs=0.05)
 
 
-STEP_XFAIL = pytest.mark.xfail(strict=True, reason="the 0.1 m step does not plan reliably yet")
+STEP_XFAIL = pytest.mark.xfail(strict=True, reason="MD → MR does not plan the 0.1 m step yet")
 
 
-@pytest.mark.parametrize("name", ["raised_floor", "slope_10deg",
-                                  pytest.param("step_0.1m", marks=[pytest.mark.slow, STEP_XFAIL])])
+@pytest.mark.parametrize("name", sorted(TERRAINS))
 def test_fixed_trot_on_terrain(name):
     terrain = TERRAINS[name]
     plan = ciplan.plan((1.0, 0.0, 0.0), horizon=2.0, gait="trot", terrain=terrain)
