@@ -92,8 +92,9 @@ def stage_cells(entry: dict | None) -> str:
             f"{entry['build'] + entry['solve']:.2f}")
 
 
-def verdict(result: dict) -> str:
-    origin = "MD → MR" if result["start"] == "discovery" else result["start"]
+def verdict(result: dict, mode: str) -> str:
+    origin = ("fixed trot" if mode == "trot" else
+              "MD → MR" if result["start"] == "discovery" else result["start"])
     strict = "strict" if result["status"] == "verified" else "NOT strict"
     return f"{strict}, {origin}" + (f" (attempt {result['attempt'] + 1})" if result["attempt"] else "")
 
@@ -114,7 +115,8 @@ def table(rows: list[dict], mode: str) -> list[str]:
                 ratio = f"{(b['build'] + b['solve']) / max(c['build'] + c['solve'], 1e-9):.1f}"
             lines.append(f"| {row['goal']} | {name} | {stage_cells(b)} | {stage_cells(c)} | {ratio} |")
         lines.append(f"| {row['goal']} | **plan (wall)** | | | | **{base['wall']:.1f}** "
-                     f"({verdict(base)}) | | | | **{current['wall']:.1f}** ({verdict(current)}) | "
+                     f"({verdict(base, mode)}) | | | | **{current['wall']:.1f}** "
+                     f"({verdict(current, mode)}) | "
                      f"**{base['wall'] / current['wall']:.1f}** |")
     base_walls = [r["baseline"]["wall"] for r in rows]
     current_walls = [r["current"]["wall"] for r in rows]
@@ -152,7 +154,7 @@ def main() -> None:
             for name in order:
                 row[name] = run(spec, mode, configurations[name])
                 print(f"{spec:>16} {mode:8} {name:8} {row[name]['wall']:7.1f} s  "
-                      f"{verdict(row[name])}  " + "  ".join(
+                      f"{verdict(row[name], mode)}  " + "  ".join(
                           f"{stage}: {entry['iterations']} it" for stage, entry in
                           row[name]["stages"].items()), flush=True)
             results[mode].append(row)
