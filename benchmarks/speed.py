@@ -1,12 +1,13 @@
-"""Speed of the planner: the current settings against a baseline configuration, same run.
+"""Speed of the planner: a candidate configuration against the baseline, in the same run.
 
     python -m benchmarks.speed [--goals X,Y,YAW,T ...] [--modes pipeline trot]
-                               [--out benchmarks/results/speed.md]
+                               [--set TABLE.KEY=VALUE ...] [--out benchmarks/results/speed.md]
 
 For each goal and mode ("pipeline": MD → MR, ``ciplan.plan``; "trot": the fixed-trot planner,
 MR alone, ``gait="trot"``) the plan is made twice, once with the baseline configuration
-(``BASELINE``: the solver settings before the speed work, IPOPT + MUMPS with IPOPT's
-defaults) and once with the current defaults, one right after the other, the order
+(``BASELINE``: IPOPT + MUMPS with IPOPT's own MUMPS scaling, the defaults) and once with
+the candidate (the defaults with the ``--set`` overrides; default ``CANDIDATE``, the MUMPS
+scaling measured in benchmarks/README.md), one right after the other, the order
 alternating from goal to goal, so that both see the same load on a shared machine. Every
 run is cold: the cache of built problems is emptied first, so the build time is what a
 ``ciplan plan`` process pays.
@@ -14,7 +15,7 @@ run is cold: the cache of built problems is emptied first, so the build time is 
 Per goal, mode, configuration and stage (MD prelim, MD main, MR relaxed, MR fixed): build
 time, IPOPT iterations, milliseconds per iteration and total (build + solve); per goal the
 wall time of the whole plan (failed attempts of the retry policy included), the verifier's
-verdict and where the plan came from; and the ratio baseline / current of the wall times.
+verdict and where the plan came from; and the ratio baseline / candidate of the wall times.
 Wall times depend on the load of the machine; iterations and ratios much less so.
 """
 
@@ -32,14 +33,18 @@ import casadi
 import ciplan
 import ciplan.pipeline
 from ciplan._atomic import write_text_atomic
-from ciplan.settings import PlannerSettings, settings_from_dict
+from benchmarks.pipeline import settings_from_overrides
+from ciplan.settings import settings_from_dict
 
 GOALS = ["1,0,0,2", "1,0.5,0,2", "0,0,1.5708,2", "1,1,1.5708,3", "2,0,0,4",
          "0.8,-0.4,0.3,2", "-0.6,0,0,2"]
 """The seven goals of the speed targets (x m, y m, yaw rad, horizon s)."""
 
 BASELINE = {"solver": {"mumps_scaling": "auto", "mumps_permuting_scaling": "auto"}}
-"""The configuration before the speed work: every solver setting that it changed, at its old value."""
+"""IPOPT's MUMPS scaling (the defaults), spelt out so that the baseline stays put."""
+
+CANDIDATE = ["solver.mumps_scaling=\"rigorous\"", "solver.mumps_permuting_scaling=\"off\""]
+"""The candidate's overrides when ``--set`` is not given."""
 
 STAGES = ("MD prelim", "MD main", "MR relaxed", "MR fixed")
 
@@ -102,12 +107,12 @@ def verdict(result: dict, mode: str) -> str:
 def table(rows: list[dict], mode: str) -> list[str]:
     lines = [f"### {mode}", "",
              "| goal x,y,yaw,T | stage | base build s | base it | base ms/it | base total s "
-             "| cur build s | cur it | cur ms/it | cur total s | ratio |",
+             "| cand build s | cand it | cand ms/it | cand total s | ratio |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
-        base, current = row["baseline"], row["current"]
+        base, candidate = row["baseline"], row["candidate"]
         for name in STAGES:
-            b, c = base["stages"].get(name), current["stages"].get(name)
+            b, c = base["stages"].get(name), candidate["stages"].get(name)
             if b is None and c is None:
                 continue
             ratio = ""
@@ -115,20 +120,20 @@ def table(rows: list[dict], mode: str) -> list[str]:
                 ratio = f"{(b['build'] + b['solve']) / max(c['build'] + c['solve'], 1e-9):.1f}"
             lines.append(f"| {row['goal']} | {name} | {stage_cells(b)} | {stage_cells(c)} | {ratio} |")
         lines.append(f"| {row['goal']} | **plan (wall)** | | | | **{base['wall']:.1f}** "
-                     f"({verdict(base, mode)}) | | | | **{current['wall']:.1f}** "
-                     f"({verdict(current, mode)}) | "
-                     f"**{base['wall'] / current['wall']:.1f}** |")
+                     f"({verdict(base, mode)}) | | | | **{candidate['wall']:.1f}** "
+                     f"({verdict(candidate, mode)}) | "
+                     f"**{base['wall'] / candidate['wall']:.1f}** |")
     base_walls = [r["baseline"]["wall"] for r in rows]
-    current_walls = [r["current"]["wall"] for r in rows]
-    ratios = [b / c for b, c in zip(base_walls, current_walls)]
-    strict = sum(r["current"]["status"] == "verified" and r["current"]["start"] == "discovery"
+    candidate_walls = [r["candidate"]["wall"] for r in rows]
+    ratios = [b / c for b, c in zip(base_walls, candidate_walls)]
+    strict = sum(r["candidate"]["status"] == "verified" and r["candidate"]["start"] == "discovery"
                  for r in rows) if mode == "pipeline" else sum(
-                     r["current"]["status"] == "verified" for r in rows)
+                     r["candidate"]["status"] == "verified" for r in rows)
     what = "strict by MD → MR itself" if mode == "pipeline" else "strict"
     lines += ["", f"{mode}: median wall baseline {statistics.median(base_walls):.1f} s "
-              f"(max {max(base_walls):.1f}), current {statistics.median(current_walls):.1f} s "
-              f"(max {max(current_walls):.1f}); median ratio {statistics.median(ratios):.1f} "
-              f"(range {min(ratios):.1f}–{max(ratios):.1f}); current {what}: "
+              f"(max {max(base_walls):.1f}), candidate {statistics.median(candidate_walls):.1f} s "
+              f"(max {max(candidate_walls):.1f}); median ratio {statistics.median(ratios):.1f} "
+              f"(range {min(ratios):.1f}–{max(ratios):.1f}); candidate {what}: "
               f"{strict}/{len(rows)}", ""]
     return lines
 
@@ -140,16 +145,19 @@ def main() -> None:
                         "negative x goes as --goals=-0.6,0,0,2")
     parser.add_argument("--modes", nargs="+", default=["pipeline", "trot"],
                         choices=["pipeline", "trot"])
+    parser.add_argument("--set", nargs="*", default=[], metavar="TABLE.KEY=VALUE",
+                        help="the candidate's settings overrides (JSON values); default: "
+                        + " ".join(CANDIDATE))
     parser.add_argument("--out", default="benchmarks/results/speed.md")
     args = parser.parse_args()
     configurations = {"baseline": settings_from_dict(BASELINE, "BASELINE"),
-                      "current": PlannerSettings()}
+                      "candidate": settings_from_overrides(args.set or CANDIDATE)}
     load_before = os.getloadavg()
     started = time.perf_counter()
     results: dict[str, list[dict]] = {mode: [] for mode in args.modes}
     for index, spec in enumerate(args.goals):
         for mode in args.modes:
-            order = ("baseline", "current") if index % 2 == 0 else ("current", "baseline")
+            order = ("baseline", "candidate") if index % 2 == 0 else ("candidate", "baseline")
             row = {"goal": spec}
             for name in order:
                 row[name] = run(spec, mode, configurations[name])
@@ -164,19 +172,19 @@ def main() -> None:
     except AttributeError:
         cores = os.cpu_count()
     lines = [
-        "# Speed: current settings against the baseline configuration", "",
+        "# Speed: a candidate configuration against the baseline", "",
         f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC · {cpu_name()} · {cores} cores · "
         f"Python {platform.python_version()} · CasADi {casadi.__version__} · ciplan "
         f"{ciplan.__version__} · OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}", "",
         f"Load average (1 min) {load_before[0]:.1f} at the start, {load_after[0]:.1f} at the end, "
         f"{(time.perf_counter() - started) / 60:.0f} min in all. The machine may be shared: wall "
         "times and ms per iteration grow with its load, the iterations do not, and the ratios "
-        "little (baseline and current run back to back on each goal, the order alternating).", "",
-        f"Baseline: the current defaults with {BASELINE} (IPOPT + MUMPS as before the speed "
-        "work). Current: the defaults. Every run is cold (problems built anew); build time is "
+        "little (baseline and candidate run back to back on each goal, the order alternating).", "",
+        f"Baseline: the defaults with {BASELINE} (IPOPT + MUMPS with IPOPT's own MUMPS "
+        f"scaling). Candidate: the defaults with {' '.join(args.set or CANDIDATE)}. Every run is cold (problems built anew); build time is "
         "the CasADi problem construction, total = build + solve; the plan's wall time also "
         "covers initialization, verification and any failed attempt of the retry policy. "
-        "ratio = baseline / current.", ""]
+        "ratio = baseline / candidate.", ""]
     for mode in args.modes:
         lines += table(results[mode], mode)
     text = "\n".join(lines)

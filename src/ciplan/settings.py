@@ -151,16 +151,16 @@ class SolverSettings(BaseModel):
     constraint_tolerance: float = Field(1e-8, gt=0, description="IPOPT constr_viol_tol")
     linear_solver_ordering: Literal["metis", "amd", "auto"] = Field(
         "metis", description="MUMPS pivot ordering; METIS measured 2.8x cheaper per iteration than auto")
-    mumps_scaling: Literal["auto", "none", "diagonal", "column", "row_column",
-                           "row_column_iterative", "row_column_rigorous"] = Field(
-        "row_column_rigorous", description="MUMPS scaling of the KKT matrix (ICNTL(8) = 77, "
-        "0, 1, 3, 4, 7, 8; 'auto', MUMPS chooses, is IPOPT's default). With 'auto' and the "
-        "permuting scaling on, the fixed trot of (1, 0.5, 0) and (0.8, -0.4, 0.3) took 300 "
-        "and 346 IPOPT iterations (the solve crawls at the smallest barrier parameter); with "
-        "'row_column_rigorous' and no permuting scaling 31 and 29 (benchmarks/README.md)")
+    mumps_scaling: Literal["auto", "none", "iterative", "rigorous"] = Field(
+        "auto", description="MUMPS scaling of the KKT matrix, ICNTL(8) = 77 (MUMPS chooses, "
+        "IPOPT's default), 0, 7 or 8 (row and column scaling, iterative or its more "
+        "rigorous variant). 'rigorous' with mumps_permuting_scaling 'off' took the fixed "
+        "trot on flat ground from 300 and 346 IPOPT iterations to 31 and 29 on two goals "
+        "(median wall ratio 2.1 over seven, benchmarks/results/speed.md), but made the "
+        "fixed trot onto a 0.1 m step end infeasible, so the default stays")
     mumps_permuting_scaling: Literal["auto", "off"] = Field(
-        "off", description="MUMPS permuting scaling (ICNTL(6) = 7 or 0; 'auto' is IPOPT's "
-        "default); see mumps_scaling")
+        "auto", description="MUMPS permuting scaling, ICNTL(6) = 7 (IPOPT's default) or 0; "
+        "see mumps_scaling")
     mu_strategy: Literal["monotone", "adaptive"] = Field(
         "monotone", description="IPOPT barrier parameter update (mu_strategy). 'adaptive' "
         "with nlp_scaling 'none' took fewer iterations on 6 of the 7 goals of "

@@ -45,8 +45,7 @@ from ciplan.transcription.nlp import NLPBuilder, SolveMonitor, SolveStats
 from ciplan.transcription.splines import Trajectory
 
 
-MUMPS_SCALING = {"auto": 77, "none": 0, "diagonal": 1, "column": 3, "row_column": 4,
-                 "row_column_iterative": 7, "row_column_rigorous": 8}
+MUMPS_SCALING = {"auto": 77, "none": 0, "iterative": 7, "rigorous": 8}
 """MUMPS ICNTL(8) code of each ``solver.mumps_scaling`` choice."""
 
 
