@@ -362,7 +362,7 @@ def test_plan_format_reader_reads_a_plan(tmp_path):
 
     import numpy as np
 
-    from ciplan.plan import load_plan
+    from ciplan.plan import FORMAT_VERSION, JOINT_FIELDS, load_plan
 
     text = (DOCS / "plan-format.md").read_text()
     code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
@@ -374,11 +374,13 @@ def test_plan_format_reader_reads_a_plan(tmp_path):
     plan = load_plan(path)
     for name in ("t", "base_position", "foot_force", "contact"):
         np.testing.assert_array_equal(arrays[name], getattr(plan, name))
-    assert meta["goal"] == plan.goal and meta["format_version"] == 1
+    assert meta["goal"] == plan.goal and meta["format_version"] == FORMAT_VERSION
+    polished_only = set(JOINT_FIELDS)  # a standing plan is not polished
     documented = set(re.findall(r"^\| `(\w+)` \| \(", text, re.M))
-    assert documented == set(arrays), "the array table of docs/plan-format.md is stale"
+    assert documented == set(arrays) | polished_only, (
+        "the array table of docs/plan-format.md is stale")
     keys = set(re.findall(r"^\| `(\w+)` \| (?:string|integer|object|list) \|", text, re.M))
-    assert keys == set(meta), "the meta table of docs/plan-format.md is stale"
+    assert keys == set(meta) | {"joint_names"}, "the meta table of docs/plan-format.md is stale"
 
 
 def test_docs_robots_table_is_the_robot_files(capsys):

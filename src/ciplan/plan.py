@@ -1,9 +1,10 @@
 """The Plan type and its file format.
 
-File format (version 2; version 1 files, which cannot hold joints, still load): a NumPy ``.npz`` archive (no pickles) with one array per field
-below and a ``meta`` entry holding a UTF-8 JSON document::
+File format (version 2; version 1 files, which hold no joints, still load): a NumPy
+``.npz`` archive (no pickles) with one array per field below and a ``meta`` entry holding a
+UTF-8 JSON document::
 
-    meta = {"format": "ciplan-plan", "format_version": 1, "software_version": ...,
+    meta = {"format": "ciplan-plan", "format_version": 2, "software_version": ...,
             "robot": {...}, "goal": {...}, "terrain": {...}, "status": "verified" | ...,
             "stages": [...per-stage solver statistics...], "settings": {...},
             "verification": {...}, "attempts": [...]}

@@ -17,7 +17,7 @@ import typer
 from rich.markup import escape
 
 # Each command module registers its commands on ``app`` when imported (one per group).
-from ciplan.cli import batch, config, plan, robots, sim, verify, viz  # noqa: F401
+from ciplan.cli import batch, config, plan, polish, robots, sim, verify, viz  # noqa: F401
 from ciplan.cli._app import RunState, app, error_console
 from ciplan.errors import CiplanError, InputError
 from ciplan.extras import extra_of_module, missing_extra

@@ -73,6 +73,9 @@ def plan_command(
         metavar="FILE", help="also write an HTML report here")] = None,
     simulate: Annotated[bool, typer.Option(
         "--simulate", help="track the plan in MuJoCo afterwards (needs the sim extra)")] = False,
+    polish: Annotated[bool, typer.Option(
+        "--polish", help="polish the verified plan on the full robot (ciplan polish) and "
+        "write the polished plan")] = False,
     gait: Annotated[str, typer.Option(
         metavar="NAME", help="'discover' (the method) or a fixed gait for MR alone: "
         "'trot'")] = "discover",
@@ -98,8 +101,8 @@ def plan_command(
     if seed < 0:
         raise InputError(f"--seed must be a non-negative integer, got {seed}")
     # every output path and optional extra is checked before the (long) solve, not after it
-    if simulate:
-        require_extra("sim", "ciplan plan --simulate")
+    if simulate or polish:
+        require_extra("sim", "ciplan plan --simulate/--polish")
     output_file(out, "--out", (".npz",), "plan file")
     if report is not None:
         output_file(report, "--report", (".html", ".htm"), "report")
@@ -122,6 +125,10 @@ def plan_command(
     if show:
         _print_tables(result, verification)
         console.print(f"total wall time {time.perf_counter() - started:.1f} s")
+    if polish and result.status == "verified":
+        from ciplan.cli.polish import polish_and_verify
+
+        result = polish_and_verify(result, show=show)
     verified = result.status == "verified"
     saved = verified or save_infeasible
     if saved:

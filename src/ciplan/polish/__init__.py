@@ -1,11 +1,11 @@
 """Polishing on the full robot (the paper's Sec. V-C): ``polish_plan(plan) -> Plan``.
 
 An SRB plan (from MD → MR) is re-optimized on the robot's URDF with its contact schedule
-fixed: full kinematics and rigid-body dynamics, RK4, multiple shooting, SQP
-(:mod:`ciplan.polish.problem`). The result is a plan with joint trajectories and torques
-(plan format version 2) whose base, feet, forces and contact are those of the polished
-motion. Needs the ``robots`` extra (pinocchio, example-robot-data) and the ``sim`` extra's
-MuJoCo-free parts (the URDF reading shared with the simulation).
+fixed: full kinematics and rigid-body dynamics, RK4, multiple shooting, solved by IPOPT
+(:mod:`ciplan.polish.problem`; docs/polish.md says why not SQP). The result is a plan with
+joint trajectories and torques (plan format version 2) whose base, feet, forces and contact
+are those of the polished motion. Needs the ``sim`` extra (pinocchio, example-robot-data,
+and MuJoCo, whose model reading the polish shares).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ def _import_model():
     return SymbolicRobot, full_robot
 
 
-def polish_plan(plan, settings: PolishSettings | None = None, solver: str = "sqpmethod"):
+def polish_plan(plan, settings: PolishSettings | None = None):
     """The plan polished on the full robot (a new Plan; `plan` is not changed).
 
     The returned plan's ``stages`` gain a ``polish`` entry (solver status, iterations, time);
@@ -62,7 +62,7 @@ def polish_plan(plan, settings: PolishSettings | None = None, solver: str = "sqp
     terrain = terrain_from_description(plan.terrain)
     problem = PolishProblem(symbolic, seed, schedule, float(plan.dt[0]),
                             float(plan.robot["mu"]), terrain, plan.goal or {}, settings)
-    solution = problem.solve(solver)
+    solution = problem.solve()
     stats = solution.stats | {"stage": "polish", "wall_time": time.perf_counter() - start,
                               "settings": settings.to_dict()}
     return polished_plan(plan, symbolic, solution, stance, stats)

@@ -95,7 +95,6 @@ class FullRobot:
 
 def full_robot(robot: str) -> FullRobot:
     """Read robot `robot` (a shipped name) from its URDF, as the simulation models do."""
-    import pinocchio as pin
 
     from ciplan.sim.model import load_models
 

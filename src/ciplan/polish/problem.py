@@ -44,6 +44,7 @@ class PolishSettings:
 
     Attributes:
         swing_clearance: least height of a foot above the terrain under it at mid-swing, m.
+        stance_feet_at_rest: stance feet also at rest (zero velocity) at the stance nodes.
         torque_margin: joint torques are bounded by this fraction of the URDF effort limits.
         velocity_margin: joint velocities by this fraction of the URDF velocity limits.
         w_com, w_orientation: tracking of the SRB plan's CoM (1/m²) and Euler angles (1/rad²).
@@ -54,11 +55,15 @@ class PolishSettings:
         w_posture: joint angles' deviation from the seed's (1/rad²); with ``w_velocity``
             (generalized velocities, s²/m², s²/rad²) it keeps the Gauss-Newton Hessian
             positive definite.
-        max_iterations: SQP iterations.
-        tolerance: SQP primal and dual feasibility tolerance.
+        max_iterations: IPOPT iterations.
+        tolerance: IPOPT's convergence tolerance.
+        hessian: IPOPT's Hessian: "exact" or "limited-memory" (quasi-Newton).
+        expand: evaluate the problem as one CasADi SX graph (faster evaluation, slower to
+            build).
     """
 
     swing_clearance: float = 0.05
+    stance_feet_at_rest: bool = True
     torque_margin: float = 0.8
     velocity_margin: float = 0.9
     w_com: float = 100.0
@@ -69,8 +74,10 @@ class PolishSettings:
     w_final_velocity: float = 10.0
     w_posture: float = 1e-2
     w_velocity: float = 1e-3
-    max_iterations: int = 60
+    max_iterations: int = 300
     tolerance: float = 1e-6
+    hessian: str = "exact"
+    expand: bool = False
 
     def to_dict(self) -> dict:
         from dataclasses import asdict
@@ -92,7 +99,7 @@ class Schedule:
     """(node, foot) of each swing's middle node."""
 
     @classmethod
-    def from_plan(cls, stance: np.ndarray, feet: np.ndarray) -> "Schedule":
+    def from_plan(cls, stance: np.ndarray, feet: np.ndarray) -> Schedule:
         n = len(stance)
         node_stance = np.zeros((n + 1, 4), bool)
         node_stance[:-1] |= stance
@@ -138,7 +145,7 @@ class Solution:
 
 
 class PolishProblem:
-    """The NLP above for one plan; ``solve()`` runs CasADi's SQP method."""
+    """The NLP above for one plan; ``solve()`` runs IPOPT."""
 
     def __init__(self, symbolic: SymbolicRobot, seed: Seed, schedule: Schedule, dt: float,
                  mu: float, terrain, goal: dict, settings: PolishSettings):
@@ -173,7 +180,8 @@ class PolishProblem:
                 foot = feet_all[:, 4 * k + i]
                 if schedule.node_stance[k, i]:
                     add(foot - schedule.footholds[k, i], 0.0, 0.0)
-                    add(feet_velocity_all[:, 4 * k + i], 0.0, 0.0)
+                    if settings.stance_feet_at_rest:
+                        add(feet_velocity_all[:, 4 * k + i], 0.0, 0.0)
                 else:
                     gap = foot[2] - terrain.height(foot[0], foot[1])
                     add(gap, 0.0, np.inf)
@@ -218,7 +226,6 @@ class PolishProblem:
         cost = ca.sumsqr(self.residual)
 
         self.w = ca.vertcat(ca.vec(x), ca.vec(tau), ca.vec(force), ca.vec(accel))
-        self._x = x
         self.nlp = {"x": self.w, "f": cost, "g": ca.vertcat(*g)}
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.lbw, self.ubw = self._bounds(robot)
@@ -259,26 +266,16 @@ class PolishProblem:
         return (x[:, :18], x[:, 18:], parts[3].reshape(n, 4, 18), parts[1].reshape(n, 12),
                 parts[2].reshape(n, 4, 3))
 
-    def solve(self, solver: str = "sqpmethod", options: dict | None = None) -> Solution:
+    def solve(self, options: dict | None = None) -> Solution:
+        """Solve with IPOPT (see docs/polish.md for why not an SQP method); `options` are
+        nlpsol options that replace the defaults."""
         import time
 
         s = self.settings
-        if solver == "sqpmethod":
-            # Gauss-Newton Hessian of the least-squares cost, without the constraints'
-            # curvature (as Crocoddyl's and mim-solvers' SQP do): positive semi-definite,
-            # cheap, and no exact second derivatives of the dynamics.
-            lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.nlp["g"].shape[0])
-            jac = ca.jacobian(self.residual, self.w)
-            hess = ca.Function("gauss_newton", [self.w, ca.MX.sym("p", 0, 1), lam_f, lam_g],
-                               [2 * lam_f * ca.mtimes(jac.T, jac)])
-            opts = {"hess_lag": hess, "expand": True, "qpsol": "qrqp", "max_iter": s.max_iterations, "tol_pr": s.tolerance,
-                    "tol_du": s.tolerance, "print_header": False, "print_iteration": False,
-                    "print_status": False, "print_time": False,
-                    "qpsol_options": {"print_iter": False, "print_header": False,
-                                      "print_info": False, "error_on_fail": False}}
-        else:
-            opts = {"expand": True, "ipopt.print_level": 0, "print_time": False,
-                    "ipopt.max_iter": 300, "ipopt.tol": s.tolerance, "ipopt.sb": "yes"}
+        solver = "ipopt"
+        opts = {"expand": s.expand, "ipopt.print_level": 0, "print_time": False,
+                "ipopt.max_iter": s.max_iterations, "ipopt.tol": s.tolerance,
+                "ipopt.hessian_approximation": s.hessian, "ipopt.sb": "yes"}
         opts.update(options or {})
         start = time.perf_counter()
         nlp = ca.nlpsol("polish", solver, self.nlp, opts)
@@ -286,7 +283,6 @@ class PolishProblem:
         result = nlp(x0=self.initial_guess(), lbx=self.lbw, ubx=self.ubw, lbg=self.lbg,
                      ubg=self.ubg)
         stats = nlp.stats()
-        self.last_stats = stats
         w = np.asarray(result["x"]).ravel()
         g = np.asarray(result["g"]).ravel()
         violation = float(np.max(np.maximum(0, np.maximum(self.lbg - g, g - self.ubg))))

@@ -472,3 +472,84 @@ class WholeBodyController:
         if solution is None:  # infeasible bounds cannot happen; keep the plan's forces
             return plan_forces
         return solution.reshape(n, 3)
+
+
+def hermite(t: np.ndarray, values: np.ndarray, rates: np.ndarray, time: float):
+    """Cubic Hermite interpolation of samples (values, rates) on grid t at `time`.
+
+    Returns (value, rate); clamps to the ends (rate zero after the end).
+    """
+    if time <= t[0]:
+        return values[0].copy(), rates[0].copy()
+    if time >= t[-1]:
+        return values[-1].copy(), np.zeros_like(rates[-1])
+    k = int(np.searchsorted(t, time, side="right") - 1)
+    h = t[k + 1] - t[k]
+    s = (time - t[k]) / h
+    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+    d00, d10, d01, d11 = (6 * s**2 - 6 * s) / h, 3 * s**2 - 4 * s + 1, (-6 * s**2 + 6 * s) / h, 3 * s**2 - 2 * s
+    value = h00 * values[k] + h10 * h * rates[k] + h01 * values[k + 1] + h11 * h * rates[k + 1]
+    rate = d00 * values[k] + d10 * rates[k] + d01 * values[k + 1] + d11 * rates[k + 1]
+    return value, rate
+
+
+class PolishedPlanController(WholeBodyController):
+    """Tracking of a polished (full-robot) plan: its joints and torques, plus feedback.
+
+    Joint references are the plan's joint trajectories (cubic Hermite between nodes) and the
+    feed-forward torque is the plan's joint torque (held over each interval) plus the
+    torque of the wrench correction: the parent's wrench QP distributes the plan's forces
+    plus the CoM and orientation PD terms over the feet in contact, and the difference to
+    the plan's forces enters as ``−Σ J_iᵀ (f_i − f_plan,i)``. With the CoM and orientation
+    gains at zero this is pure feed-forward plus joint PD. No swing bump is added: the
+    polished plan's swing feet already clear the terrain.
+    """
+
+    def __init__(self, plan, models: RobotModels, settings: SimSettings, mu: float):
+        from dataclasses import replace
+
+        super().__init__(plan, models, replace(settings, swing_clearance=0.0), mu)
+        index = {name: k for k, name in enumerate(plan.joint_names)}
+        missing = [name for name in models.joint_names if name not in index]
+        if missing:
+            raise ValueError(f"the polished plan has no trajectory for joints {missing}")
+        order = [index[name] for name in models.joint_names]
+        self.t = plan.t - plan.t[0]
+        self.joint_position = plan.joint_position[:, order]
+        self.joint_velocity = plan.joint_velocity[:, order]
+        self.joint_torque = plan.joint_torque[:, order]
+        self.plan_forces = plan.foot_force
+        self._com_in_base = self._com_offset(self.joint_position[0])
+
+    def _com_offset(self, joints: np.ndarray) -> np.ndarray:
+        """CoM in the base frame at the given joint angles (base at the origin), m."""
+        q = self.kin.configuration(np.zeros(3), np.eye(3), joints)
+        return np.array(self.kin.pin.centerOfMass(self.kin.model, self.kin.data, q))
+
+    def base_reference(self, ref: Reference) -> tuple[np.ndarray, np.ndarray]:
+        arm = ref.rotation @ self._com_in_base
+        return ref.com - arm, ref.com_velocity - cross(ref.angular_velocity, arm)
+
+    def initial_joints(self, ref: Reference) -> tuple[np.ndarray, np.ndarray]:
+        self.joint_ref = self.joint_position[0].copy()
+        return self.joint_position[0].copy(), self.joint_velocity[0].copy()
+
+    def compute(self, t: float, q: np.ndarray, v: np.ndarray,
+                in_contact: np.ndarray | None = None) -> dict:
+        joints, rates = hermite(self.t, self.joint_position, self.joint_velocity, t)
+        self._com_in_base = self._com_offset(joints)
+        out = super().compute(t, q, v, in_contact)
+        k = self.reference.interval(t)
+        after = t >= self.reference.end
+        tau = self.joint_torque[-1 if after else k].copy()
+        if after:  # holding the final state: the parent's static torques
+            tau = out["tau_ff"]
+        else:
+            _, jac = self.kin.feet()
+            stance = out["stance"]
+            planned = np.where(out["planned_stance"][:, None], self.plan_forces[k], 0.0)
+            for leg in np.flatnonzero(stance):
+                correction = out["forces"][leg] - planned[leg]
+                tau[3 * leg:3 * leg + 3] -= jac[leg][:, self.kin.leg_v[leg]].T @ correction
+        out.update(tau_ff=tau, q_ref=joints, dq_ref=rates)
+        return out

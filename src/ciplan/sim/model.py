@@ -28,8 +28,6 @@ ground, and contacts of anything other than the foot spheres are reported as fai
 
 from __future__ import annotations
 
-import importlib.metadata
-import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from functools import lru_cache

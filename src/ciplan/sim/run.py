@@ -9,7 +9,7 @@ import numpy as np
 
 from ciplan.errors import InputError
 from ciplan.robots import load_robot
-from ciplan.sim.controller import WholeBodyController, matrix_euler_zyx
+from ciplan.sim.controller import PolishedPlanController, WholeBodyController, matrix_euler_zyx
 from ciplan.sim.model import FOOT_ORDER, load_models
 from ciplan.sim.report import Check, TrackingReport
 from ciplan.sim.settings import SimSettings
@@ -55,7 +55,9 @@ def simulate(plan, robot: str | None = None, video: str | Path | None = None,
     models = load_models(robot, mu, settings.physics_dt)
     model = models.mj_model
     data = mujoco.MjData(model)
-    controller = WholeBodyController(plan, models, settings, mu)
+    # a polished plan: its joints and torques as feed-forward; an SRB plan: IK and wrench QP
+    controller = (PolishedPlanController if plan.polished else WholeBodyController)(
+        plan, models, settings, mu)
     if ground != 0.0 or (plan.terrain or {}).get("name", "flat") != "flat":
         raise InputError("simulation: only flat ground at height 0 is modelled")
 
@@ -245,4 +247,4 @@ def simulate(plan, robot: str | None = None, video: str | Path | None = None,
     )
 
 
-__all__ = ["simulate", "FOOT_ORDER"]
+__all__ = ["FOOT_ORDER", "simulate"]

@@ -229,7 +229,8 @@ def _check_dynamics(checks: _Checks, model, states, inputs, dt, tol: Tolerances)
     checks.add("dynamics", value, tol.dynamics_defect, "mixed", checks.at_state_entry(k, entry))
 
 
-def _check_contact(checks: _Checks, plan, robot, terrain, tol: Tolerances, info: dict):
+def _check_contact(checks: _Checks, plan, robot, terrain, tol: Tolerances, info: dict,
+                   srb_limits: bool = True):
     """A loaded foot is on the terrain and at rest at the end of its interval; forces inside
     the friction pyramid, pushing, below the robot's limit. Returns the loaded table (N, 4)."""
     products = complementarity_products(plan, robot, terrain, tol)
@@ -254,16 +255,20 @@ def _check_contact(checks: _Checks, plan, robot, terrain, tol: Tolerances, info:
     value, index = _worst(-normal_force)
     checks.add("unilateral_force", value, tol.unilateral_fraction * weight, "N",
                checks.at_foot(index))
-    value, index = _worst(normal_force)
-    checks.add("normal_force_limit", value, robot.max_normal_force + tol.force_limit_margin, "N",
-               checks.at_foot(index))
+    if srb_limits:
+        value, index = _worst(normal_force)
+        checks.add("normal_force_limit", value, robot.max_normal_force + tol.force_limit_margin,
+                   "N", checks.at_foot(index))
     return loaded
 
 
-def _check_states(checks: _Checks, plan, robot, terrain, tol: Tolerances) -> None:
+def _check_states(checks: _Checks, plan, robot, terrain, tol: Tolerances,
+                  srb_limits: bool = True) -> None:
     """At every sample: no penetration, foot speeds within limits, feet in their boxes."""
     value, index = _worst(-terrain_gap(terrain, plan.foot_position))
     checks.add("penetration", value, tol.penetration, "m", checks.at_foot(index))
+    if not srb_limits:
+        return
     limits = np.array([robot.max_foot_velocity, robot.max_foot_velocity,
                        robot.max_foot_vertical_velocity])
     excess = np.abs(plan.foot_velocity) - limits  # (N+1, 4, 3), m/s over each axis' limit
@@ -431,7 +436,11 @@ def verify(plan: Plan, tolerances: Tolerances | None = None) -> VerificationRepo
     from ciplan.model.srb import SRBModel
 
     tol = tolerances or Tolerances()
-    if plan.integrator not in SUPPORTED_INTEGRATORS:
+    # A polished plan is checked on the full robot (verify/full_robot.py): its dynamics and
+    # joint limits replace the SRB dynamics and the SRB's proxies of the limits (normal force
+    # limit, foot speed limits, kinematic box).
+    srb = not plan.polished
+    if srb and plan.integrator not in SUPPORTED_INTEGRATORS:
         raise PlanFileError(f"plan integrator '{plan.integrator}' is not supported by the "
                             f"verifier (known: {', '.join(SUPPORTED_INTEGRATORS)})")
     robot = resolve_robot(plan.robot)
@@ -440,9 +449,16 @@ def verify(plan: Plan, tolerances: Tolerances | None = None) -> VerificationRepo
     states, inputs = plan.states(), plan.inputs()
     checks, info = _Checks(plan.t), {}
 
-    _check_dynamics(checks, model, states, inputs, plan.dt, tol)
-    loaded = _check_contact(checks, plan, robot, terrain, tol, info)
-    _check_states(checks, plan, robot, terrain, tol)
+    if srb:
+        _check_dynamics(checks, model, states, inputs, plan.dt, tol)
+    else:
+        from ciplan.verify.full_robot import full_robot_checks
+
+        full_checks, info["full_robot"] = full_robot_checks(plan, terrain)
+        for check in full_checks:
+            checks.add(*check)
+    loaded = _check_contact(checks, plan, robot, terrain, tol, info, srb_limits=srb)
+    _check_states(checks, plan, robot, terrain, tol, srb_limits=srb)
     _check_foot_paths(checks, plan, terrain, tol)
     _check_initial_state(checks, plan, robot, terrain, tol, info)
     _check_horizon(checks, plan, tol, info)
@@ -450,7 +466,8 @@ def verify(plan: Plan, tolerances: Tolerances | None = None) -> VerificationRepo
     checks.results += mode_schedule_checks(plan.contact, plan.t, robot, _min_feet_setting(plan),
                                            tol)
     from_modes = plan.contact > 0.5
-    _rk4_figures(checks, model, states, inputs, plan.dt, tol, info)
+    if srb:
+        _rk4_figures(checks, model, states, inputs, plan.dt, tol, info)
 
     disagreements = int((loaded != from_modes).sum())
     gait = {"threshold_N": tol.loaded_force_fraction * robot.weight,

@@ -1,0 +1,158 @@
+"""Polishing on the full robot (ciplan.polish) and the full-robot verifier checks."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.sim
+pin = pytest.importorskip("pinocchio")
+pytest.importorskip("mujoco")
+
+from ciplan.plan import load_plan
+from ciplan.polish import polish_plan
+from ciplan.polish.model import SymbolicRobot, full_robot
+from ciplan.sim.controller import euler_zyx_matrix
+from ciplan.sim.model import load_models
+from ciplan.testing import standing_plan
+from ciplan.verify import verify
+
+
+def _euler_rate_map(e):
+    yaw, pitch, _ = e
+    return np.array([[0, -np.sin(yaw), np.cos(yaw) * np.cos(pitch)],
+                     [0, np.cos(yaw), np.sin(yaw) * np.cos(pitch)],
+                     [1, 0, -np.sin(pitch)]])
+
+
+@pytest.mark.parametrize("robot", ["anymal_c", "go1"])
+def test_symbolic_model_matches_pinocchio(robot):
+    """Feet, CoM and inverse dynamics of the CasADi model against pinocchio's RNEA."""
+    symbolic = SymbolicRobot(full_robot(robot))
+    models = load_models(robot)
+    model, data = models.pin_model, models.pin_model.createData()
+    rng = np.random.default_rng(1)
+    q = np.concatenate([rng.normal(size=3), 0.3 * rng.normal(size=3),
+                        models.standing_q + 0.2 * rng.normal(size=12)])
+    qd, qdd = rng.normal(size=18), rng.normal(size=18)
+    forces = 50 * rng.normal(size=(3, 4))
+
+    def pin_state(q, qd):
+        rotation = euler_zyx_matrix(q[3:6])
+        qp = pin.neutral(model)
+        qp[:3], qp[3:7] = q[:3], pin.Quaternion(rotation).coeffs()
+        qp[models.pin_q_index] = q[6:]
+        v = np.zeros(model.nv)
+        v[:3] = rotation.T @ qd[:3]
+        v[3:6] = rotation.T @ _euler_rate_map(q[3:6]) @ qd[3:6]
+        v[models.pin_v_index] = qd[6:]
+        return qp, v
+
+    # pinocchio's acceleration of the same motion: d/dt v(q(t), q̇(t)) along q̈
+    h = 1e-6
+    qp, v = pin_state(q, qd)
+    _, v_plus = pin_state(q + h * qd, qd + h * qdd)
+    _, v_minus = pin_state(q - h * qd, qd - h * qdd)
+    a = (v_plus - v_minus) / (2 * h)
+    tau = pin.rnea(model, data, qp, v, a)
+    pin.framesForwardKinematics(model, data, qp)
+    pin.computeJointJacobians(model, data, qp)
+    feet = []
+    for i, (frame, offset) in enumerate(zip(models.foot_frame_ids, models.foot_offsets)):
+        placement = data.oMf[frame]
+        arm = placement.rotation @ offset
+        feet.append(placement.translation + arm - [0, 0, models.foot_radius])
+        jac = pin.getFrameJacobian(model, data, frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        tau -= (jac[:3] - pin.skew(arm) @ jac[3:]).T @ forces[:, i]
+    np.testing.assert_allclose(np.array(symbolic.feet(q)), np.array(feet).T, atol=1e-12)
+    np.testing.assert_allclose(np.array(symbolic.com(q)).ravel(),
+                               pin.centerOfMass(model, data, qp), atol=1e-12)
+    # generalized forces map by the transpose of v = B(q) q̇ (power is the same)
+    rotation = euler_zyx_matrix(q[3:6])
+    b = np.zeros((18, model.nv))
+    b[:3, :3] = rotation
+    b[3:6, 3:6] = (rotation.T @ _euler_rate_map(q[3:6])).T
+    b[np.arange(6, 18), models.pin_v_index] = 1.0
+    expected = b @ tau
+    mine = np.array(symbolic.inverse_dynamics(q, qd, qdd, forces)).ravel()
+    np.testing.assert_allclose(mine, expected, atol=1e-6 * np.abs(expected).max())
+
+
+@pytest.fixture(scope="module")
+def polished_standing():
+    return polish_plan(standing_plan("anymal_c", horizon=0.4, dt=0.04))
+
+
+def test_polished_standing_plan_is_at_rest_and_verified(polished_standing):
+    plan = polished_standing
+    assert plan.polished and plan.stages[-1]["success"], plan.stages[-1]
+    assert np.abs(plan.joint_velocity).max() < 1e-3
+    assert np.abs(plan.base_linear_velocity).max() < 1e-3
+    assert np.ptp(plan.base_position, axis=0).max() < 1e-4
+    report = verify(plan)
+    assert report.passed, report.summary_line()
+    names = {check.name for check in report.checks}
+    assert {"fk_feet", "rk4_dynamics_position", "rk4_dynamics_velocity", "joint_torque_limit",
+            "joint_position_limit", "joint_velocity_limit"} <= names
+    assert "dynamics" not in names  # the SRB dynamics do not apply to the full robot
+
+
+def test_polished_joints_put_the_feet_on_the_planned_feet(polished_standing):
+    """Forward kinematics (pinocchio, straight from the URDF) of the polished joints."""
+    plan = polished_standing
+    models = load_models("anymal_c")
+    model, data = models.pin_model, models.pin_model.createData()
+    index = [model.joints[model.getJointId(n)].idx_q for n in plan.joint_names]
+    for k in range(plan.n_intervals + 1):
+        q = pin.neutral(model)
+        q[index] = plan.joint_position[k]
+        com_in_base = pin.centerOfMass(model, data, q)
+        rotation = euler_zyx_matrix(plan.base_euler_zyx[k])
+        q[:3] = plan.base_position[k] - rotation @ com_in_base
+        q[3:7] = pin.Quaternion(rotation).coeffs()
+        pin.framesForwardKinematics(model, data, q)
+        for i, frame in enumerate(models.foot_frame_ids):
+            placement = data.oMf[frame]
+            point = (placement.translation + placement.rotation @ models.foot_offsets[i]
+                     - [0, 0, models.foot_radius])
+            np.testing.assert_allclose(point, plan.foot_position[k, i], atol=1e-6)
+
+
+def test_polished_torques_respect_the_urdf_limits(polished_standing):
+    limits = load_models("anymal_c").effort_limit
+    assert np.all(np.abs(polished_standing.joint_torque) <= limits + 1e-9)
+
+
+def test_zeroed_torques_fail_the_verifier(polished_standing):
+    broken = replace(polished_standing, joint_torque=np.zeros_like(polished_standing.joint_torque))
+    report = verify(broken)
+    assert not report.passed
+    failed = {check.name for check in report.failed()}
+    assert "rk4_dynamics_velocity" in failed
+
+
+def test_polished_plan_round_trips_and_old_plans_load(tmp_path, polished_standing):
+    path = polished_standing.save(tmp_path / "polished.npz")
+    loaded = load_plan(path)
+    assert loaded.joint_names == polished_standing.joint_names
+    np.testing.assert_array_equal(loaded.joint_torque, polished_standing.joint_torque)
+    with np.load(path) as archive:  # NumPy alone reads it
+        assert archive["joint_position"].shape == (loaded.n_intervals + 1, 12)
+    srb = load_plan(standing_plan("anymal_c", horizon=0.4).save(tmp_path / "srb.npz"))
+    assert not srb.polished and srb.joint_position is None
+
+
+def test_version_1_plan_files_still_load(tmp_path):
+    import json
+
+    path = standing_plan("anymal_c", horizon=0.4).save(tmp_path / "srb.npz")
+    with np.load(path) as archive:
+        arrays = {name: archive[name] for name in archive.files}
+    meta = json.loads(arrays["meta"].tobytes().decode())
+    meta["format_version"] = 1
+    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    np.savez(tmp_path / "v1.npz", **arrays)
+    plan = load_plan(tmp_path / "v1.npz")
+    assert not plan.polished and plan.n_intervals == 20
