@@ -54,7 +54,9 @@ def files(tmp_path_factory) -> dict[str, Path]:
     """Every file the cases refer to, by placeholder name."""
     d = tmp_path_factory.mktemp("inputs")
     good = standing_plan("anymal_c", horizon=0.4).save(d / "good.npz")
-    standing_plan("go1", horizon=0.4).save(d / "good_go1.npz")
+    srb_only = dict(standing_plan("anymal_c", horizon=0.4).robot, name="custom_quadruped",
+                    urdf="", foot_frames=[])
+    _rewrite_meta(good, d / "good_custom.npz", robot=srb_only)
     data = good.read_bytes()
     (d / "truncated.npz").write_bytes(data[: len(data) // 2])
     (d / "garbage.npz").write_bytes(b"this is not a plan file at all " * 20)
@@ -193,7 +195,7 @@ CASES = [
     ("simulate-video-no-folder", ["simulate", "{good}", "--video", "{tmp}/nowhere/v.gif"], "does not exist; create it first", 2),
     ("simulate-video-under-file", ["simulate", "{good}", "--video", "{a_file}/v.gif"], "is not a folder", 2),
     ("simulate-video-unwritable", ["simulate", "{good}", "--video", "/proc/v.gif"], "cannot write video /proc/v.gif", 2),
-    ("simulate-robot-without-model", ["simulate", "{good_go1}"], "robot 'go1' cannot be simulated yet", 2),
+    ("simulate-robot-without-model", ["simulate", "{good_custom}"], "unknown robot 'custom_quadruped'", 2),
     ("simulate-bad-settings", ["simulate", "{good}", "--settings", "{sim_bad}"], "sim_bad.toml", 2),
     # --- robot import (the checks before the URDF is read)
     ("robot-import-mu-zero", ["robot", "import", "anymal_c", "--out", "{tmp}/r.toml", "--mu", "0"], "--mu must be positive", 2),
