@@ -1,0 +1,90 @@
+"""SRB plans against their polished (full-robot) plans, same goals, same run.
+
+    python -m benchmarks.polish [--goals c_forward_1m_2s b_forward_1m_2s ...] [--out FILE]
+
+For each goal of benchmarks/goals.toml: plan (MD → MR), polish, verify both, track both in
+MuJoCo. Prints a Markdown table: polish status, iterations and time, verifier verdict of
+the polished plan, and for each plan the tracking verdict, largest CoM tracking error,
+time in torque saturation and the lowest mid-swing foot height in the simulation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+import ciplan
+from benchmarks.run import load_goals
+from ciplan.goal import make_goal
+from ciplan.polish import polish_plan
+from ciplan.sim import simulate
+from ciplan.verify import verify
+
+GOALS = Path(__file__).with_name("goals.toml")
+
+
+def mid_swing_height(report) -> float:
+    """Lowest foot height (m) at the middle of the plan's swings in a recorded simulation."""
+    timeline = report.timeline
+    planned = timeline["planned_stance"].astype(bool)
+    lowest = np.inf
+    for foot in range(planned.shape[1]):
+        swing = np.flatnonzero(~planned[:, foot])
+        if len(swing) == 0:
+            continue
+        for run in np.split(swing, np.flatnonzero(np.diff(swing) > 1) + 1):
+            middle = run[len(run) // 2]
+            lowest = min(lowest, float(timeline["feet"][middle, foot, 2]))
+    return lowest
+
+
+def row(goal: dict) -> dict:
+    target = make_goal(goal["x"], goal["y"], goal.get("yaw"), goal["horizon"])
+    srb = ciplan.plan(target, robot=goal.get("robot", "anymal_c"), progress=False)
+    started = time.perf_counter()
+    polished = polish_plan(srb)
+    polish_time = time.perf_counter() - started
+    verdict = verify(polished)
+    out = {"goal": goal["name"], "polish_status": polished.stages[-1]["return_status"],
+           "iterations": polished.stages[-1]["iterations"], "polish_s": polish_time,
+           "polished_verified": verdict.passed,
+           "failed": ", ".join(c.name for c in verdict.failed())}
+    for label, plan in (("srb", srb), ("polished", polished)):
+        report = simulate(plan, record=True)
+        out[f"{label}_tracked"] = report.success
+        out[f"{label}_com_error"] = report.max_position_error
+        out[f"{label}_saturation_ms"] = 1e3 * report.saturation_time
+        out[f"{label}_mid_swing_m"] = mid_swing_height(report)
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--goals", nargs="*", default=["c_forward_1m_2s"])
+    parser.add_argument("--out", type=Path)
+    args = parser.parse_args()
+    goals = {g["name"]: g for g in load_goals(GOALS)[0]}
+    header = ("| goal | polish | iter | polish s | verified | SRB tracked | SRB CoM err m | "
+              "SRB sat ms | SRB mid-swing m | pol. tracked | pol. CoM err m | pol. sat ms | "
+              "pol. mid-swing m |\n|" + "---|" * 13)
+    lines = [header]
+    print(header, flush=True)
+    for name in args.goals:
+        r = row(goals[name])
+        line = (f"| {r['goal']} | {r['polish_status']} | {r['iterations']} | "
+                f"{r['polish_s']:.0f} | {r['polished_verified']} {r['failed']} | "
+                f"{r['srb_tracked']} | {r['srb_com_error']:.3f} | {r['srb_saturation_ms']:.0f} | "
+                f"{r['srb_mid_swing_m']:.3f} | {r['polished_tracked']} | "
+                f"{r['polished_com_error']:.3f} | {r['polished_saturation_ms']:.0f} | "
+                f"{r['polished_mid_swing_m']:.3f} |")
+        lines.append(line)
+        print(line, flush=True)
+    if args.out:
+        args.out.write_text("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
