@@ -9,7 +9,7 @@ import numpy as np
 
 from ciplan.errors import InputError
 from ciplan.robots import load_robot
-from ciplan.sim.controller import WholeBodyController, matrix_euler_zyx
+from ciplan.sim.controller import PolishedPlanController, WholeBodyController, matrix_euler_zyx
 from ciplan.sim.model import FOOT_ORDER, load_models
 from ciplan.sim.report import Check, TrackingReport
 from ciplan.sim.settings import SimSettings
@@ -58,7 +58,9 @@ def simulate(plan, robot: str | None = None, video: str | Path | None = None,
                          (*path.min(axis=0), *path.max(axis=0)))
     model = models.mj_model
     data = mujoco.MjData(model)
-    controller = WholeBodyController(plan, models, settings, mu)
+    # a polished plan: its joints and torques as feed-forward; an SRB plan: IK and wrench QP
+    controller = (PolishedPlanController if plan.polished else WholeBodyController)(
+        plan, models, settings, mu)
 
     # --- initial state: the plan's base pose and velocity, joints from IK of its feet
     ref0 = controller.reference.at(0.0)
@@ -246,4 +248,4 @@ def simulate(plan, robot: str | None = None, video: str | Path | None = None,
     )
 
 
-__all__ = ["simulate", "FOOT_ORDER"]
+__all__ = ["FOOT_ORDER", "simulate"]
