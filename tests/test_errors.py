@@ -196,6 +196,8 @@ CASES = [
     ("simulate-video-under-file", ["simulate", "{good}", "--video", "{a_file}/v.gif"], "is not a folder", 2),
     ("simulate-video-unwritable", ["simulate", "{good}", "--video", "/proc/v.gif"], "cannot write video /proc/v.gif", 2),
     ("simulate-robot-without-model", ["simulate", "{good_custom}"], "unknown robot 'custom_quadruped'", 2),
+    ("polish-missing", ["polish", "{tmp}/nope.npz", "--out", "{tmp}/p.npz"], "plan file not found", 2),
+    ("polish-out-suffix", ["polish", "{good}", "--out", "{tmp}/p.txt"], ".npz", 2),
     ("simulate-bad-settings", ["simulate", "{good}", "--settings", "{sim_bad}"], "sim_bad.toml", 2),
     # --- robot import (the checks before the URDF is read)
     ("robot-import-mu-zero", ["robot", "import", "anymal_c", "--out", "{tmp}/r.toml", "--mu", "0"], "--mu must be positive", 2),
