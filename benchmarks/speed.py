@@ -5,9 +5,9 @@
 
 For each goal and mode ("pipeline": MD → MR, ``ciplan.plan``; "trot": the fixed-trot planner,
 MR alone, ``gait="trot"``) the plan is made twice, once with the baseline configuration
-(``BASELINE``: IPOPT + MUMPS with IPOPT's own MUMPS scaling, the defaults) and once with
-the candidate (the defaults with the ``--set`` overrides; default ``CANDIDATE``, the MUMPS
-scaling measured in benchmarks/README.md), one right after the other, the order
+(``BASELINE``: IPOPT + MUMPS with IPOPT's own MUMPS scaling) and once with the candidate
+(the defaults with the ``--set`` overrides; without them ``CANDIDATE``, the default MUMPS
+scaling spelt out), one right after the other, the order
 alternating from goal to goal, so that both see the same load on a shared machine. Every
 run is cold: the cache of built problems is emptied first, so the build time is what a
 ``ciplan plan`` process pays.
@@ -41,10 +41,10 @@ GOALS = ["1,0,0,2", "1,0.5,0,2", "0,0,1.5708,2", "1,1,1.5708,3", "2,0,0,4",
 """The seven goals of the speed targets (x m, y m, yaw rad, horizon s)."""
 
 BASELINE = {"solver": {"mumps_scaling": "auto", "mumps_permuting_scaling": "auto"}}
-"""IPOPT's MUMPS scaling (the defaults), spelt out so that the baseline stays put."""
+"""IPOPT's own MUMPS scaling (the planner's defaults before the speed work)."""
 
 CANDIDATE = ["solver.mumps_scaling=\"rigorous\"", "solver.mumps_permuting_scaling=\"off\""]
-"""The candidate's overrides when ``--set`` is not given."""
+"""The candidate's overrides when ``--set`` is not given: the current defaults, spelt out."""
 
 STAGES = ("MD prelim", "MD main", "MR relaxed", "MR fixed")
 
@@ -181,7 +181,7 @@ def main() -> None:
         "times and ms per iteration grow with its load, the iterations do not, and the ratios "
         "little (baseline and candidate run back to back on each goal, the order alternating).", "",
         f"Baseline: the defaults with {BASELINE} (IPOPT + MUMPS with IPOPT's own MUMPS "
-        f"scaling). Candidate: the defaults with {' '.join(args.set or CANDIDATE)}. Every run is cold (problems built anew); build time is "
+        f"scaling, the defaults before the speed work). Candidate: the defaults with {' '.join(args.set or CANDIDATE)}. Every run is cold (problems built anew); build time is "
         "the CasADi problem construction, total = build + solve; the plan's wall time also "
         "covers initialization, verification and any failed attempt of the retry policy. "
         "ratio = baseline / candidate.", ""]

@@ -152,15 +152,17 @@ class SolverSettings(BaseModel):
     linear_solver_ordering: Literal["metis", "amd", "auto"] = Field(
         "metis", description="MUMPS pivot ordering; METIS measured 2.8x cheaper per iteration than auto")
     mumps_scaling: Literal["auto", "none", "iterative", "rigorous"] = Field(
-        "auto", description="MUMPS scaling of the KKT matrix, ICNTL(8) = 77 (MUMPS chooses, "
-        "IPOPT's default), 0, 7 or 8 (row and column scaling, iterative or its more "
-        "rigorous variant). 'rigorous' with mumps_permuting_scaling 'off' took the fixed "
-        "trot on flat ground from 300 and 346 IPOPT iterations to 31 and 29 on two goals "
-        "(median wall ratio 2.1 over seven, benchmarks/results/speed.md), but made the "
-        "fixed trot onto a 0.1 m step end infeasible, so the default stays")
+        "rigorous", description="MUMPS scaling of the KKT matrix, ICNTL(8) = 77 ('auto': "
+        "MUMPS chooses, IPOPT's default), 0, 7 or 8 (row and column scaling, iterative or "
+        "its more rigorous variant). With 'rigorous' and mumps_permuting_scaling 'off' the "
+        "fixed trot on flat ground took 31 and 29 IPOPT iterations on two goals where "
+        "IPOPT's scaling took 300 and 346 (median wall ratio 2.1 over seven goals, "
+        "benchmarks/results/speed.md), and the fixed trots onto a 0.1 m step, a raised "
+        "floor and a 10° slope verified in 150, 39 and 116 (IPOPT's: 400, the cap, and not "
+        "verified; 143; 67)")
     mumps_permuting_scaling: Literal["auto", "off"] = Field(
-        "auto", description="MUMPS permuting scaling, ICNTL(6) = 7 (IPOPT's default) or 0; "
-        "see mumps_scaling")
+        "off", description="MUMPS permuting scaling, ICNTL(6) = 7 ('auto', IPOPT's default) "
+        "or 0; see mumps_scaling")
     mu_strategy: Literal["monotone", "adaptive"] = Field(
         "monotone", description="IPOPT barrier parameter update (mu_strategy). 'adaptive' "
         "with nlp_scaling 'none' took fewer iterations on 6 of the 7 goals of "
