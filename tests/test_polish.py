@@ -159,3 +159,18 @@ def test_version_1_plan_files_still_load(tmp_path):
     np.savez(tmp_path / "v1.npz", **arrays)
     plan = load_plan(tmp_path / "v1.npz")
     assert not plan.polished and plan.n_intervals == 20
+
+
+@pytest.mark.slow
+def test_default_plan_polished_tracks_better_than_its_srb_plan():
+    """The default goal (1 m forward, 2 s): planned, polished, both tracked in MuJoCo."""
+    import ciplan
+    from ciplan.sim import simulate
+
+    srb = ciplan.plan((1.0, 0.0, 0.0), progress=False)
+    polished = polish_plan(srb)
+    assert polished.stages[-1]["success"], polished.stages[-1]
+    srb_report, polished_report = simulate(srb), simulate(polished)
+    assert polished_report.success, polished_report.failed_checks
+    assert polished_report.saturation_time == 0.0
+    assert polished_report.max_position_error <= 0.5 * srb_report.max_position_error

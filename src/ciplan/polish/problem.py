@@ -45,6 +45,9 @@ class PolishSettings:
     Attributes:
         swing_clearance: least height of a foot above the terrain under it at mid-swing, m.
         stance_feet_at_rest: stance feet also at rest (zero velocity) at the stance nodes.
+            Off by default: with it, IPOPT did not converge on the default goal in 300
+            iterations (measured, docs/polish.md); without it the stance feet are at their
+            foothold at every node but may move between nodes.
         torque_margin: joint torques are bounded by this fraction of the URDF effort limits.
         velocity_margin: joint velocities by this fraction of the URDF velocity limits.
         w_com, w_orientation: tracking of the SRB plan's CoM (1/m²) and Euler angles (1/rad²).
@@ -63,7 +66,7 @@ class PolishSettings:
     """
 
     swing_clearance: float = 0.05
-    stance_feet_at_rest: bool = True
+    stance_feet_at_rest: bool = False
     torque_margin: float = 0.8
     velocity_margin: float = 0.9
     w_com: float = 100.0
