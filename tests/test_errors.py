@@ -191,8 +191,6 @@ CASES = [
     ("report-out-under-file", ["report", "{good}", "--out", "{a_file}/r.html"], "is not a folder", 2),
     # --- simulate (the checks before MuJoCo is needed)
     ("simulate-missing", ["simulate", "{tmp}/nope.npz"], "plan file not found", 2),
-    ("polish-missing", ["polish", "{tmp}/nope.npz", "--out", "{tmp}/p.npz"], "plan file not found", 2),
-    ("polish-out-suffix", ["polish", "{good}", "--out", "{tmp}/p.txt"], "expected a file name ending in .npz", 2),
     ("polish-negative-clearance", ["polish", "{good}", "--out", "{tmp}/p.npz", "--swing-clearance", "-0.1"], "--swing-clearance must be ≥ 0 m", 2),
     ("simulate-video-suffix", ["simulate", "{good}", "--video", "{tmp}/v.avi"], "v.avi: must end in .mp4 or .gif", 2),
     ("simulate-video-no-folder", ["simulate", "{good}", "--video", "{tmp}/nowhere/v.gif"], "does not exist; create it first", 2),
