@@ -44,10 +44,11 @@ class PolishSettings:
 
     Attributes:
         swing_clearance: least height of a foot above the terrain under it at mid-swing, m.
-        stance_feet_at_rest: stance feet also at rest (zero velocity) at the stance nodes.
-            Off by default: with it, IPOPT did not converge on the default goal in 300
-            iterations (measured, docs/polish.md); without it the stance feet are at their
-            foothold at every node but may move between nodes.
+        stance_feet_at_rest: stance feet also at rest (zero velocity) at the stance nodes
+            (no sliding). Without it the stance feet are at their foothold at every node but
+            move at up to 0.84 m/s there (default goal) and a polished standing plan is not
+            at rest (joint speeds 0.08 rad/s); with it IPOPT did not converge on the default
+            goal in 300 iterations (measured, docs/polish.md).
         torque_margin: joint torques are bounded by this fraction of the URDF effort limits.
         velocity_margin: joint velocities by this fraction of the URDF velocity limits.
         w_com, w_orientation: tracking of the SRB plan's CoM (1/m²) and Euler angles (1/rad²).
@@ -66,7 +67,7 @@ class PolishSettings:
     """
 
     swing_clearance: float = 0.05
-    stance_feet_at_rest: bool = False
+    stance_feet_at_rest: bool = True
     torque_margin: float = 0.8
     velocity_margin: float = 0.9
     w_com: float = 100.0
