@@ -223,17 +223,29 @@ def test_cli_exit_code_and_json(tmp_path):
 
 
 def test_video_is_written_or_rendering_is_skipped_with_a_reason(tmp_path):
-    plan = standing_plan("anymal_c", horizon=0.2, dt=0.02)
+    """Through the command, in a process of its own: an OpenGL context made after many
+    MuJoCo models in one long test process once aborted that process (the whole suite with
+    it), which a user's single ``ciplan simulate --video`` never meets."""
+    import subprocess
+    import sys
+
+    plan_path = tmp_path / "stand.npz"
+    standing_plan("anymal_c", horizon=0.2, dt=0.02).save(plan_path)
+    settings = tmp_path / "sim.toml"
+    settings.write_text("settle_time = 0.0\nvideo_width = 160\nvideo_height = 120\n")
     path = tmp_path / "stand.gif"
-    report = simulate(plan, video=path, settings=SimSettings(settle_time=0.0, video_width=160,
-                                                             video_height=120))
-    assert report.success
-    if report.video is None:
-        assert report.rendering.startswith("skipped")
-        pytest.skip(f"no OpenGL here: {report.rendering}")
+    result = subprocess.run([sys.executable, "-m", "ciplan.cli", "simulate", str(plan_path),
+                             "--video", str(path), "--settings", str(settings), "--json"],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout[-500:] + result.stderr[-2000:]
+    report = json.loads(result.stdout)
+    assert report["success"]
+    if report.get("video") is None:
+        assert str(report.get("rendering", "")).startswith("skipped")
+        pytest.skip(f"no OpenGL here: {report['rendering']}")
     import imageio.v2 as imageio
 
-    frames = imageio.mimread(report.video)
+    frames = imageio.mimread(report["video"])
     assert len(frames) >= 4 and frames[0].shape[:2] == (120, 160)
     assert np.std(frames[0]) > 1.0  # not a blank image
 
