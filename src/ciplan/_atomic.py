@@ -41,6 +41,17 @@ def _reason(error: OSError) -> str:
     return (error.strerror or str(error)).lower()
 
 
+def check_parent_folder(path: Path, label: str) -> None:
+    """Raise OutputError unless the folder that would hold ``path`` exists (``label`` names
+    the path in the message, e.g. the option that gave it)."""
+    parent = path.absolute().parent
+    if parent.exists() and not parent.is_dir():
+        raise OutputError(f"{label} {path}: {parent} is not a folder")
+    if not parent.exists():
+        raise OutputError(f"{label} {path}: folder {path.parent} does not exist; create it "
+                          "first (mkdir -p)")
+
+
 def check_writable(target: str | Path, what: str = "output file") -> Path:
     """Raise OutputError unless ``target`` could be written as a file (checked up front).
 

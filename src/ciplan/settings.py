@@ -14,12 +14,12 @@ Unknown keys, wrong types and NaN/infinite numbers are rejected with the field's
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from ciplan._toml import read_toml_file
 from ciplan.errors import InputError, short_repr, validation_message
 
 _STRICT = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
@@ -222,19 +222,5 @@ def load_settings(path: str | Path | None) -> PlannerSettings:
     """Settings from a TOML file (None: the defaults); any problem raises InputError."""
     if path is None:
         return PlannerSettings()
-    path = Path(path)
-    if path.is_dir():
-        raise InputError(f"config file {path}: is a folder, expected a TOML file")
-    if not path.is_file():
-        raise InputError(f"config file not found: {path}")
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except OSError as error:
-        raise InputError(f"config file {path}: cannot read it ({error.strerror or error})") from None
-    except UnicodeDecodeError as error:
-        raise InputError(f"{path}: not valid TOML: not UTF-8 text (byte {error.start})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise InputError(f"{path}: not valid TOML: {error}") from None
+    data = read_toml_file(path, "config")
     return settings_from_dict(data, str(path))

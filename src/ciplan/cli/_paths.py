@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ciplan._atomic import check_writable
+from ciplan._atomic import check_parent_folder, check_writable
 from ciplan.errors import OutputError
 
 
@@ -21,7 +21,7 @@ def output_file(path: Path, option: str, suffixes: tuple[str, ...], what: str) -
     if path.suffix.lower() not in suffixes:
         raise OutputError(f"{option} {path}: expected a file name ending in "
                           f"{' or '.join(suffixes)}")
-    _parent_exists(path, option)
+    check_parent_folder(path, option)
     return check_writable(path, what)
 
 
@@ -30,14 +30,5 @@ def output_folder(path: Path, option: str) -> Path:
     if path.exists() and not path.is_dir():
         raise OutputError(f"{option} {path}: exists and is not a folder")
     if not path.exists():
-        _parent_exists(path, option)
+        check_parent_folder(path, option)
     return path
-
-
-def _parent_exists(path: Path, option: str) -> None:
-    parent = path.absolute().parent
-    if parent.exists() and not parent.is_dir():
-        raise OutputError(f"{option} {path}: {parent} is not a folder")
-    if not parent.exists():
-        raise OutputError(f"{option} {path}: folder {path.parent} does not exist; create it "
-                          "first (mkdir -p)")

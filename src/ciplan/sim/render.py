@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ciplan._atomic import atomic_path, check_writable
+from ciplan._atomic import atomic_path, check_parent_folder, check_writable
 from ciplan.errors import OutputError
 
 VIDEO_SUFFIXES = (".mp4", ".gif")
@@ -30,12 +30,7 @@ def check_video_path(path: str | Path, label: str = "video") -> Path:
     path = Path(path)
     if path.suffix.lower() not in VIDEO_SUFFIXES:
         raise OutputError(f"{label} {path}: must end in .mp4 or .gif")
-    parent = path.absolute().parent
-    if parent.exists() and not parent.is_dir():
-        raise OutputError(f"{label} {path}: {path.parent} is not a folder")
-    if not parent.is_dir():
-        raise OutputError(f"{label} {path}: folder {path.parent} does not exist; create it "
-                          "first")
+    check_parent_folder(path, label)
     if path.suffix.lower() == ".mp4":
         try:
             import imageio_ffmpeg  # noqa: F401

@@ -30,11 +30,11 @@ defaults to all y)::
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
+from ciplan._toml import read_toml_file
 from ciplan.errors import InputError
 from ciplan.terrain.primitives import GAP_DEPTH, Box, Grid, Ramp, gap
 from ciplan.terrain.surface import FlatGround, Terrain
@@ -107,18 +107,7 @@ _KEYS = {"box": {"x", "y", "height", "edge"}, "gap": {"x", "y", "edge"},
 def terrain_from_file(path: str | Path) -> Terrain:
     """A terrain from a TOML file; every problem raises InputError with a one-line message."""
     path = Path(path)
-    if path.is_dir():
-        raise InputError(f"terrain file {path}: is a folder, expected a TOML file")
-    if not path.is_file():
-        raise InputError(f"terrain file not found: {path}")
-    try:
-        data = tomllib.loads(path.read_bytes().decode("utf-8"))
-    except UnicodeDecodeError as error:
-        raise InputError(f"{path}: not valid TOML: not UTF-8 text (byte {error.start})") from None
-    except tomllib.TOMLDecodeError as error:
-        raise InputError(f"{path}: not valid TOML: {error}") from None
-    except OSError as error:
-        raise InputError(f"terrain file {path}: cannot read it ({error.strerror or error})") from None
+    data = read_toml_file(path, "terrain")
     return terrain_from_dict(data, str(path), base=path.parent)
 
 
@@ -236,6 +225,18 @@ def terrain_from_description(description: dict | None) -> Terrain:
         raise InputError(f"plan terrain: invalid description ({error})") from None
 
 
-__all__ = ["Terrain", "FlatGround", "Box", "Ramp", "Grid", "gap", "GAP_DEPTH", "BUILTINS",
-           "load_terrain", "builtin_terrain", "terrain_from_file", "terrain_from_dict",
-           "terrain_from_description"]
+__all__ = [
+    "BUILTINS",
+    "GAP_DEPTH",
+    "Box",
+    "FlatGround",
+    "Grid",
+    "Ramp",
+    "Terrain",
+    "builtin_terrain",
+    "gap",
+    "load_terrain",
+    "terrain_from_description",
+    "terrain_from_dict",
+    "terrain_from_file",
+]

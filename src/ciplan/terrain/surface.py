@@ -21,7 +21,6 @@ import numpy as np
 
 from ciplan.terrain.primitives import Box, Grid, Ramp
 
-
 FRAME_SMOOTHING = 0.005
 """σ (m) of the surface whose normal is the contact frame's. The height is the terrain as
 written, but the normal of a piecewise-linear surface jumps at its kinks (a step's edge
@@ -198,11 +197,11 @@ def _nulls(description: dict) -> dict:
     return out
 
 
-def FlatGround(ground_height: float = 0.0) -> Terrain:  # noqa: N802 (kept for its callers)
+def FlatGround(ground_height: float = 0.0) -> Terrain:
     """Level ground at ``ground_height`` m (a box without edges when raised)."""
     if ground_height == 0.0:
         return Terrain((), "flat")
     return Terrain((Box(height=ground_height, edge=0.0),), "raised_floor")
 
 
-__all__ = ["Terrain", "FlatGround", "Box", "Ramp", "Grid"]
+__all__ = ["Box", "FlatGround", "Grid", "Ramp", "Terrain"]
