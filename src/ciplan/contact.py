@@ -43,8 +43,9 @@ class ContactConditions:
 
     def __init__(self, robot: Robot, terrain: Terrain):
         self.robot, self.terrain = robot, terrain
-        x = ca.SX.sym("x", LAYOUT.nx)
-        u = ca.SX.sym("u", LAYOUT.nu)
+        symbol = ca.MX if terrain.needs_mx else ca.SX  # a grid's interpolant is MX only
+        x = symbol.sym("x", LAYOUT.nx)
+        u = symbol.sym("u", LAYOUT.nu)
         gaps, normal_forces, tangential_forces, tangential_velocities, feet_in_base = [], [], [], [], []
         c = x[LAYOUT.base_position]
         rotation = rotation_matrix(x[LAYOUT.base_euler])
