@@ -252,3 +252,20 @@ def test_contact_frame_blends_across_a_kink_and_is_exact_away_from_it():
     away = (np.abs(x - 1.0) > 10 * FRAME_SMOOTHING) & (np.abs(x - 1.03) > 10 * FRAME_SMOOTHING)
     np.testing.assert_allclose(normals[away], faces[away], atol=1e-3)
     assert np.abs(np.diff(faces, axis=0)).max() > 0.5  # the faces' normal does jump
+
+
+@pytest.mark.parametrize("name", ["block", "stairs", "gap", "slope", "v_trough"])
+def test_height_is_affine_inside_each_smooth_cell(name):
+    """Between kink lines the exact height is smooth: on these terrains affine, so its value
+    at a cell's centre is the mean of its values at points mirrored about the centre."""
+    terrain = builtin_terrain(name)
+    rng = np.random.default_rng(0)
+    for x, y in rng.uniform((-0.5, -1.0), (3.5, 1.0), size=(200, 2)):
+        (x_lo, x_hi), (y_lo, y_hi) = terrain.smooth_cell(x, y)
+        assert x_lo <= x < x_hi and y_lo <= y < y_hi
+        half = 0.4 * min(x - x_lo, x_hi - x, y - y_lo, y_hi - y, 0.1)
+        dx, dy = rng.uniform(-half, half, 2)
+        centre = terrain.height(x, y)
+        mirrored = 0.5 * (terrain.height(x + dx, y + dy) + terrain.height(x - dx, y - dy))
+        assert centre == pytest.approx(mirrored, abs=1e-12)
+

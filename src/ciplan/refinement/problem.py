@@ -31,6 +31,8 @@ from ciplan.costs import N_GOAL, N_REF, goal_vector, reference_columns, regulari
 from ciplan.discovery.problem import ipopt_options, set_terminal_box
 from ciplan.goal import Goal
 from ciplan.model.srb import INPUT_LABELS, LAYOUT, STATE_LABELS, SRBModel
+from ciplan.refinement.footholds import foothold_bounds
+from ciplan.refinement.swing_paths import add_edge_cuts, cut_parameters, edge_dips
 from ciplan.refinement.modes import (
     add_mode_constraints,
     add_swing_clearance,
@@ -153,11 +155,29 @@ def terrain_relief(terrain: Terrain, robot, x0: np.ndarray, goal: Goal) -> float
     return high - low
 
 
+FOOTHOLD_ROWS = [row for i in range(4) for row in (LAYOUT.foot(i, LAYOUT.foot_position).start,
+                                                   LAYOUT.foot(i, LAYOUT.foot_position).start + 1)]
+"""The state rows of the feet's x and y (the rows a fixed foothold bounds)."""
+
+
 class RefinementProblem(EulerTask):
     def set_task(self, x0: np.ndarray, goal: Goal) -> None:
         super().set_task(x0, goal)
         self.builder.set_parameter("gap_big_m", self.contact.max_gap
                                    + terrain_relief(self.terrain, self.model.robot, x0, goal))
+        self.hold_footholds(None)
+        if self.has_edge_cuts:
+            self.builder.set_parameter("edge_cut", 0.0)
+
+    def hold_footholds(self, bounds: tuple[np.ndarray, np.ndarray] | None) -> None:
+        """Bound the feet's x and y at knots 1..N (``footholds.foothold_bounds``), or free them
+        (None); knot 0 keeps the start."""
+        n_knots = self.n_steps + 1
+        lb, ub = bounds if bounds is not None else (np.full((LAYOUT.nx, n_knots), -np.inf),
+                                                    np.full((LAYOUT.nx, n_knots), np.inf))
+        for row in FOOTHOLD_ROWS:
+            self.builder.set_bounds("X", lb=lb[row, 1:], ub=ub[row, 1:], rows=row,
+                                    cols=slice(1, None))
 
     def __init__(self, model: SRBModel, terrain: Terrain, horizon: float,
                  settings: RefinementSettings, costs: DiscoverySettings, solver: SolverSettings,
@@ -206,6 +226,9 @@ class RefinementProblem(EulerTask):
                            ub=0.0, grid="step", labels=TANGENT_LABELS)
         add_swing_clearance(builder, Z, gap,
                             settings.swing_clearance_fraction * robot.nominal_base_height)
+        self.has_edge_cuts = fixed_modes and not terrain.is_level
+        if self.has_edge_cuts:
+            add_edge_cuts(builder, X)
         if not fixed_modes:
             builder.constraint("mode_orthogonality", Z * (1 - Z) - self.epsilon, lb=-np.inf,
                                ub=0.0, grid="step", labels=FOOT_NAMES)
@@ -298,6 +321,34 @@ def _match_guess_to_modes(X: np.ndarray, U: np.ndarray, modes: np.ndarray, weigh
         X[foot_z, 1:] = np.where(modes[:, i] > 0.5, ground, X[foot_z, 1:])
 
 
+MAX_CUT_ROUNDS = 3
+"""Rounds of ``swing_paths`` cuts after a fixed-mode solve: each adds the cuts of the segments
+that still dip through an edge, and solves again from where the last solve ended."""
+
+
+def _cut_edge_dips(fixed: RefinementProblem, terrain: Terrain, values: dict, multipliers,
+                   stages: list[SolveStats], progress, monitor) -> dict:
+    """Solve again with cuts until no segment dips through a kink line (or the rounds end),
+    each solve warm-started from the last one's primal and dual solution."""
+    cuts: dict[tuple[int, int], tuple[int, float]] = {}
+    for _ in range(MAX_CUT_ROUNDS):
+        dips = edge_dips(terrain, values["X"])
+        if not dips:
+            break
+        cuts.update({key: (axis, c) for key, (axis, c, _) in dips.items()})
+        fixed.builder.set_parameter("edge_cut", cut_parameters(terrain, values["X"], cuts))
+        if progress:
+            progress(f"MR: {len(dips)} swing segments dip through an edge; cut and solve again")
+        values, stats, multipliers = fixed.builder.solve(
+            f"MR (edge cuts: {len(cuts)})", values, multipliers,
+            {"warm_start_init_point": "yes", "mu_init": 1e-5, "warm_start_bound_push": 1e-6,
+             "warm_start_mult_bound_push": 1e-6}, monitor)
+        stages.append(stats)
+        if not stats.success:
+            break
+    return values
+
+
 def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
            discovery: Trajectory | None, settings: RefinementSettings, costs: DiscoverySettings,
            solver: SolverSettings, problems: dict | None = None, given_modes: np.ndarray | None = None,
@@ -362,28 +413,53 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
             stats.build_time = relaxed.fresh_build_time if j == 0 else 0.0
             stages.append(stats)
             if not stats.success:
-                # Measured on every such case so far: after a failed ε solve the tighter ones
-                # and the fixed-mode re-solve of the same schedule failed too (20-40 s more),
-                # so the continuation stops here and the caller's retry policy takes over.
-                return result(values, values["Z"].T)
+                break
         relaxed_modes = values["Z"].T
-        modes = np.round(relaxed_modes)
-        nearly_binary = np.abs(relaxed_modes - modes).max() <= BINARY_TOLERANCE
-        if settings.fixed_mode_resolve == "never" or (
-                settings.fixed_mode_resolve == "auto" and stages[-1].success and nearly_binary):
-            return result(values, relaxed_modes)
+        if not stages[-1].success:
+            if terrain.is_level:
+                # Measured on every such case on level ground: after a failed ε solve the
+                # tighter ones and the fixed-mode re-solve of the same schedule failed too
+                # (20-40 s more), so the caller's retry policy takes over.
+                return result(values, relaxed_modes)
+            # Off level ground a failed ε solve is mostly one that stalled at a kink of the
+            # terrain (see footholds.py): the valid schedule closest to its modes, with the
+            # footholds fixed to smooth cells, is a smooth problem worth solving.
+            modes = closest_valid_schedule(1.0 - relaxed_modes, relaxed_modes,
+                                           relaxed.mode_constraints)
+        else:
+            modes = np.round(relaxed_modes)
+            nearly_binary = np.abs(relaxed_modes - modes).max() <= BINARY_TOLERANCE
+            if settings.fixed_mode_resolve == "never" or (
+                    settings.fixed_mode_resolve == "auto" and nearly_binary):
+                return result(values, relaxed_modes)
     else:
         modes = np.asarray(given_modes, dtype=float)
         values["Z"] = modes.T
     fixed = fixed or problem(True)
     fixed.set_task(x0, goal)
     fixed.fix_modes(modes)
-    if progress:
-        progress("MR: fixed-mode re-solve")
-    # from a converged relaxed solution: start with a small barrier parameter
-    warm = {"mu_init": 1e-4} if given_modes is None else None
-    values, stats, _ = fixed.builder.solve("MR (modes fixed)", values, ipopt_overrides=warm,
-                                           monitor=monitor)
-    stats.build_time = fixed.fresh_build_time
-    stages.append(stats)
-    return result(values, modes)
+    values["Z"] = modes.T
+    max_slope = model.robot.mu * (1 + 1e-6)
+    # Off level ground the footholds are fixed to smooth cells with the modes, read from the
+    # relaxed solution; a fixed gait has none, so its first solve is without them and they
+    # are fixed from it when it fails.
+    hold = not terrain.is_level and given_modes is None
+    build_time = fixed.fresh_build_time
+    while True:
+        if hold:
+            fixed.hold_footholds(foothold_bounds(terrain, values["X"], modes, max_slope))
+        if progress:
+            progress("MR: fixed-mode re-solve" + (", footholds held" if hold else ""))
+        # from a relaxed solution: start with a small barrier parameter
+        warm = {"mu_init": 1e-4} if given_modes is None else None
+        values, stats, multipliers = fixed.builder.solve(
+            "MR (modes fixed" + (", footholds held)" if hold else ")"), values,
+            ipopt_overrides=warm, monitor=monitor)
+        stats.build_time, build_time = build_time, 0.0
+        stages.append(stats)
+        if stats.success and not terrain.is_level:
+            values = _cut_edge_dips(fixed, terrain, values, multipliers, stages, progress,
+                                    monitor)
+        if stats.success or hold or terrain.is_level:
+            return result(values, modes)
+        hold = True

@@ -68,6 +68,17 @@ def _interval(value, name: str) -> tuple[float, float]:
 ALL = (-math.inf, math.inf)
 
 
+def _kink_lines(bounds: tuple[float, float], edge: float) -> tuple[float, ...]:
+    """The finite ends of [min, max) and the inner ends of ramps ``edge`` m wide there."""
+    lower, upper = bounds
+    lines = []
+    if math.isfinite(lower):
+        lines += [lower, lower + edge]
+    if math.isfinite(upper):
+        lines += [upper - edge, upper]
+    return tuple(sorted(set(lines)))
+
+
 def _finite(value: float, name: str) -> float:
     value = float(value)
     if not math.isfinite(value):
@@ -100,6 +111,11 @@ class Box:
     def height_at(self, x, y, sigma: float = 0.0):
         return (self.height * interval_profile(x, self.x, self.edge, sigma)
                 * interval_profile(y, self.y, self.edge, sigma))
+
+    def kinks(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """x and y lines (m) where the exact height's slope jumps: the footprint's finite
+        bounds and the inner ends of their edge ramps."""
+        return tuple(_kink_lines(bounds, self.edge) for bounds in (self.x, self.y))
 
     def describe(self) -> dict:
         return {"x": list(self.x), "y": list(self.y), "height": self.height, "edge": self.edge}
@@ -146,6 +162,10 @@ class Ramp:
         plane = self.height[0] + self.slope * (coordinate - start)
         return (plane * interval_profile(x, self.x, 0.0, sigma)
                 * interval_profile(y, self.y, 0.0, sigma))
+
+    def kinks(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """x and y lines (m) where the exact height's slope jumps: the footprint's bounds."""
+        return tuple(_kink_lines(bounds, 0.0) for bounds in (self.x, self.y))
 
     def describe(self) -> dict:
         return {"x": list(self.x), "y": list(self.y), "along": self.along,
@@ -195,6 +215,12 @@ class Grid:
         value = self._interpolant(ca.vertcat(ca.fmin(ca.fmax(x, self.x[0]), self.x[1]),
                                              ca.fmin(ca.fmax(y, self.y[0]), self.y[1])))
         return ca.if_else(inside, value, 0.0)
+
+    def kinks(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """x and y lines (m) where the bilinear map's slope may jump: its cell lines."""
+        rows, cols = self.heights.shape
+        return (tuple(self.origin[0] + self.resolution * np.arange(cols)),
+                tuple(self.origin[1] + self.resolution * np.arange(rows)))
 
     def describe(self) -> dict:
         return {"heights": self.heights.tolist(), "resolution": self.resolution,

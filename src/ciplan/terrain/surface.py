@@ -77,6 +77,28 @@ class Terrain:
         judging what a face can carry, where a kink line of zero width cannot count."""
         return Terrain(self.primitives, self.name, self.smoothing, frame_smoothing=0.0)
 
+    @cached_property
+    def kink_lines(self) -> tuple[np.ndarray, np.ndarray]:
+        """Sorted x and y lines (m) of the exact terrain's kinks: between them, in each cell
+        of the grid they make, the height is smooth (affine, or bilinear at box corners and in
+        an elevation map's cells)."""
+        xs, ys = set(), set()
+        for primitive in self.primitives:
+            kink_x, kink_y = primitive.kinks()
+            xs.update(kink_x)
+            ys.update(kink_y)
+        return np.array(sorted(xs)), np.array(sorted(ys))
+
+    def smooth_cell(self, x: float, y: float) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The cell [x_lo, x_hi) × [y_lo, y_hi) of ``kink_lines`` that holds (x, y), m
+        (±inf where no line bounds it)."""
+        cell = []
+        for lines, value in zip(self.kink_lines, (x, y)):
+            index = int(np.searchsorted(lines, value, side="right"))
+            cell.append((float(lines[index - 1]) if index > 0 else -math.inf,
+                         float(lines[index]) if index < len(lines) else math.inf))
+        return cell[0], cell[1]
+
     # ---- symbolic definition, written once ----------------------------------------------------
     def _height_expression(self, x, y):
         total = 0 * x

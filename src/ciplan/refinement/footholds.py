@@ -1,0 +1,102 @@
+"""Footholds on smooth pieces of the terrain, for MR's fixed-mode solve off level ground.
+
+The terrain as written is piecewise smooth: its height's slope jumps on the kink lines of its
+primitives (a box's footprint bounds and the inner ends of its edge ramps, a ramp's footprint,
+an elevation map's cell lines; ``Terrain.kink_lines``). A stance foot pulled towards a kink
+(say by the cost of its nominal position, at a step's edge) makes the no-penetration and
+gap conditions non-differentiable exactly where the solution wants to be, and the
+interior-point solver then stalls at its iteration cap a few millimetres from feasibility
+(measured: MD → MR up a 0.1 m step, 400 iterations, violation 9e-3 at a hind foot on the
+edge).
+
+Once the modes are fixed, each stance phase's foothold is therefore fixed to one smooth cell
+as well: the foot's x and y at the knots the stance constrains are bounded to that cell, a
+margin inside its kink lines, so the solver sees smooth conditions only (it keeps variables
+within their bounds). This is the same move as fixing the modes, one level down: the
+discrete choice (which piece of the terrain) is made from the relaxed solution, and the
+smooth problem that remains is solved. The cell is the one under the foot, unless it is
+steeper than ``max_slope`` (an edge ramp: no stance can push on it) and a flatter cell lies
+within ``reach``: the nearest such cell then.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ciplan.model.srb import LAYOUT
+from ciplan.terrain import Terrain
+
+CELL_MARGIN = 1e-3
+"""How far inside its cell's kink lines a fixed foothold stays, m."""
+
+REACH = 0.05
+"""How far (m) a stance on a too-steep cell may be moved to a flatter neighbouring cell."""
+
+
+def stance_phases(modes: np.ndarray) -> list[tuple[int, int, int]]:
+    """(foot, first step, end step) of every run of stance steps in binary modes (N, 4)."""
+    phases = []
+    for foot in range(modes.shape[1]):
+        column = np.concatenate(([0], modes[:, foot] > 0.5, [0])).astype(int)
+        changes = np.flatnonzero(np.diff(column))
+        phases += [(foot, int(a), int(b)) for a, b in zip(changes[::2], changes[1::2])]
+    return phases
+
+
+def _slope(terrain: Terrain, x: float, y: float) -> float:
+    normal = np.asarray(terrain.faces().normal(np.array([x]), np.array([y]))).reshape(3)
+    return float(math.hypot(normal[0], normal[1]) / normal[2])
+
+
+def _inside(cell: tuple[float, float], value: float, margin: float) -> float:
+    """``value`` moved inside [lo + margin, hi − margin] (the middle if the cell is narrower)."""
+    lo, hi = cell[0] + margin, cell[1] - margin
+    return 0.5 * (cell[0] + cell[1]) if lo > hi else min(max(value, lo), hi)
+
+
+def foothold_cell(terrain: Terrain, x: float, y: float, max_slope: float,
+                  reach: float = REACH, margin: float = CELL_MARGIN):
+    """The smooth cell ((x_lo, x_hi), (y_lo, y_hi)) a stance at (x, y) m is held in."""
+
+    def nearest(cell):
+        """Distance (m) from (x, y) to the cell's held part, and the slope there."""
+        px, py = _inside(cell[0], x, margin), _inside(cell[1], y, margin)
+        return math.hypot(px - x, py - y), _slope(terrain, px, py)
+
+    here = terrain.smooth_cell(x, y)
+    if nearest(here)[1] <= max_slope:
+        return here
+    neighbours = {terrain.smooth_cell(x + dx, y + dy)
+                  for dx in (-reach, 0.0, reach) for dy in (-reach, 0.0, reach)}
+    flatter = [(distance, cell) for cell in neighbours
+               for distance, slope in [nearest(cell)] if slope <= max_slope and distance <= reach]
+    return min(flatter)[1] if flatter else here
+
+
+def foothold_bounds(terrain: Terrain, states: np.ndarray, modes: np.ndarray, max_slope: float,
+                    margin: float = CELL_MARGIN) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds (lb, ub), each (nx, N+1), that hold every stance foot in its smooth cell.
+
+    ``states`` (nx, N+1) is the solution the cells are read from, ``modes`` (N, 4) the fixed
+    binary modes. A stance on steps a..b−1 constrains the foot at knots a+1..b (conditions
+    (28)-(29) act on the state after the step); knot 0 is the fixed start and stays free
+    here. Rows other than the stance feet's x and y are unbounded.
+    """
+    n_knots = states.shape[1]
+    lb = np.full((LAYOUT.nx, n_knots), -np.inf)
+    ub = np.full((LAYOUT.nx, n_knots), np.inf)
+    for foot, first, end in stance_phases(modes):
+        rows = LAYOUT.foot(foot, LAYOUT.foot_position)
+        knots = slice(first + 1, end + 1)
+        x, y = states[rows.start:rows.start + 2, knots].mean(axis=1)
+        cell = foothold_cell(terrain, float(x), float(y), max_slope, margin=margin)
+        for offset, (lo, hi) in enumerate(cell):
+            if hi - lo > 2 * margin:
+                lo, hi = lo + margin, hi - margin
+            else:  # a narrow cell: its middle
+                lo = hi = 0.5 * (lo + hi)
+            lb[rows.start + offset, knots] = lo
+            ub[rows.start + offset, knots] = hi
+    return lb, ub

@@ -1,0 +1,86 @@
+"""MR off level ground: footholds held on smooth cells of the terrain, and the cuts that keep a
+swing segment above an edge between its samples (refinement/footholds.py, swing_paths.py)."""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from ciplan.model.srb import LAYOUT
+from ciplan.refinement.footholds import foothold_bounds, foothold_cell, stance_phases
+from ciplan.refinement.swing_paths import CUT_MARGIN, cut_parameters, edge_cut_rows, edge_dips
+from ciplan.terrain import Box, Terrain
+
+STEP = Terrain((Box(x=(0.6, 10.0), height=0.1),), "step")
+
+
+def test_a_stance_on_an_edge_ramp_is_held_on_the_nearest_flat_cell():
+    step = STEP
+    assert step.smooth_cell(0.61, 0.0) == ((0.6, 0.63), (-math.inf, math.inf))
+    # on the ramp (slope 3.3, steeper than μ = 0.7): the nearer flat side, within reach
+    assert foothold_cell(step, 0.625, 0.0, max_slope=0.7) == ((0.63, 9.97), (-math.inf, math.inf))
+    assert foothold_cell(step, 0.605, 0.0, max_slope=0.7) == ((-math.inf, 0.6), (-math.inf, math.inf))
+    assert foothold_cell(step, 0.5, 0.0, max_slope=0.7) == ((-math.inf, 0.6), (-math.inf, math.inf))
+    modes = np.array([[1, 1, 0, 1], [1, 0, 0, 1], [0, 0, 1, 1]], dtype=float)
+    assert stance_phases(modes) == [(0, 0, 2), (1, 0, 1), (2, 2, 3), (3, 0, 3)]
+    states = np.zeros((LAYOUT.nx, 4))
+    states[LAYOUT.foot(0, LAYOUT.foot_position).start] = 0.625  # LH on the ramp
+    lb, ub = foothold_bounds(step, states, modes, max_slope=0.7)
+    row = LAYOUT.foot(0, LAYOUT.foot_position).start
+    assert lb[row, 1:3] == pytest.approx([0.631, 0.631])
+    assert ub[row, 1:3] == pytest.approx([9.969, 9.969])
+    assert np.isinf(lb[row, [0, 3]]).all()  # knot 0 and knots after the stance stay free
+
+
+
+def _states_with_foot_path(foot: int, path: np.ndarray) -> np.ndarray:
+    """States (nx, len(path)) with one foot on ``path`` (K, 3) and the others far away."""
+    states = np.zeros((LAYOUT.nx, len(path)))
+    for i in range(4):
+        states[LAYOUT.foot(i, LAYOUT.foot_position)] = np.array([[-5.0], [0.0], [0.0]])
+    states[LAYOUT.foot(foot, LAYOUT.foot_position)] = path.T
+    return states
+
+
+def test_a_segment_through_the_edge_between_eighths_is_found_and_cut_exactly():
+    # from the edge ramp up onto the step: over the ridge at x = 0.63 the straight segment is
+    # below the top, yet all its eighths are above the terrain
+    p0, p1 = np.array([0.575, 0.0, 0.092]), np.array([0.665, 0.0, 0.105])
+    s_ridge = (0.63 - 0.575) / 0.09
+    assert p0[2] + s_ridge * (p1[2] - p0[2]) < 0.1 - 5e-5
+    samples = p0 + np.linspace(0, 1, 9)[:, None] * (p1 - p0)
+    assert (samples[:, 2] - STEP.height(samples[:, 0], samples[:, 1]) >= -1e-12).all()
+    states = _states_with_foot_path(2, np.array([p0, p1]))
+    dips = edge_dips(STEP, states)
+    assert list(dips) == [(2, 0)]
+    axis, c, gap = dips[(2, 0)]
+    assert (axis, c) == (0, 0.63)
+    assert gap == pytest.approx(p0[2] + s_ridge * (p1[2] - p0[2]) - 0.1)
+
+    # the cut's rows, evaluated by CasADi on the same states: d0 ≤ 0 ≤ d1 held, and the cut
+    # equals (d1 − d0)·(gap − margin)
+    parameters = cut_parameters(STEP, states, {(2, 0): (axis, c)})
+    slot = parameters[:, 2:3]
+    assert slot[3, 0] == pytest.approx(0.1 + CUT_MARGIN, abs=1e-12) and slot[4, 0] == 1.0
+    starts_before, ends_after, cut = (float(row) for row in edge_cut_rows(
+        ca.DM(p0[:, None]), ca.DM(p1[:, None]), ca.DM(slot)))
+    d0, d1 = p0[0] - 0.63, p1[0] - 0.63
+    assert (starts_before, ends_after) == pytest.approx((-d0, d1))
+    assert cut == pytest.approx((d1 - d0) * (gap - CUT_MARGIN))
+    # an inactive slot imposes nothing
+    assert all(float(row) == 0.0 for row in edge_cut_rows(
+        ca.DM(p0[:, None]), ca.DM(p1[:, None]), ca.DM(np.zeros((5, 1)))))
+    # the slot of a segment going the other way is oriented so that d0 ≤ 0 ≤ d1 again
+    back = _states_with_foot_path(2, np.array([p1, p0]))
+    reverse = cut_parameters(STEP, back, {(2, 0): (0, 0.63)})[:, 2]
+    assert reverse[0] == -1.0 and reverse[0] * p1[0] - reverse[2] <= 0 <= reverse[0] * p0[0] - reverse[2]
+
+
+def test_segments_above_the_edge_or_not_crossing_it_have_no_dip():
+    over = _states_with_foot_path(0, np.array([[0.58, 0.0, 0.05], [0.66, 0.0, 0.16]]))
+    assert edge_dips(STEP, over) == {}
+    on_top = _states_with_foot_path(0, np.array([[0.7, 0.0, 0.1], [0.8, 0.0, 0.1]]))
+    assert edge_dips(STEP, on_top) == {}
