@@ -1,9 +1,5 @@
 """Plans on terrain, judged by the independent verifier: a raised floor, a 10° slope and a
 0.1 m step (fixed trot: small problems for the default suite; the method itself: slow).
-
-The method itself does not plan the 0.1 m step reliably yet (docs/terrain.md, "Known
-limits"): on the current solver path MR ends at its iteration cap from the discovered motion
-and from the periodic guess. That case is a strict expected failure, so that a fix shows.
 """
 
 from __future__ import annotations
@@ -34,9 +30,6 @@ def _check_on_terrain(plan, terrain):
     assert start_gap == pytest.approx(plan.robot["nominal_base_height"], abs=0.05)
 
 
-STEP_XFAIL = pytest.mark.xfail(strict=True, reason="MD → MR does not plan the 0.1 m step yet")
-
-
 @pytest.mark.parametrize("name", sorted(TERRAINS))
 def test_fixed_trot_on_terrain(name):
     terrain = TERRAINS[name]
@@ -50,9 +43,9 @@ def test_fixed_trot_on_terrain(name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["raised_floor", "slope_10deg",
-                                  pytest.param("step_0.1m", marks=STEP_XFAIL)])
+@pytest.mark.parametrize("name", sorted(TERRAINS))
 def test_pipeline_on_terrain(name):
     terrain = TERRAINS[name]
     plan = ciplan.plan((1.0, 0.0, 0.0), horizon=2.0, terrain=terrain)
     _check_on_terrain(plan, terrain)
+    assert plan.settings["start"] == "discovery"  # by MD → MR itself, not the fallback
