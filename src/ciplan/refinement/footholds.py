@@ -75,14 +75,27 @@ def foothold_cell(terrain: Terrain, x: float, y: float, max_slope: float,
     return min(flatter)[1] if flatter else here
 
 
+def held_interval(lo: float, hi: float, edge_margin: float) -> tuple[float, float]:
+    """The part of a cell's side [lo, hi) m a foothold is held in: ``edge_margin`` inside its
+    kink lines where the cell is wide enough for the margin and 1 cm more, else
+    ``CELL_MARGIN`` inside, else (a cell narrower than that) its middle."""
+    for margin in (edge_margin, CELL_MARGIN):
+        if hi - lo > 2 * margin + (0.01 if margin > CELL_MARGIN else 0.0):
+            return lo + margin, hi - margin
+    middle = 0.5 * (lo + hi)
+    return middle, middle
+
+
 def foothold_bounds(terrain: Terrain, states: np.ndarray, modes: np.ndarray, max_slope: float,
-                    margin: float = CELL_MARGIN) -> tuple[np.ndarray, np.ndarray]:
+                    edge_margin: float = CELL_MARGIN) -> tuple[np.ndarray, np.ndarray]:
     """Bounds (lb, ub), each (nx, N+1), that hold every stance foot in its smooth cell.
 
     ``states`` (nx, N+1) is the solution the cells are read from, ``modes`` (N, 4) the fixed
     binary modes. A stance on steps a..b−1 constrains the foot at knots a+1..b (conditions
     (28)-(29) act on the state after the step); knot 0 is the fixed start and stays free
-    here. Rows other than the stance feet's x and y are unbounded.
+    here. ``edge_margin`` (m, e.g. the foot's radius) keeps a foothold that far from the
+    cell's kink lines (``held_interval``): a round foot must rest on the face, not hang over
+    its edge. Rows other than the stance feet's x and y are unbounded.
     """
     n_knots = states.shape[1]
     lb = np.full((LAYOUT.nx, n_knots), -np.inf)
@@ -91,12 +104,9 @@ def foothold_bounds(terrain: Terrain, states: np.ndarray, modes: np.ndarray, max
         rows = LAYOUT.foot(foot, LAYOUT.foot_position)
         knots = slice(first + 1, end + 1)
         x, y = states[rows.start:rows.start + 2, knots].mean(axis=1)
-        cell = foothold_cell(terrain, float(x), float(y), max_slope, margin=margin)
-        for offset, (lo, hi) in enumerate(cell):
-            if hi - lo > 2 * margin:
-                lo, hi = lo + margin, hi - margin
-            else:  # a narrow cell: its middle
-                lo = hi = 0.5 * (lo + hi)
+        cell = foothold_cell(terrain, float(x), float(y), max_slope)
+        for offset, side in enumerate(cell):
+            lo, hi = held_interval(*side, edge_margin)
             lb[rows.start + offset, knots] = lo
             ub[rows.start + offset, knots] = hi
     return lb, ub
