@@ -57,6 +57,10 @@ def files(tmp_path_factory) -> dict[str, Path]:
     srb_only = dict(standing_plan("anymal_c", horizon=0.4).robot, name="custom_quadruped",
                     urdf="", foot_frames=[])
     _rewrite_meta(good, d / "good_custom.npz", robot=srb_only)
+    # imported without an SRDF, its feet cannot reach the ground 2 m below the base
+    no_standing_pose = dict(standing_plan("go1", horizon=0.4).robot, name="tall_go1", srdf="",
+                            standing_base_height=2.0)
+    _rewrite_meta(good, d / "no_standing_pose.npz", robot=no_standing_pose)
     data = good.read_bytes()
     (d / "truncated.npz").write_bytes(data[: len(data) // 2])
     (d / "garbage.npz").write_bytes(b"this is not a plan file at all " * 20)
@@ -196,7 +200,8 @@ CASES = [
     ("simulate-video-no-folder", ["simulate", "{good}", "--video", "{tmp}/nowhere/v.gif"], "does not exist; create it first", 2),
     ("simulate-video-under-file", ["simulate", "{good}", "--video", "{a_file}/v.gif"], "is not a folder", 2),
     ("simulate-video-unwritable", ["simulate", "{good}", "--video", "/proc/v.gif"], "cannot write video /proc/v.gif", 2),
-    ("simulate-robot-without-model", ["simulate", "{good_custom}"], "unknown robot 'custom_quadruped'", 2),
+    ("simulate-robot-without-model", ["simulate", "{good_custom}"], "robot 'custom_quadruped' names no URDF", 2),
+    ("simulate-no-standing-pose", ["simulate", "{no_standing_pose}"], "robot 'tall_go1' has no standing pose by inverse kinematics: --base-height 2 m: foot LH cannot reach the ground", 2),
     ("polish-missing", ["polish", "{tmp}/nope.npz", "--out", "{tmp}/p.npz"], "plan file not found", 2),
     ("polish-out-suffix", ["polish", "{good}", "--out", "{tmp}/p.txt"], ".npz", 2),
     ("simulate-bad-settings", ["simulate", "{good}", "--settings", "{sim_bad}"], "sim_bad.toml", 2),

@@ -317,3 +317,94 @@ def test_pipeline_plans_for_other_goals_track(tmp_path, args):
     """Benchmark goals whose plans track today (docs/simulation.md lists the results)."""
     plan = _pipeline_plan(tmp_path, *args)
     _assert_tracks(simulate(plan), plan)
+
+
+# --- a robot imported from a URDF alone (no SRDF): it stands in the pose of its import ----
+
+
+@pytest.fixture(scope="module")
+def go1_urdf_only(tmp_path_factory):
+    """Go1's URDF without its SRDF, imported (standing pose by inverse kinematics) and
+    written as a robot file under a name of its own."""
+    from ciplan.robots.urdf_import import ERD_ROBOTS, derive_robot, erd_models_dir, write_robot
+
+    urdf = erd_models_dir() / ERD_ROBOTS["go1"].urdf
+    derivation = derive_robot(urdf, feet=ERD_ROBOTS["go1"].feet, name="go1_urdf_only")
+    return write_robot(derivation, tmp_path_factory.mktemp("robots") / "go1_urdf_only.toml")
+
+
+def test_urdf_only_robot_stands_in_its_imported_pose(go1_urdf_only):
+    """The simulation's standing joint angles (MuJoCo start and controller reference) put the
+    feet, by forward kinematics of a fresh pinocchio model, where the import put them: the
+    robot file's nominal feet (contact point minus CoM) within 1 mm, on the ground
+    ``standing_base_height`` below the base origin, straight below the hip flexion joints;
+    every angle within its URDF limits."""
+    from ciplan.robots import load_robot
+
+    robot = load_robot(go1_urdf_only)
+    assert robot.srdf == "" and robot.standing_base_height > 0
+    models = load_models(go1_urdf_only, mu=0.7, physics_dt=SimSettings().physics_dt)
+    urdf, _ = locate_description(robot)
+    model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+    data = model.createData()
+    q = pin.neutral(model)  # base at the origin, identity orientation
+    index = [model.joints[model.getJointId(name)].idx_q for name in models.joint_names]
+    q[index] = models.standing_q
+    lower, upper = model.lowerPositionLimit[index], model.upperPositionLimit[index]
+    assert np.all(lower <= models.standing_q) and np.all(models.standing_q <= upper)
+    pin.framesForwardKinematics(model, data, q)
+    com = pin.centerOfMass(model, data, q)
+    for foot, frame_name in enumerate(robot.foot_frames):
+        placement = data.oMf[model.getFrameId(frame_name)]
+        contact = (placement.translation + placement.rotation @ models.foot_offsets[foot]
+                   - [0.0, 0.0, models.foot_radius])
+        np.testing.assert_allclose(contact - com, robot.nominal_feet[foot], atol=1e-3)
+        assert contact[2] == pytest.approx(-robot.standing_base_height, abs=1e-3)
+        hip_joint = model.parents[model.frames[model.getFrameId(frame_name)].parentJoint]
+        np.testing.assert_allclose(contact[:2], data.oMi[hip_joint].translation[:2], atol=1e-3)
+    # the MuJoCo model at these angles puts its foot sites on the same points
+    mj_data = _mujoco_at(models, models.standing_q)
+    for foot, frame_name in enumerate(robot.foot_frames):
+        placement = data.oMf[model.getFrameId(frame_name)]
+        np.testing.assert_allclose(mj_data.site_xpos[models.foot_site_ids[foot]],
+                                   placement.translation
+                                   + placement.rotation @ models.foot_offsets[foot], atol=1e-9)
+
+
+def test_urdf_only_robot_without_a_standing_pose_is_bad_input(go1_urdf_only):
+    from ciplan.robots import load_robot
+
+    too_tall = dict(load_robot(go1_urdf_only).summary(), standing_base_height=2.0)
+    with pytest.raises(InputError, match="robot 'go1_urdf_only' has no standing pose by "
+                                         "inverse kinematics: .* cannot reach the ground"):
+        load_models(too_tall, mu=0.7, physics_dt=SimSettings().physics_dt)
+
+
+def test_urdf_only_robot_plans_verifies_and_simulates(tmp_path, capsys):
+    """From the command line, as a user does it: import Go1's URDF without its SRDF, plan a
+    short fixed trot with the robot file, verify the plan, and track it in MuJoCo (the
+    plan's own robot, found from the plan alone)."""
+    from ciplan.cli import main
+    from ciplan.robots.urdf_import import ERD_ROBOTS, erd_models_dir
+
+    def run(*argv):
+        capsys.readouterr()
+        with pytest.raises(SystemExit) as exit_info:
+            main(list(argv))
+        out, err = capsys.readouterr()
+        return exit_info.value.code or 0, out, err
+
+    robot_file, plan_file = tmp_path / "mine.toml", tmp_path / "plan.npz"
+    feet = ",".join(f"{foot}={frame}" for foot, frame in ERD_ROBOTS["go1"].feet.items())
+    code, _, err = run("robot", "import", str(erd_models_dir() / ERD_ROBOTS["go1"].urdf),
+                       "--feet", feet, "--name", "mine", "--out", str(robot_file))
+    assert code == 0, err
+    code, _, err = run("plan", "--robot", str(robot_file), "--goal", "0.3", "0", "--horizon",
+                       "1", "--gait", "trot", "--out", str(plan_file), "--quiet")
+    assert code == 0, err
+    code, _, err = run("verify", str(plan_file), "--quiet")
+    assert code == 0, err
+    code, out, err = run("simulate", str(plan_file), "--json")
+    assert code == 0, (out, err)
+    report = json.loads(out)
+    assert report["robot"] == "mine" and report["success"] is True, report

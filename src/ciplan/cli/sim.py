@@ -17,8 +17,8 @@ def simulate_command(
     context: typer.Context,
     plan_file: PlanArgument,
     robot: Annotated[str | None, typer.Option(
-        "--robot", metavar="NAME", help="robot whose MuJoCo model is simulated [default: the "
-        "plan's robot]")] = None,
+        "--robot", metavar="NAME", help="robot (shipped name or robot file) whose MuJoCo "
+        "model is simulated [default: the plan's robot]")] = None,
     video: Annotated[Path | None, typer.Option(
         "--video", metavar="FILE", help="write a video from a tracking camera (.mp4 or "
         ".gif)")] = None,
@@ -41,6 +41,7 @@ def simulate_command(
     require_extra("sim", "ciplan simulate")
     from ciplan.sim import SimSettings, simulate
     from ciplan.sim.model import locate_description
+    from ciplan.sim.run import plan_robot
     from ciplan.sim.render import check_video_path
 
     if video is not None:
@@ -52,8 +53,7 @@ def simulate_command(
         except (OSError, tomllib.TOMLDecodeError, TypeError) as error:
             raise InputError(f"{settings_file}: {error}") from None
     plan = load_plan(plan_file)
-    robot = robot or (plan.robot or {}).get("name") or "anymal_c"
-    locate_description(robot)  # a robot without a MuJoCo model: exit 2 before the work
+    locate_description(plan_robot(plan, robot))  # no MuJoCo model: exit 2 before the work
     report = simulate(plan, robot=robot, video=video, settings=settings)
     if report.video:
         run_state(context).written.append(report.video)

@@ -60,6 +60,10 @@ class Robot(BaseModel):
                                       "robots folder, or a file path (empty: SRB only)")
     srdf: str = Field("", description="its SRDF (with the 'standing' state), same convention")
     foot_frames: tuple[str, ...] = Field((), description="URDF foot frames, foot order LH, RH, LF, RF")
+    standing_base_height: float | None = Field(
+        None, gt=0, description="without an SRDF: height of the base link's origin above flat "
+        "ground in the standing pose found by inverse kinematics (feet below the hip flexion "
+        "joints), m; absent when the SRDF's 'standing' state is the pose")
     feet: dict[str, FootLimits]
 
     @field_validator("feet")
@@ -115,8 +119,9 @@ class Robot(BaseModel):
         return self.mass * self.gravity
 
     def summary(self) -> dict:
-        """A plain dict of the parameters, for plan files and reports."""
-        return self.model_dump(mode="json")
+        """A plain dict of the parameters, for plan files and reports (unset optional
+        fields left out)."""
+        return self.model_dump(mode="json", exclude_none=True)
 
 
 def _data_dir():

@@ -11,7 +11,10 @@ How each field of the robot file is derived
 
 Configuration.
     The SRDF state (default ``standing``) with the base put at the origin with identity
-    orientation, so that world axes are base axes.
+    orientation, so that world axes are base axes. Without an SRDF, the pose found by
+    inverse kinematics (feet below the hips, see ``_Importer._standing_by_ik``); its base
+    height is written as ``standing_base_height`` so that the simulation stands the full
+    robot in the same pose (:func:`standing_joint_angles_by_ik`, the one definition).
 
 ``mass``
     Sum of the link masses of the pinocchio model (``sum(model.inertias[i].mass)``), equal to
@@ -295,9 +298,10 @@ class _Importer:
         self.q0[3:7] = (0.0, 0.0, 0.0, 1.0)
         self.data = model.createData()
         self.legs = [self._leg(name, feet.get(name)) for name in FOOT_NAMES]
-        self.standing_extension = None
+        self.standing_extension = self.standing_base_height = None
         if srdf is None:
-            self.q0, self.standing_extension = self._standing_by_ik(base_height)
+            self.q0, self.standing_extension, self.standing_base_height = (
+                self._standing_by_ik(base_height))
         for leg in self.legs:
             self._set_ranges(leg)
 
@@ -312,21 +316,24 @@ class _Importer:
             raise InputError(f"{srdf}: no state '{state}' (states: {', '.join(states) or 'none'})")
         return np.array(model.referenceConfigurations[state], dtype=float)
 
-    def _standing_by_ik(self, base_height: float | None) -> tuple[np.ndarray, float]:
-        """A standing configuration without an SRDF, and its leg extension (hip-to-foot
-        distance over the leg length).
+    def _standing_by_ik(self, base_height: float | None) -> tuple[np.ndarray, float, float]:
+        """A standing configuration without an SRDF, its leg extension (hip-to-foot distance
+        over the leg length) and its base height (m).
 
         Each foot's contact point is put straight below its hip flexion joint (the second
         leg joint), on the ground ``base_height`` below the base origin (default: legs
         stretched to :data:`STANDING_EXTENSION` of their length, about ANYmal C's 84 % in its
-        SRDF), by damped least-squares IK within the URDF joint limits. Of the knee branches
-        that reach it, the one nearest the neutral configuration (joint space) is taken.
+        SRDF, rounded to 0.01 mm so that the robot file's ``standing_base_height`` gives this
+        very pose again), by damped least-squares IK within the URDF joint limits. Of the
+        knee branches that reach it, the one nearest the neutral configuration (joint space)
+        is taken.
         """
         up = np.array([0.0, 0.0, 1.0])
         hips = [self._hip(leg) for leg in self.legs]
         reach = max(self._reach(leg, self._full_ranges(leg)) for leg in self.legs)
         if base_height is None:
-            base_height = float(np.mean([STANDING_EXTENSION * reach - hip[2] for hip in hips]))
+            base_height = round(float(np.mean([STANDING_EXTENSION * reach - hip[2]
+                                               for hip in hips])), 5)
         q = self.q0.copy()
         extensions = []
         for leg, hip in zip(self.legs, hips):
@@ -352,7 +359,7 @@ class _Importer:
             neutral = self.q0[leg.q_index]
             q[leg.q_index] = min(solutions, key=lambda s: float(np.linalg.norm(s - neutral)))
             extensions.append(float(np.linalg.norm(target - hip)) / reach)
-        return q, float(np.mean(extensions))
+        return q, float(np.mean(extensions)), base_height
 
     def _full_ranges(self, leg: _Leg) -> tuple[np.ndarray, np.ndarray]:
         """The URDF joint limits, at most ±π about the current configuration (rad)."""
@@ -536,6 +543,7 @@ class _Importer:
             "urdf": urdf,
             "srdf": srdf,
             "foot_frames": [leg.frame for leg in self.legs],
+            "standing_base_height": self.standing_base_height,
             "feet": feet,
         }
         robot = robot_from_dict(values, f"derived robot '{name}'")
@@ -698,6 +706,20 @@ def derive_robot(robot: str | Path, *, name: str | None = None, srdf: str | Path
                            urdf=urdf_entry, srdf=srdf_entry)
 
 
+def standing_joint_angles_by_ik(urdf: Path, foot_frames: tuple[str, ...] | list[str],
+                                base_height: float | None) -> dict[str, float]:
+    """The standing pose of a URDF without an SRDF, exactly as ``ciplan robot import`` finds
+    it (:meth:`_Importer._standing_by_ik`): URDF joint name -> angle (rad) of the twelve leg
+    joints. ``foot_frames`` in foot order LH, RH, LF, RF; ``base_height`` (m) as in the robot
+    file (None: the default extension). InputError when no joint angles within the URDF
+    limits reach the ground there."""
+    importer = _Importer(Path(urdf), None, dict(zip(FOOT_NAMES, foot_frames)), STATE,
+                         base_height)
+    model = importer.model
+    return {model.names[joint]: float(importer.q0[model.joints[joint].idx_q])
+            for leg in importer.legs for joint in leg.joints}
+
+
 def _toml_value(value) -> str:
     """One TOML value; numeric vectors and matrices inline (``[1.0, 2.0, 3.0]``)."""
     import tomli_w
@@ -712,7 +734,7 @@ def robot_toml(derivation: Derivation) -> str:
     import tomllib
 
     robot = derivation.robot
-    data = robot.model_dump(mode="json")
+    data = robot.model_dump(mode="json", exclude_none=True)
     radii = ", ".join(f"{k} {v:g} m" for k, v in derivation.foot_radius.items())
     lines = [
         f"# {robot.name}: single-rigid-body parameters generated by `ciplan robot import`.",

@@ -21,7 +21,9 @@ here, in memory (the installed file is never changed), are:
   site at each foot sphere's centre and a tracking camera are added.
 
 The robot's URDF, SRDF and foot frames come from its robot file (``urdf``, ``srdf``,
-``foot_frames``); every shipped robot (ANYmal C, ANYmal B, HyQ, Go1) names them.
+``foot_frames``); every shipped robot (ANYmal C, ANYmal B, HyQ, Go1) names them. A robot
+imported from a URDF alone stands in the pose its import found by inverse kinematics
+(``standing_base_height``, see :func:`standing_joint_angles`).
 Self-collisions between the robot's own geoms are off; every robot geom collides with the
 ground, and contacts of anything other than the foot spheres are reported as failures.
 """
@@ -37,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from ciplan.errors import InputError
+from ciplan.robots import Robot
 from ciplan.sim.terrain import add_terrain
 from ciplan.terrain import FlatGround, Terrain, terrain_from_description
 
@@ -47,15 +50,29 @@ CONTACT_SOLREF = [0.004, 1.0]
 so that a loaded foot sinks about a millimetre, not a centimetre, into the ground."""
 
 
-def locate_description(robot: str) -> tuple[Path, Path | None]:
+def simulated_robot(robot: str | Path | dict | Robot) -> Robot:
+    """The robot to build: a shipped name, a robot file path, a Robot, or a plan's robot
+    entry (the dict of ``Robot.summary``); InputError if unknown or malformed."""
+    from ciplan.robots import load_robot, robot_from_dict
+
+    try:
+        if isinstance(robot, dict):
+            return robot_from_dict(robot, "the plan's robot")
+        return load_robot(robot)
+    except InputError as error:
+        raise InputError(f"simulation: {error}") from None
+
+
+def locate_description(robot: str | Path | dict | Robot) -> tuple[Path, Path | None]:
     """Paths of the robot's URDF and SRDF (from its robot file); InputError if missing."""
-    from ciplan.robots import load_robot
     from ciplan.robots.urdf_import import description_files
 
     try:
-        return description_files(load_robot(robot))
+        return description_files(simulated_robot(robot))
     except InputError as error:
-        raise InputError(f"simulation: {error}") from None
+        message = str(error)
+        raise InputError(message if message.startswith("simulation:")
+                         else f"simulation: {message}") from None
 
 
 # --- URDF preprocessing ------------------------------------------------------------------
@@ -195,16 +212,33 @@ def mujoco_ready_urdf(urdf: Path) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
-def standing_joint_angles(srdf: Path | None, names: list[str]) -> dict[str, float]:
-    """Joint angles of the SRDF's 'standing' state (empty dict if there is none)."""
+def standing_joint_angles(robot: Robot, urdf: Path, srdf: Path | None,
+                          names: list[str]) -> dict[str, float]:
+    """Joint angles (rad) of the robot's standing pose, by URDF joint name (of ``names``).
+
+    With an SRDF: its 'standing' state. Without one: the pose ``ciplan robot import`` found
+    by inverse kinematics, feet below the hips at the robot file's ``standing_base_height``
+    (the same function computes both). InputError when there is no such pose.
+    """
     if srdf is None:
-        return {}
+        if robot.srdf:
+            raise InputError(f"simulation: robot '{robot.name}': SRDF not found: {robot.srdf}")
+        from ciplan.robots.urdf_import import standing_joint_angles_by_ik
+
+        try:
+            angles = standing_joint_angles_by_ik(urdf, robot.foot_frames,
+                                                 robot.standing_base_height)
+        except InputError as error:
+            raise InputError(f"simulation: robot '{robot.name}' has no standing pose by "
+                             f"inverse kinematics: {error}; import it again with "
+                             "`ciplan robot import`") from None
+        return {name: angle for name, angle in angles.items() if name in names}
     root = ET.parse(srdf).getroot()
     for state in root.findall("group_state"):
         if state.get("name") == "standing":
             return {j.get("name"): float(j.get("value")) for j in state.findall("joint")
                     if j.get("name") in names}
-    return {}
+    raise InputError(f"simulation: {srdf} has no 'standing' state")
 
 
 # --- the two models -------------------------------------------------------------------------
@@ -326,17 +360,16 @@ def _build_mujoco(urdf_text: str, mu: float, physics_dt: float, base_link: str,
 
 
 @lru_cache(maxsize=4)
-def _cached(robot: str, mu: float, physics_dt: float, terrain_description: str,
+def _cached(robot_json: str, mu: float, physics_dt: float, terrain_description: str,
             region: tuple[float, float, float, float]) -> RobotModels:
     from ciplan.sim._gl import import_mujoco
 
     mujoco = import_mujoco()
     import pinocchio as pin
 
-    from ciplan.robots import load_robot
-
+    robot = Robot.model_validate_json(robot_json)
     urdf, srdf = locate_description(robot)
-    foot_frames = load_robot(robot).foot_frames
+    foot_frames = robot.foot_frames
     pin_model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
     names = []
     for frame_name in foot_frames:
@@ -389,7 +422,7 @@ def _cached(robot: str, mu: float, physics_dt: float, terrain_description: str,
     robot_geoms = np.array([g for g in range(mj_model.ngeom) if g != floor])
 
     frame_ids = [pin_model.getFrameId(frame_name) for frame_name in foot_frames]
-    standing = standing_joint_angles(srdf, names)
+    standing = standing_joint_angles(robot, urdf, srdf, names)
     q = pin.neutral(pin_model)
     for n, value in standing.items():
         q[pin_model.joints[pin_model.getJointId(n)].idx_q] = value
@@ -417,13 +450,17 @@ def _cached(robot: str, mu: float, physics_dt: float, terrain_description: str,
     )
 
 
-def load_models(robot: str = "anymal_c", mu: float = 0.7, physics_dt: float = 0.0005,
-                terrain: Terrain | None = None, region=(0.0, 0.0, 0.0, 0.0)) -> RobotModels:
+def load_models(robot: str | Path | dict | Robot = "anymal_c", mu: float = 0.7,
+                physics_dt: float = 0.0005, terrain: Terrain | None = None,
+                region=(0.0, 0.0, 0.0, 0.0)) -> RobotModels:
     """Build (once per robot, friction, step and terrain) the MuJoCo and pinocchio models.
 
+    ``robot``: as :func:`simulated_robot` takes it (a plan's own robot entry included, so
+    that a robot imported from a file is built from that file, not from a shipped name).
     ``terrain`` (None: flat ground) is built over ``region`` = (x_min, y_min, x_max, y_max),
     m, the plan's base path (``sim.terrain.add_terrain`` widens it); level ground ignores it.
     """
     terrain = terrain or FlatGround()
     region = tuple(round(float(v), 1) for v in region) if not terrain.is_level else (0.0,) * 4
-    return _cached(robot, float(mu), float(physics_dt), json.dumps(terrain.describe()), region)
+    return _cached(simulated_robot(robot).model_dump_json(), float(mu), float(physics_dt),
+                   json.dumps(terrain.describe()), region)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ciplan.errors import InputError
-from ciplan.robots import load_robot
+from ciplan.robots import Robot
 from ciplan.sim.controller import PolishedPlanController, WholeBodyController, matrix_euler_zyx
 from ciplan.sim.model import FOOT_ORDER, load_models
 from ciplan.sim.report import Check, TrackingReport
@@ -24,7 +24,25 @@ def _wrap(angle):
     return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
 
 
-def simulate(plan, robot: str | None = None, video: str | Path | None = None,
+def plan_robot(plan, robot: str | Path | None = None) -> Robot:
+    """The robot a plan is tracked on: the plan's own robot entry (so that a robot imported
+    from a URDF is built from its files, whatever its name), or ``robot`` (a shipped name or
+    a robot file), which must then have the plan's robot name; ANYmal C for a plan that
+    names no robot. InputError otherwise."""
+    from ciplan.sim.model import simulated_robot
+
+    if robot is None:
+        return simulated_robot(plan.robot or "anymal_c")
+    chosen = simulated_robot(robot)
+    planned = (plan.robot or {}).get("name", chosen.name)
+    if planned != chosen.name:
+        given = "" if str(robot) == chosen.name else f" ({robot})"
+        raise InputError(f"simulation: the plan is for robot '{planned}', not "
+                         f"'{chosen.name}'{given}")
+    return chosen
+
+
+def simulate(plan, robot: str | Path | None = None, video: str | Path | None = None,
              settings: SimSettings | None = None, record: bool = False) -> TrackingReport:
     """Track `plan` on the full robot in MuJoCo and report how it went.
 
@@ -32,7 +50,7 @@ def simulate(plan, robot: str | None = None, video: str | Path | None = None,
     (``plan.robot['mu']``), the whole-body controller tracks the plan for its horizon plus
     ``settings.settle_time`` (holding the final state), and a video from a tracking camera
     is written to `video` (``.mp4`` or ``.gif``) when an OpenGL backend works. `robot`
-    defaults to the plan's robot (ANYmal C for a plan that names none). With
+    (a shipped name or robot file) defaults to the plan's robot (:func:`plan_robot`). With
     `record`, the report's ``timeline`` holds the control-rate time series (see
     :class:`TrackingReport`).
     """
@@ -44,14 +62,10 @@ def simulate(plan, robot: str | None = None, video: str | Path | None = None,
     mujoco = import_mujoco()
     settings = settings or SimSettings()
     wall_start = time.perf_counter()
-    robot = robot or (plan.robot or {}).get("name") or "anymal_c"
-    robot_params = plan.robot or load_robot(robot).summary()
-    if robot_params.get("name", robot) != robot:
-        raise InputError(f"simulation: the plan is for robot '{robot_params['name']}', "
-                         f"not '{robot}'")
-    mu = float(robot_params.get("mu", load_robot(robot).mu))
-    nominal_height = float(robot_params.get("nominal_base_height",
-                                            load_robot(robot).nominal_base_height))
+    robot = plan_robot(plan, robot)
+    robot_params = plan.robot or robot.summary()
+    mu = float(robot_params.get("mu", robot.mu))
+    nominal_height = float(robot_params.get("nominal_base_height", robot.nominal_base_height))
     terrain = terrain_from_description(plan.terrain)
     path = plan.base_position[:, :2]
     models = load_models(robot, mu, settings.physics_dt, terrain,
@@ -231,7 +245,7 @@ def simulate(plan, robot: str | None = None, video: str | Path | None = None,
                                 "rad", "final"))
 
     return TrackingReport(
-        robot=robot, checks=checks, simulated_time=simulated,
+        robot=robot.name, checks=checks, simulated_time=simulated,
         plan_horizon=controller.reference.end, terminated_early=terminated,
         final_base_position=com, final_yaw=final_yaw, goal=goal,
         goal_position_error=goal_position_error, goal_yaw_error=goal_yaw_error,
