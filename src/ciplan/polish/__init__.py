@@ -53,9 +53,9 @@ def polish_plan(plan, settings: PolishSettings | None = None):
         raise InputError("the plan names no robot; polishing needs the robot's URDF")
     start = time.perf_counter()
     symbolic_robot, full_robot = _import_model()
-    robot = full_robot(name)
+    robot = full_robot(plan.robot)  # the plan's own robot entry, as the simulation builds it
     symbolic = symbolic_robot(robot)
-    models = load_models(name)
+    models = load_models(plan.robot)
     stance = plan.contact > STANCE_THRESHOLD
     schedule = Schedule.from_plan(stance, plan.foot_position)
     seed = seed_from_plan(plan, models, symbolic, schedule, settings.swing_clearance)

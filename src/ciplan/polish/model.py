@@ -93,8 +93,9 @@ class FullRobot:
         return float(sum(self.body_mass))
 
 
-def full_robot(robot: str) -> FullRobot:
-    """Read robot `robot` (a shipped name) from its URDF, as the simulation models do."""
+def full_robot(robot) -> FullRobot:
+    """Read robot `robot` (a shipped name, robot file or a plan's robot entry, as
+    :func:`ciplan.sim.model.load_models` takes it) from its URDF, as the simulation does."""
 
     from ciplan.sim.model import load_models
 
