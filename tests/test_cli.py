@@ -40,6 +40,8 @@ def run_without(modules: list[str], argv: list[str], cwd) -> subprocess.Complete
     (["robot", "import", "anymal_c", "--out", "r.toml"], ["pinocchio"], "robots"),
     (["plan", "--simulate"], ["mujoco"], "sim"),
     (["plan", "--report", "r.html"], ["plotly"], "viz"),
+    (["polish", "{plan}", "--out", "p.npz"], ["mujoco"], "sim"),
+    (["plan", "--polish"], ["pinocchio"], "sim"),
 ])
 def test_missing_extra_is_bad_input_naming_the_extra(argv, modules, extra, plan_file, tmp_path):
     (tmp_path / "goals.csv").write_text("x,y\n0.5,0\n")
