@@ -41,8 +41,8 @@ def simulate_command(
     require_extra("sim", "ciplan simulate")
     from ciplan.sim import SimSettings, simulate
     from ciplan.sim.model import locate_description
-    from ciplan.sim.run import plan_robot
     from ciplan.sim.render import check_video_path
+    from ciplan.sim.run import plan_robot
 
     if video is not None:
         check_video_path(video, "--video")
