@@ -408,3 +408,23 @@ def test_urdf_only_robot_plans_verifies_and_simulates(tmp_path, capsys):
     assert code == 0, (out, err)
     report = json.loads(out)
     assert report["robot"] == "mine" and report["success"] is True, report
+
+
+def test_robot_imported_with_another_srdf_state_stands_in_that_state(tmp_path):
+    """``ciplan robot import --state NAME``: the simulation stands the robot in that state of
+    the SRDF (the robot file's ``srdf_state``), as the planner's numbers were taken there."""
+    from ciplan.robots.urdf_import import ERD_ROBOTS, derive_robot, erd_models_dir, write_robot
+
+    known = ERD_ROBOTS["go1"]
+    srdf = (erd_models_dir() / known.srdf).read_text()
+    assert srdf.count('group_state name="standing"') == 1
+    renamed = tmp_path / "go1.srdf"
+    renamed.write_text(srdf.replace('group_state name="standing"', 'group_state name="stand"'))
+    derivation = derive_robot(erd_models_dir() / known.urdf, srdf=renamed, state="stand",
+                              feet=known.feet, name="go1_stand")
+    path = write_robot(derivation, tmp_path / "go1_stand.toml")
+    physics_dt = SimSettings().physics_dt
+    models = load_models(path, mu=0.7, physics_dt=physics_dt)
+    shipped = load_models("go1", mu=0.7, physics_dt=physics_dt)  # the same angles, 'standing'
+    assert models.joint_names == shipped.joint_names
+    np.testing.assert_allclose(models.standing_q, shipped.standing_q, atol=1e-12)

@@ -60,6 +60,8 @@ class Robot(BaseModel):
                                       "robots folder, or a file path (empty: SRB only)")
     srdf: str = Field("", description="its SRDF (with the 'standing' state), same convention")
     foot_frames: tuple[str, ...] = Field((), description="URDF foot frames, foot order LH, RH, LF, RF")
+    srdf_state: str = Field("standing", description="the SRDF reference configuration of the "
+                            "standing pose (with an SRDF)")
     standing_base_height: float | None = Field(
         None, gt=0, description="without an SRDF: height of the base link's origin above flat "
         "ground in the standing pose found by inverse kinematics (feet below the hip flexion "

@@ -13,8 +13,9 @@ Configuration.
     The SRDF state (default ``standing``) with the base put at the origin with identity
     orientation, so that world axes are base axes. Without an SRDF, the pose found by
     inverse kinematics (feet below the hips, see ``_Importer._standing_by_ik``); its base
-    height is written as ``standing_base_height`` so that the simulation stands the full
-    robot in the same pose (:func:`standing_joint_angles_by_ik`, the one definition).
+    height is written as ``standing_base_height`` (and the SRDF state as ``srdf_state``) so
+    that the simulation stands the full robot in the same pose (:func:`standing_joint_angles`,
+    the one definition).
 
 ``mass``
     Sum of the link masses of the pinocchio model (``sum(model.inertias[i].mass)``), equal to
@@ -289,7 +290,7 @@ class _Importer:
         except Exception as error:
             raise InputError(f"{urdf}: collision geometry not loadable: "
                              f"{_one_line(error)}") from None
-        self.model, self.geometry = model, geometry
+        self.model, self.geometry, self.state = model, geometry, state
         if srdf is None:
             self.q0 = np.array(pin.neutral(model), dtype=float)
         else:
@@ -543,6 +544,7 @@ class _Importer:
             "urdf": urdf,
             "srdf": srdf,
             "foot_frames": [leg.frame for leg in self.legs],
+            "srdf_state": self.state,
             "standing_base_height": self.standing_base_height,
             "feet": feet,
         }
@@ -706,15 +708,17 @@ def derive_robot(robot: str | Path, *, name: str | None = None, srdf: str | Path
                            urdf=urdf_entry, srdf=srdf_entry)
 
 
-def standing_joint_angles_by_ik(urdf: Path, foot_frames: tuple[str, ...] | list[str],
-                                base_height: float | None) -> dict[str, float]:
-    """The standing pose of a URDF without an SRDF, exactly as ``ciplan robot import`` finds
-    it (:meth:`_Importer._standing_by_ik`): URDF joint name -> angle (rad) of the twelve leg
-    joints. ``foot_frames`` in foot order LH, RH, LF, RF; ``base_height`` (m) as in the robot
-    file (None: the default extension). InputError when no joint angles within the URDF
-    limits reach the ground there."""
-    importer = _Importer(Path(urdf), None, dict(zip(FOOT_NAMES, foot_frames)), STATE,
-                         base_height)
+def standing_joint_angles(urdf: Path, srdf: Path | None, foot_frames: tuple[str, ...] | list[str],
+                          state: str = STATE, base_height: float | None = None
+                          ) -> dict[str, float]:
+    """The standing pose of a robot exactly as ``ciplan robot import`` takes it: URDF joint
+    name -> angle (rad) of the twelve leg joints. With an SRDF, its ``state`` reference
+    configuration; without one (``srdf`` None), the pose found by inverse kinematics
+    (:meth:`_Importer._standing_by_ik`) with the base ``base_height`` m up (None: the default
+    extension). ``foot_frames`` in foot order LH, RH, LF, RF. InputError when there is no
+    such state, or no joint angles within the URDF limits reach the ground."""
+    importer = _Importer(Path(urdf), None if srdf is None else Path(srdf),
+                         dict(zip(FOOT_NAMES, foot_frames)), state, base_height)
     model = importer.model
     return {model.names[joint]: float(importer.q0[model.joints[joint].idx_q])
             for leg in importer.legs for joint in leg.joints}

@@ -214,31 +214,23 @@ def mujoco_ready_urdf(urdf: Path) -> str:
 
 def standing_joint_angles(robot: Robot, urdf: Path, srdf: Path | None,
                           names: list[str]) -> dict[str, float]:
-    """Joint angles (rad) of the robot's standing pose, by URDF joint name (of ``names``).
+    """Joint angles (rad) of the robot's standing pose, by URDF joint name (of ``names``):
+    the pose its import took (``ciplan.robots.urdf_import.standing_joint_angles``, the same
+    function), that is its SRDF's ``srdf_state``, or without an SRDF the pose found by
+    inverse kinematics, feet below the hips at the robot file's ``standing_base_height``.
+    InputError when there is no such pose."""
+    from ciplan.robots.urdf_import import standing_joint_angles as imported_pose
 
-    With an SRDF: its 'standing' state. Without one: the pose ``ciplan robot import`` found
-    by inverse kinematics, feet below the hips at the robot file's ``standing_base_height``
-    (the same function computes both). InputError when there is no such pose.
-    """
-    if srdf is None:
-        if robot.srdf:
-            raise InputError(f"simulation: robot '{robot.name}': SRDF not found: {robot.srdf}")
-        from ciplan.robots.urdf_import import standing_joint_angles_by_ik
-
-        try:
-            angles = standing_joint_angles_by_ik(urdf, robot.foot_frames,
-                                                 robot.standing_base_height)
-        except InputError as error:
-            raise InputError(f"simulation: robot '{robot.name}' has no standing pose by "
-                             f"inverse kinematics: {error}; import it again with "
-                             "`ciplan robot import`") from None
-        return {name: angle for name, angle in angles.items() if name in names}
-    root = ET.parse(srdf).getroot()
-    for state in root.findall("group_state"):
-        if state.get("name") == "standing":
-            return {j.get("name"): float(j.get("value")) for j in state.findall("joint")
-                    if j.get("name") in names}
-    raise InputError(f"simulation: {srdf} has no 'standing' state")
+    if srdf is None and robot.srdf:
+        raise InputError(f"simulation: robot '{robot.name}': SRDF not found: {robot.srdf}")
+    try:
+        angles = imported_pose(urdf, srdf, robot.foot_frames, robot.srdf_state,
+                               robot.standing_base_height)
+    except InputError as error:
+        how = "by inverse kinematics" if srdf is None else "in its SRDF"
+        raise InputError(f"simulation: robot '{robot.name}' has no standing pose {how}: "
+                         f"{error}; import it again with `ciplan robot import`") from None
+    return {name: angle for name, angle in angles.items() if name in names}
 
 
 # --- the two models -------------------------------------------------------------------------
