@@ -394,6 +394,33 @@ def test_docs_robots_table_is_the_robot_files(capsys):
     assert "| `anymal_c` | ANYbotics ANYmal C | 52.13 |" in table and "1.63 / 0.81" in table
 
 
+def test_readme_lists_every_command_with_its_extra_and_document():
+    """The README's "What you can do" table has a row for each command of the app (it had
+    none for 'ciplan polish'), each naming an extra of pyproject.toml (or none) and linking
+    documents that exist."""
+    import re
+    import tomllib
+
+    import typer.main
+
+    from ciplan.cli import app
+
+    readme = (TESTS.parent / "README.md").read_text()
+    section = readme.split("## What you can do", 1)[1].split("\n## ", 1)[0]
+    rows = [line for line in section.splitlines() if line.startswith("| `ciplan ")]
+    listed = {re.match(r"\| `ciplan ([a-z]+(?: import)?)", row).group(1) for row in rows}
+    group = typer.main.get_command(app)
+    names = {"robot import" if name == "robot" else name for name in group.list_commands(None)}
+    assert listed == names, (names - listed, listed - names)
+    extras = tomllib.loads((TESTS.parent / "pyproject.toml").read_text())["project"][
+        "optional-dependencies"]
+    for row in rows:
+        extra = row.split("|")[3].strip()
+        assert extra == "—" or extra.strip("`") in extras, row
+        links = re.findall(r"\]\(([^)]+)\)", row)
+        assert links and all((TESTS.parent / link).is_file() for link in links), row
+
+
 def test_report_shows_every_attempt(monkeypatch):
     pytest.importorskip("plotly")
     import fake_planner
