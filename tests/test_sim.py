@@ -428,3 +428,21 @@ def test_robot_imported_with_another_srdf_state_stands_in_that_state(tmp_path):
     shipped = load_models("go1", mu=0.7, physics_dt=physics_dt)  # the same angles, 'standing'
     assert models.joint_names == shipped.joint_names
     np.testing.assert_allclose(models.standing_q, shipped.standing_q, atol=1e-12)
+
+
+def test_a_plan_is_simulated_on_its_own_robot_entry(go1_urdf_only):
+    """A robot imported under a shipped robot's name (the URDF's stem, 'go1') is simulated
+    from the plan's entry, not replaced by the shipped robot of that name; --robot must name
+    the plan's robot."""
+    import dataclasses
+
+    from ciplan.robots import load_robot
+    from ciplan.sim.run import plan_robot
+
+    imported = dict(load_robot(go1_urdf_only).summary(), name="go1")
+    plan = dataclasses.replace(standing_plan("go1", horizon=0.2), robot=imported)
+    robot = plan_robot(plan)
+    assert robot.summary() == imported and robot != load_robot("go1")
+    assert plan_robot(plan, "go1") == load_robot("go1")  # asked for by name: that robot
+    with pytest.raises(InputError, match="the plan is for robot 'go1', not 'anymal_c'"):
+        plan_robot(plan, "anymal_c")
