@@ -58,14 +58,15 @@ class Robot(BaseModel):
     min_stance_duration: float = Field(gt=0, description="shortest stance phase, s")
     urdf: str = Field("", description="the full robot's URDF: a path inside example-robot-data's "
                                       "robots folder, or a file path (empty: SRB only)")
-    srdf: str = Field("", description="its SRDF (with the 'standing' state), same convention")
+    srdf: str = Field("", description="its SRDF (with the standing state, srdf_state), same "
+                                      "convention; empty: standing by inverse kinematics")
     foot_frames: tuple[str, ...] = Field((), description="URDF foot frames, foot order LH, RH, LF, RF")
     srdf_state: str = Field("standing", description="the SRDF reference configuration of the "
                             "standing pose (with an SRDF)")
     standing_base_height: float | None = Field(
         None, gt=0, description="without an SRDF: height of the base link's origin above flat "
         "ground in the standing pose found by inverse kinematics (feet below the hip flexion "
-        "joints), m; absent when the SRDF's 'standing' state is the pose")
+        "joints), m; absent when an SRDF state is the pose")
     feet: dict[str, FootLimits]
 
     @field_validator("feet")
