@@ -9,6 +9,10 @@ import pytest
 
 pytestmark = pytest.mark.sim
 pin = pytest.importorskip("pinocchio")
+# ciplan.sim before MuJoCo: it picks MuJoCo's OpenGL backend (EGL when headless), which MuJoCo
+# fixes when first imported; imported first here, at collection, MuJoCo took GLFW and the
+# video test of the default suite skipped ("no OpenGL here").
+pytest.importorskip("ciplan.sim")
 pytest.importorskip("mujoco")
 
 from ciplan.plan import load_plan
