@@ -382,8 +382,8 @@ def test_urdf_only_robot_without_a_standing_pose_is_bad_input(go1_urdf_only):
 
 def test_urdf_only_robot_plans_verifies_and_simulates(tmp_path, capsys):
     """From the command line, as a user does it: import Go1's URDF without its SRDF, plan a
-    short fixed trot with the robot file, verify the plan, and track it in MuJoCo (the
-    plan's own robot, found from the plan alone)."""
+    short fixed trot with the robot file (tracked at once, --simulate), verify the plan, and
+    track it in MuJoCo again (the plan's own robot, found from the plan alone)."""
     from ciplan.cli import main
     from ciplan.robots.urdf_import import ERD_ROBOTS, erd_models_dir
 
@@ -399,9 +399,10 @@ def test_urdf_only_robot_plans_verifies_and_simulates(tmp_path, capsys):
     code, _, err = run("robot", "import", str(erd_models_dir() / ERD_ROBOTS["go1"].urdf),
                        "--feet", feet, "--name", "mine", "--out", str(robot_file))
     assert code == 0, err
-    code, _, err = run("plan", "--robot", str(robot_file), "--goal", "0.3", "0", "--horizon",
-                       "1", "--gait", "trot", "--out", str(plan_file), "--quiet")
+    code, out, err = run("plan", "--robot", str(robot_file), "--goal", "0.3", "0", "--horizon",
+                         "1", "--gait", "trot", "--out", str(plan_file), "--quiet", "--simulate")
     assert code == 0, err
+    assert "tracking in MuJoCo (mine): success" in out, out
     code, _, err = run("verify", str(plan_file), "--quiet")
     assert code == 0, err
     code, out, err = run("simulate", str(plan_file), "--json")

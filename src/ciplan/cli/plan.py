@@ -157,7 +157,7 @@ def plan_command(
     if simulate:
         from ciplan.sim import simulate as track
 
-        tracking = track(result, robot=result.robot.get("name"))
+        tracking = track(result)  # on the plan's own robot entry (an imported robot too)
         if not as_json:
             console.print(tracking.table())
         if not tracking.success:
