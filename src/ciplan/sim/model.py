@@ -52,13 +52,12 @@ so that a loaded foot sinks about a millimetre, not a centimetre, into the groun
 
 def simulated_robot(robot: str | Path | dict | Robot) -> Robot:
     """The robot to build: a shipped name, a robot file path, a Robot, or a plan's robot
-    entry (the dict of ``Robot.summary``); InputError if unknown or malformed."""
-    from ciplan.robots import load_robot, robot_from_dict
+    entry (the dict of ``Robot.summary``, as the verifier reads it); InputError if unknown
+    or malformed."""
+    from ciplan.verify.checks import resolve_robot
 
     try:
-        if isinstance(robot, dict):
-            return robot_from_dict(robot, "the plan's robot")
-        return load_robot(robot)
+        return resolve_robot(robot if isinstance(robot, (dict, Robot)) else str(robot))
     except InputError as error:
         raise InputError(f"simulation: {error}") from None
 
