@@ -66,12 +66,11 @@ def locate_description(robot: str | Path | dict | Robot) -> tuple[Path, Path | N
     """Paths of the robot's URDF and SRDF (from its robot file); InputError if missing."""
     from ciplan.robots.urdf_import import description_files
 
+    robot = simulated_robot(robot)
     try:
-        return description_files(simulated_robot(robot))
+        return description_files(robot)
     except InputError as error:
-        message = str(error)
-        raise InputError(message if message.startswith("simulation:")
-                         else f"simulation: {message}") from None
+        raise InputError(f"simulation: {error}") from None
 
 
 # --- URDF preprocessing ------------------------------------------------------------------
