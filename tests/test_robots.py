@@ -197,10 +197,17 @@ def test_import_command_writes_a_loadable_file(tmp_path, anymal_c_derivation):
     (["anymal_c", "--feet", "LH"], "--feet: expected"),
     (["anymal_c", "--mu", "-1"], "--mu must be positive"),
     (["anymal_c", "--out", "."], "is a folder"),
+    (["{go1_urdf}", "--feet", "{go1_feet}", "--base-height", "2"],
+     "foot LH cannot reach the ground 2 m below the base"),  # no standing pose by IK
 ])
 def test_import_command_bad_input(tmp_path, capsys, anymal_c_derivation, args, message):
     from ciplan.cli import main
+    from ciplan.robots.urdf_import import ERD_ROBOTS, erd_models_dir
 
+    go1 = ERD_ROBOTS["go1"]
+    args = [arg.format(go1_urdf=erd_models_dir() / go1.urdf,
+                       go1_feet=",".join(f"{k}={v}" for k, v in go1.feet.items()))
+            for arg in args]
     out = tmp_path / "robot.toml"
     with pytest.raises(SystemExit) as exit_info:
         main(["robot", "import", *args, *([] if "--out" in args else ["--out", str(out)])])
