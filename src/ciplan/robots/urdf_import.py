@@ -11,7 +11,11 @@ How each field of the robot file is derived
 
 Configuration.
     The SRDF state (default ``standing``) with the base put at the origin with identity
-    orientation, so that world axes are base axes.
+    orientation, so that world axes are base axes. Without an SRDF, the pose found by
+    inverse kinematics (feet below the hips, see ``_Importer._standing_by_ik``); its base
+    height is written as ``standing_base_height`` (and the SRDF state as ``srdf_state``) so
+    that the simulation stands the full robot in the same pose (:func:`standing_joint_angles`,
+    the one definition).
 
 ``mass``
     Sum of the link masses of the pinocchio model (``sum(model.inertias[i].mass)``), equal to
@@ -286,7 +290,7 @@ class _Importer:
         except Exception as error:
             raise InputError(f"{urdf}: collision geometry not loadable: "
                              f"{_one_line(error)}") from None
-        self.model, self.geometry = model, geometry
+        self.model, self.geometry, self.state = model, geometry, state
         if srdf is None:
             self.q0 = np.array(pin.neutral(model), dtype=float)
         else:
@@ -295,9 +299,10 @@ class _Importer:
         self.q0[3:7] = (0.0, 0.0, 0.0, 1.0)
         self.data = model.createData()
         self.legs = [self._leg(name, feet.get(name)) for name in FOOT_NAMES]
-        self.standing_extension = None
+        self.standing_extension = self.standing_base_height = None
         if srdf is None:
-            self.q0, self.standing_extension = self._standing_by_ik(base_height)
+            self.q0, self.standing_extension, self.standing_base_height = (
+                self._standing_by_ik(base_height))
         for leg in self.legs:
             self._set_ranges(leg)
 
@@ -312,21 +317,24 @@ class _Importer:
             raise InputError(f"{srdf}: no state '{state}' (states: {', '.join(states) or 'none'})")
         return np.array(model.referenceConfigurations[state], dtype=float)
 
-    def _standing_by_ik(self, base_height: float | None) -> tuple[np.ndarray, float]:
-        """A standing configuration without an SRDF, and its leg extension (hip-to-foot
-        distance over the leg length).
+    def _standing_by_ik(self, base_height: float | None) -> tuple[np.ndarray, float, float]:
+        """A standing configuration without an SRDF, its leg extension (hip-to-foot distance
+        over the leg length) and its base height (m).
 
         Each foot's contact point is put straight below its hip flexion joint (the second
         leg joint), on the ground ``base_height`` below the base origin (default: legs
         stretched to :data:`STANDING_EXTENSION` of their length, about ANYmal C's 84 % in its
-        SRDF), by damped least-squares IK within the URDF joint limits. Of the knee branches
-        that reach it, the one nearest the neutral configuration (joint space) is taken.
+        SRDF, rounded to 0.01 mm so that the robot file's ``standing_base_height`` gives this
+        very pose again), by damped least-squares IK within the URDF joint limits. Of the
+        knee branches that reach it, the one nearest the neutral configuration (joint space)
+        is taken.
         """
         up = np.array([0.0, 0.0, 1.0])
         hips = [self._hip(leg) for leg in self.legs]
         reach = max(self._reach(leg, self._full_ranges(leg)) for leg in self.legs)
         if base_height is None:
-            base_height = float(np.mean([STANDING_EXTENSION * reach - hip[2] for hip in hips]))
+            base_height = round(float(np.mean([STANDING_EXTENSION * reach - hip[2]
+                                               for hip in hips])), 5)
         q = self.q0.copy()
         extensions = []
         for leg, hip in zip(self.legs, hips):
@@ -352,7 +360,7 @@ class _Importer:
             neutral = self.q0[leg.q_index]
             q[leg.q_index] = min(solutions, key=lambda s: float(np.linalg.norm(s - neutral)))
             extensions.append(float(np.linalg.norm(target - hip)) / reach)
-        return q, float(np.mean(extensions))
+        return q, float(np.mean(extensions)), base_height
 
     def _full_ranges(self, leg: _Leg) -> tuple[np.ndarray, np.ndarray]:
         """The URDF joint limits, at most ±π about the current configuration (rad)."""
@@ -536,6 +544,8 @@ class _Importer:
             "urdf": urdf,
             "srdf": srdf,
             "foot_frames": [leg.frame for leg in self.legs],
+            "srdf_state": self.state,
+            "standing_base_height": self.standing_base_height,
             "feet": feet,
         }
         robot = robot_from_dict(values, f"derived robot '{name}'")
@@ -698,6 +708,22 @@ def derive_robot(robot: str | Path, *, name: str | None = None, srdf: str | Path
                            urdf=urdf_entry, srdf=srdf_entry)
 
 
+def standing_joint_angles(urdf: Path, srdf: Path | None, foot_frames: tuple[str, ...] | list[str],
+                          state: str = STATE, base_height: float | None = None
+                          ) -> dict[str, float]:
+    """The standing pose of a robot exactly as ``ciplan robot import`` takes it: URDF joint
+    name -> angle (rad) of the twelve leg joints. With an SRDF, its ``state`` reference
+    configuration; without one (``srdf`` None), the pose found by inverse kinematics
+    (:meth:`_Importer._standing_by_ik`) with the base ``base_height`` m up (None: the default
+    extension). ``foot_frames`` in foot order LH, RH, LF, RF. InputError when there is no
+    such state, or no joint angles within the URDF limits reach the ground."""
+    importer = _Importer(Path(urdf), None if srdf is None else Path(srdf),
+                         dict(zip(FOOT_NAMES, foot_frames)), state, base_height)
+    model = importer.model
+    return {model.names[joint]: float(importer.q0[model.joints[joint].idx_q])
+            for leg in importer.legs for joint in leg.joints}
+
+
 def _toml_value(value) -> str:
     """One TOML value; numeric vectors and matrices inline (``[1.0, 2.0, 3.0]``)."""
     import tomli_w
@@ -712,7 +738,7 @@ def robot_toml(derivation: Derivation) -> str:
     import tomllib
 
     robot = derivation.robot
-    data = robot.model_dump(mode="json")
+    data = robot.model_dump(mode="json", exclude_none=True)
     radii = ", ".join(f"{k} {v:g} m" for k, v in derivation.foot_radius.items())
     lines = [
         f"# {robot.name}: single-rigid-body parameters generated by `ciplan robot import`.",
