@@ -103,7 +103,10 @@ def foothold_bounds(terrain: Terrain, states: np.ndarray, modes: np.ndarray, max
     for foot, first, end in stance_phases(modes):
         rows = LAYOUT.foot(foot, LAYOUT.foot_position)
         knots = slice(first + 1, end + 1)
-        x, y = states[rows.start:rows.start + 2, knots].mean(axis=1)
+        # where the stance stands: the start itself for a stance from the start, else the
+        # mean over its knots (a foot at rest stands still; a solve that stalled may not)
+        stands = slice(0, 1) if first == 0 else knots
+        x, y = states[rows.start:rows.start + 2, stands].mean(axis=1)
         cell = foothold_cell(terrain, float(x), float(y), max_slope)
         for offset, side in enumerate(cell):
             lo, hi = held_interval(*side, edge_margin)

@@ -250,6 +250,26 @@ class RefinementProblem(EulerTask):
             self.builder.set_bounds("Z", lb=modes.T, ub=modes.T)
 
 
+def motion_schedule(states_after: np.ndarray, forces: np.ndarray, robot, terrain: Terrain,
+                    swing_height: float, constraints) -> np.ndarray:
+    """The valid schedule (33) closest to what the feet do (``closest_valid_schedule``).
+
+    ``states_after`` (N, nx): the state at the end of each step, where (28) and (29) act;
+    ``forces`` (N, 4): each foot's vertical force on the step, N. A step costs as stance
+    what the foot is doing against it, gap/(h/2) + horizontal speed/(v_limit/2), and as swing
+    the load it carries, f/(m·g/2), each capped at 1 (h = ``swing_height``, m).
+    """
+    n = len(states_after)
+    feet = states_after[:, LAYOUT.foot_position].reshape(n, 4, 3)
+    velocities = states_after[:, LAYOUT.foot_velocity].reshape(n, 4, 3)
+    gaps = terrain.gap(feet)
+    speeds = np.abs(velocities[..., :2]).max(axis=2)
+    stance_cost = np.minimum(1.0, np.clip(gaps, 0.0, None) / (swing_height / 2)
+                             + speeds / (robot.max_foot_velocity / 2))
+    swing_cost = np.minimum(1.0, np.clip(forces, 0.0, None) / (robot.weight / 2))
+    return closest_valid_schedule(stance_cost, swing_cost, constraints)
+
+
 def initial_modes(discovery: Trajectory, times: np.ndarray, robot, settings: RefinementSettings,
                   terrain: Terrain, swing_height: float) -> np.ndarray:
     """Z (N, 4) for the first MR solve, by ``settings.mode_init``.
@@ -274,17 +294,9 @@ def initial_modes(discovery: Trajectory, times: np.ndarray, robot, settings: Ref
     forces = discovery.input(middles)[:, LAYOUT.foot_force].reshape(n, 4, 3)[..., 2]
     if settings.mode_init == "discovery_schedule":
         # the foot at the end of the step, where (28) and (29) act
-        states = discovery.state(times[1:])
-        feet = states[:, LAYOUT.foot_position].reshape(n, 4, 3)
-        velocities = states[:, LAYOUT.foot_velocity].reshape(n, 4, 3)
-        gaps = terrain.gap(feet)
-        speeds = np.abs(velocities[..., :2]).max(axis=2)
-        stance_cost = np.minimum(1.0, np.clip(gaps, 0.0, None) / (swing_height / 2)
-                                 + speeds / (robot.max_foot_velocity / 2))
-        swing_cost = np.minimum(1.0, np.clip(forces, 0.0, None) / (robot.weight / 2))
         dt = times[1] - times[0]
-        return closest_valid_schedule(stance_cost, swing_cost,
-                                      mode_constraints(n, robot, dt, settings))
+        return motion_schedule(discovery.state(times[1:]), forces, robot, terrain, swing_height,
+                               mode_constraints(n, robot, dt, settings))
     contact = forces > settings.mode_init_threshold * robot.weight
     # A swing cut short by the stance required at either end cannot be lengthened once the
     # modes are nearly binary (ε-orthogonality keeps them near 0 or 1): drop it from the start.
@@ -422,10 +434,13 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
                 # (20-40 s more), so the caller's retry policy takes over.
                 return result(values, relaxed_modes)
             # Off level ground a failed ε solve is mostly one that stalled at a kink of the
-            # terrain (see footholds.py): the valid schedule closest to its modes, with the
-            # footholds fixed to smooth cells, is a smooth problem worth solving.
-            modes = closest_valid_schedule(1.0 - relaxed_modes, relaxed_modes,
-                                           relaxed.mode_constraints)
+            # terrain (see footholds.py): the valid schedule closest to what its feet do
+            # (not to its relaxed modes, which a stalled solve leaves inconsistent with the
+            # motion: a "stance" whose foot slides), with the footholds fixed to smooth cells,
+            # is a smooth problem worth solving.
+            forces = values["U"][LAYOUT.foot_force][2::3].T
+            modes = motion_schedule(values["X"][:, 1:].T, forces, model.robot, terrain,
+                                    costs.swing_height, relaxed.mode_constraints)
         else:
             modes = np.round(relaxed_modes)
             nearly_binary = np.abs(relaxed_modes - modes).max() <= BINARY_TOLERANCE
@@ -447,7 +462,8 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
     build_time = fixed.fresh_build_time
     while True:
         if hold:
-            fixed.hold_footholds(foothold_bounds(terrain, values["X"], modes, max_slope))
+            fixed.hold_footholds(foothold_bounds(terrain, values["X"], modes, max_slope,
+                                                 edge_margin=model.robot.foot_radius))
         if progress:
             progress("MR: fixed-mode re-solve" + (", footholds held" if hold else ""))
         # from a relaxed solution: start with a small barrier parameter

@@ -56,6 +56,9 @@ class Robot(BaseModel):
     max_foot_vertical_velocity: float = Field(gt=0, description="vertical foot speed limit, m/s")
     min_swing_duration: float = Field(gt=0, description="shortest swing phase, s")
     min_stance_duration: float = Field(gt=0, description="shortest stance phase, s")
+    foot_radius: float = Field(0.0, ge=0, description="radius of the feet's contact spheres, m "
+                               "(0: point feet); off level ground a foothold keeps this far from "
+                               "the terrain's edges")
     urdf: str = Field("", description="the full robot's URDF: a path inside example-robot-data's "
                                       "robots folder, or a file path (empty: SRB only)")
     srdf: str = Field("", description="its SRDF (with the standing state, srdf_state), same "

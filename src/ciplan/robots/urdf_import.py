@@ -541,6 +541,7 @@ class _Importer:
             "max_foot_vertical_velocity": vertical_speed,
             "min_swing_duration": swing,
             "min_stance_duration": swing,
+            "foot_radius": round(max(leg.radius for leg in self.legs), 5),
             "urdf": urdf,
             "srdf": srdf,
             "foot_frames": [leg.frame for leg in self.legs],
