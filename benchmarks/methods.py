@@ -30,20 +30,27 @@ import numpy as np
 
 import ciplan
 from ciplan.contact import TANGENT_LABELS, ContactConditions
-from ciplan.costs import N_GOAL, N_REF
 from ciplan.discovery import discover
 from ciplan.discovery.initialization import periodic_guess
-from ciplan.discovery.problem import ipopt_options
 from ciplan.goal import Goal
-from ciplan.model.srb import LAYOUT, SRBModel, unpack_input, unpack_state
+from ciplan.model.srb import (
+    INPUT_LABELS,
+    LAYOUT,
+    STATE_LABELS,
+    SRBModel,
+    unpack_input,
+    unpack_state,
+)
 from ciplan.pipeline import default_planner, discovery_contact
 from ciplan.plan import Plan
 from ciplan.refinement import refine
-from ciplan.refinement.problem import (EulerTask, add_dynamics_and_limits,
-                                       add_kinematics_and_costs, step_count)
+from ciplan.refinement.problem import add_dynamics_and_limits, add_kinematics_and_costs, step_count
 from ciplan.robots import FOOT_NAMES, Robot, load_robot
-from ciplan.settings import DiscoverySettings, PlannerSettings, RefinementSettings, SolverSettings
+from ciplan.settings import CostSettings, PlannerSettings, RefinementSettings, SolverSettings
+from ciplan.solver import ipopt_options, warm_start_options
+from ciplan.task import TaskParameters
 from ciplan.terrain import FlatGround, Terrain
+from ciplan.transcription.forward_euler import ForwardEuler
 from ciplan.transcription.nlp import NLPBuilder
 
 METHODS = ("pipeline", "posa", "mr_periodic", "md_only", "mr_no_modes", "trot")
@@ -120,7 +127,7 @@ def _discovery_for(goal, robot, model, x0, terrain, settings: PlannerSettings, s
         md_stages = [s for s in pipeline_plan.stages if s["stage"] == "MD"]
         return (md_stages, discovery_of(pipeline_plan), pipeline_plan.discovery["contact"],
                 pipeline_plan.t)
-    md = discover(model, terrain, x0, goal, settings.discovery, settings.solver, seed,
+    md = discover(model, terrain, x0, goal, settings.discovery, settings.costs, settings.solver, seed,
                   problems=_problems(robot))
     times = np.linspace(0.0, goal.horizon, step_count(goal.horizon, settings.refinement) + 1)
     return (_stage_dicts(md.stages, "MD"), md.trajectory,
@@ -133,7 +140,7 @@ def _stage_dicts(stats_list, stage: str) -> list[dict]:
 
 # ---- Posa-style contact-implicit TO ---------------------------------------------------------
 
-class ComplementarityProblem(EulerTask):
+class ComplementarityProblem:
     """The MR transcription (forward Euler, same bounds, constraints and costs) with the
     contact modes replaced by complementarity on the forces (Posa et al. style):
 
@@ -144,25 +151,22 @@ class ComplementarityProblem(EulerTask):
     """
 
     def __init__(self, model: SRBModel, terrain: Terrain, horizon: float,
-                 settings: RefinementSettings, costs: DiscoverySettings, solver: SolverSettings):
+                 settings: RefinementSettings, costs: CostSettings, solver: SolverSettings):
         start = time.perf_counter()
         robot = model.robot
         self.model, self.terrain = model, terrain
         N = step_count(horizon, settings)
-        self.n_steps, self.dt = N, horizon / N
-        self.times = np.linspace(0.0, horizon, N + 1)
-        dt = self.dt
         builder = NLPBuilder()
         self.builder = builder
-        X = builder.variable("X", LAYOUT.nx, N + 1)
-        U = builder.variable("U", LAYOUT.nu, N)
+        euler = ForwardEuler(builder, model.f_dt, N, horizon, STATE_LABELS, INPUT_LABELS)
+        self.n_steps, self.dt, self.times = N, euler.dt, euler.times
+        U = euler.U
         self.epsilon = builder.parameter("epsilon", 1, 1, POSA_EPSILONS[0])
-        self.reference = builder.parameter("reference", N_REF, N)
-        self.goal_parameter = builder.parameter("goal", N_GOAL, 1)
+        self.task = TaskParameters(builder, model, self.times[:-1])
         contact = ContactConditions(robot, terrain)
 
         # the same limits, dynamics and friction as MR
-        X_next = add_dynamics_and_limits(builder, model, terrain, contact, X, U, dt)
+        X_next = add_dynamics_and_limits(builder, model, terrain, contact, euler)
         normal = contact.normal_force.map(N)(U, X_next) / robot.weight
         gap = contact.gap.map(N)(X_next)
         builder.constraint("complementarity_gap", normal * gap - self.epsilon, lb=-np.inf,
@@ -173,20 +177,22 @@ class ComplementarityProblem(EulerTask):
                            lb=-np.inf, ub=0.0, grid="step", labels=TANGENT_LABELS)
         builder.constraint("complementarity_slip_neg", -normal_tangent * slip - self.epsilon,
                            lb=-np.inf, ub=0.0, grid="step", labels=TANGENT_LABELS)
-        add_kinematics_and_costs(builder, model, contact, costs, X, U, dt, self.reference,
-                                 self.goal_parameter)
+        add_kinematics_and_costs(builder, model, contact, costs, euler, self.task)
         builder.build(ipopt_options(solver))
         self.build_time = time.perf_counter() - start
+
+    def set_task(self, x0: np.ndarray, goal: Goal) -> None:
+        self.task.set(x0, goal, self.terrain)
 
 
 def solve_posa(model, terrain, x0, goal, guess, settings: PlannerSettings, problems: dict,
                epsilons=POSA_EPSILONS):
     """ε continuation of the complementarity problem from the periodic guess; warm-started."""
-    key = ("posa", goal.horizon, settings.refinement, settings.discovery, settings.solver)
+    key = ("posa", goal.horizon, settings.refinement, settings.costs, settings.solver)
     fresh = key not in problems
     if fresh:
         problems[key] = ComplementarityProblem(model, terrain, goal.horizon, settings.refinement,
-                                               settings.discovery, settings.solver)
+                                               settings.costs, settings.solver)
     problem = problems[key]
     problem.set_task(x0, goal)
     times = problem.times
@@ -194,9 +200,7 @@ def solve_posa(model, terrain, x0, goal, guess, settings: PlannerSettings, probl
     stages, multipliers = [], None
     for j, epsilon in enumerate(epsilons):
         problem.builder.set_parameter("epsilon", epsilon)
-        overrides = ({"warm_start_init_point": "yes", "mu_init": 1e-5,
-                      "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6}
-                     if j > 0 else None)
+        overrides = warm_start_options(mu_init=1e-5) if j > 0 else None
         values, stats, multipliers = problem.builder.solve(
             f"Posa (ε={epsilon:g})", values, multipliers if j > 0 else None, overrides)
         stats.build_time = problem.build_time if (j == 0 and fresh) else 0.0
@@ -257,7 +261,7 @@ def _run(method, goal, robot_name, settings, seed, pipeline_plan) -> MethodRun:
             return MethodRun(method, plan, md_stages, wall_time=md_time,
                              note="MD solution of the pipeline run, sampled on the MR grid")
         variant = no_mode_constraints(settings)
-        mr = refine(model, terrain, x0, goal, discovery, variant.refinement, variant.discovery,
+        mr = refine(model, terrain, x0, goal, discovery, variant.refinement, variant.costs,
                     variant.solver, problems=_problems(robot))
         stages = md_stages + _stage_dicts(mr.stages, "MR")
         plan = _plan_from_arrays(mr.times, mr.states, mr.inputs, mr.modes, robot, goal, terrain,
@@ -266,7 +270,7 @@ def _run(method, goal, robot_name, settings, seed, pipeline_plan) -> MethodRun:
                          note="MD of the pipeline run (its time included)")
     guess = periodic_guess(model, x0, goal, settings.discovery, seed)
     if method == "mr_periodic":
-        mr = refine(model, terrain, x0, goal, guess, settings.refinement, settings.discovery,
+        mr = refine(model, terrain, x0, goal, guess, settings.refinement, settings.costs,
                     settings.solver, problems=_problems(robot))
         stages = _stage_dicts(mr.stages, "MR")
         plan = _plan_from_arrays(mr.times, mr.states, mr.inputs, mr.modes, robot, goal, terrain,

@@ -39,7 +39,7 @@ settings = PlannerSettings()
 # 3. Stage MD, motion discovery: Hermite-Simpson collocation with soft contact physics. No
 #    contact schedule is given; the feet find one by themselves (a soft penalty pays for force
 #    on a foot in the air and for a loaded foot that slides).
-md = discover(model, terrain, x0, goal, settings.discovery, settings.solver)
+md = discover(model, terrain, x0, goal, settings.discovery, settings.costs, settings.solver)
 for stage in md.stages:
     print(f"3. {stage.name}: {stage.status}, {stage.iterations} iterations")
 
@@ -48,13 +48,13 @@ for stage in md.stages:
 n_steps = step_count(goal.horizon, settings.refinement)
 times = np.linspace(0.0, goal.horizon, n_steps + 1)
 schedule = initial_modes(md.trajectory, times, robot, settings.refinement, terrain,
-                         settings.discovery.swing_height)
+                         settings.costs.swing_height)
 print("4. the schedule MR starts from (█ stance, · swing):")
 print(gait_ascii(schedule > 0.5, times))
 
 # 5. Stage MR, motion refinement: forward Euler, hard contact physics gated by relaxed modes
 #    z ∈ [0, 1] (big-M), and z(1 − z) ≤ ε driven down until the modes are binary.
-mr = refine(model, terrain, x0, goal, md.trajectory, settings.refinement, settings.discovery,
+mr = refine(model, terrain, x0, goal, md.trajectory, settings.refinement, settings.costs,
             settings.solver)
 for stage in mr.stages:
     print(f"5. {stage.name}: {stage.status}, {stage.iterations} iterations")

@@ -140,6 +140,22 @@ def test_unknown_settings_key_suggests_the_closest(key, suggestion):
         settings_from_dict({table: {name: 1}})
 
 
+@pytest.mark.parametrize("key, new_key", [
+    ("discovery.w_terminal", "costs.w_terminal"),
+    ("discovery.swing_height", "costs.swing_height"),
+])
+def test_a_moved_settings_key_names_its_new_place(key, new_key):
+    from ciplan.errors import InputError
+    from ciplan.settings import settings_from_dict
+
+    table, _, name = key.partition(".")
+    with pytest.raises(InputError, match=f"unknown key '{key}' \\(moved to '{new_key}'\\)"):
+        settings_from_dict({table: {name: 1.0}})
+    new_table, _, new_name = new_key.partition(".")
+    assert getattr(getattr(settings_from_dict({new_table: {new_name: 1.0}}), new_table),
+                   new_name) == 1.0
+
+
 def test_batch_cluster_has_no_dashboard_and_no_port_warning():
     """A second cluster on the machine (port 8787 taken) starts without a warning."""
     import socket

@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 
 from ciplan.contact import ContactConditions
-from ciplan.costs import goal_vector, reference_columns, regularization, terminal
+from ciplan.costs import regularization, terminal
 from ciplan.goal import make_goal
 from ciplan.model.srb import LAYOUT, SRBModel
 from ciplan.robots import load_robot
-from ciplan.settings import DiscoverySettings
+from ciplan.settings import CostSettings
+from ciplan.task import goal_vector, reference_columns
 from ciplan.terrain import FlatGround, Ramp, Terrain
 
 TERRAINS = {"flat": FlatGround(),
@@ -40,7 +41,7 @@ def reference_state(model, column: np.ndarray, terrain) -> np.ndarray:
 
 @pytest.mark.parametrize("name", TERRAINS)
 def test_regularization_vanishes_at_the_reference_and_only_there(model, name):
-    terrain, settings = TERRAINS[name], DiscoverySettings()
+    terrain, settings = TERRAINS[name], CostSettings()
     goal = make_goal(0.8, -0.3, 0.6, horizon=2.0)
     times = np.linspace(0.0, 2.0, 9)
     x0 = model.nominal_state(terrain=terrain)
@@ -61,7 +62,7 @@ def test_regularization_vanishes_at_the_reference_and_only_there(model, name):
 
 @pytest.mark.parametrize("name", TERRAINS)
 def test_terminal_cost_vanishes_standing_at_the_goal(model, name):
-    terrain, settings = TERRAINS[name], DiscoverySettings()
+    terrain, settings = TERRAINS[name], CostSettings()
     gap = ContactConditions(model.robot, terrain).gap
     x0 = model.nominal_state(terrain=terrain)
     for goal in (make_goal(0.8, -0.3, 0.6), make_goal(-0.5, 0.2, None)):

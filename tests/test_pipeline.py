@@ -80,7 +80,7 @@ def test_discovery_reaches_the_goal_with_the_soft_contact_violations_refinement_
     robot = load_robot("anymal_c")
     model, settings, goal = SRBModel(robot), PlannerSettings(), make_goal(1.0, 0.0, 0.0, 2.0)
     result = discover(model, FlatGround(), model.nominal_state(), goal, settings.discovery,
-                      settings.solver, seed=0)
+                      settings.costs, settings.solver, seed=0)
     assert result.success, result.stages[-1].status
     times = np.linspace(0.0, 2.0, 51)
     arrays = {**unpack_state(result.trajectory.state(times)),

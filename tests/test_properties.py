@@ -39,6 +39,7 @@ from ciplan.verify import verify
 # --- random settings ---------------------------------------------------------------------------
 
 FIELDS = {table: list(model.model_fields) for table, model in (
+    ("costs", PlannerSettings.model_fields["costs"].annotation),
     ("discovery", PlannerSettings.model_fields["discovery"].annotation),
     ("refinement", PlannerSettings.model_fields["refinement"].annotation),
     ("solver", PlannerSettings.model_fields["solver"].annotation))}

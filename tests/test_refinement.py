@@ -29,7 +29,7 @@ def setup():
 
 def run(setup, settings: PlannerSettings, **kwargs):
     model, x0, goal, problems = setup
-    return refine(model, FlatGround(), x0, goal, None, settings.refinement, settings.discovery,
+    return refine(model, FlatGround(), x0, goal, None, settings.refinement, settings.costs,
                   settings.solver, problems=problems, **kwargs)
 
 
@@ -90,7 +90,7 @@ def test_fix_modes_sets_and_frees_the_mode_bounds(setup):
     model, x0, goal, _ = setup
     settings = PlannerSettings()
     problem = RefinementProblem(model, FlatGround(), goal.horizon, settings.refinement,
-                                settings.discovery, settings.solver)
+                                settings.costs, settings.solver)
     modes = np.ones((problem.n_steps, 4))
     modes[3:8, RH] = 0.0
     problem.fix_modes(modes)
@@ -127,7 +127,7 @@ def test_md_to_mr_hand_off_turns_the_discovered_motion_into_a_valid_schedule(set
     settings = PlannerSettings()
     times = np.linspace(0.0, 2.0, 51)  # the MR grid of a 2 s horizon (0.04 s steps)
     modes = initial_modes(discovery, times, model.robot, settings.refinement, FlatGround(),
-                          settings.discovery.swing_height)
+                          settings.costs.swing_height)
     expected = np.ones((50, 4))
     expected[15:24, LF] = 0.0
     np.testing.assert_array_equal(modes, expected)

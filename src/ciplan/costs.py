@@ -1,46 +1,19 @@
 """Cost terms shared by both stages: regularization L_reg (9) and terminal cost L_f (8).
 
-The reference x_ref is the linear interpolation of the commanded quantities (base x, y and
-yaw) from the start to the goal, and the robot standing on the terrain there
-(``SRBModel.standing_pose``: nominal stance, base height and attitude following the terrain).
-It is one column per time point of ``N_REF`` rows: [base x, y, yaw, base v_x, v_y, yaw rate,
-foot x-y of LH, RH, LF, RF, base z, pitch, roll].
+Both measure the motion against the task's reference and goal columns (``ciplan.task``:
+``N_REF`` and ``N_GOAL`` rows), weighted by ``CostSettings``.
 """
 
 from __future__ import annotations
 
 import casadi as ca
-import numpy as np
 
-from ciplan.discovery.initialization import reference_pose
-from ciplan.goal import Goal
 from ciplan.model.srb import LAYOUT, SRBModel
-from ciplan.settings import DiscoverySettings
-from ciplan.terrain import Terrain
-
-N_REF = 17
-N_GOAL = 7
+from ciplan.settings import CostSettings
+from ciplan.task import N_REF
 
 
-def reference_columns(model: SRBModel, x0: np.ndarray, goal: Goal, times: np.ndarray,
-                      terrain: Terrain | None = None) -> np.ndarray:
-    """The reference (N_REF, len(times)) for a task."""
-    ref = reference_pose(model, x0, goal, times, terrain)
-    return np.concatenate([ref["xy"], ref["yaw"][:, None], ref["velocity_xy"],
-                           ref["yaw_rate"][:, None], ref["feet_xy"].reshape(-1, 8),
-                           ref["base_z"][:, None], ref["pitch_roll"]], axis=1).T
-
-
-def goal_vector(model: SRBModel, x0: np.ndarray, goal: Goal,
-                terrain: Terrain | None = None) -> list[float]:
-    """The goal as a parameter column: x, y, yaw, yaw commanded (0 or 1), and the standing base
-    height (m), pitch and roll (rad) there (``SRBModel.standing_pose``)."""
-    ref = reference_pose(model, x0, goal, np.array([goal.horizon]), terrain)
-    return [goal.x, goal.y, goal.yaw or 0.0, float(goal.yaw_commanded), float(ref["base_z"][0]),
-            *map(float, ref["pitch_roll"][0])]
-
-
-def regularization(model: SRBModel, s: DiscoverySettings) -> ca.Function:
+def regularization(model: SRBModel, s: CostSettings) -> ca.Function:
     """L_reg(x, u, u̇, ref) per unit time (eq. 9)."""
     robot, L = model.robot, LAYOUT
     x, u, ud = ca.SX.sym("x", L.nx), ca.SX.sym("u", L.nu), ca.SX.sym("ud", L.nu)
@@ -65,7 +38,7 @@ def regularization(model: SRBModel, s: DiscoverySettings) -> ca.Function:
     return ca.Function("L_reg", [x, u, ud, ref], [cost])
 
 
-def terminal(model: SRBModel, s: DiscoverySettings, x_final, goal, gap: ca.Function) -> ca.MX:
+def terminal(model: SRBModel, s: CostSettings, x_final, goal, gap: ca.Function) -> ca.MX:
     """L_f (eq. 8): base pose and velocities to the goal at rest, feet on the ground (gap φ,
     a Function of the state) and still."""
     L = LAYOUT

@@ -54,14 +54,17 @@ def _field_part(part) -> str:
     return short_repr(part, 30)
 
 
-def validation_message(error, origin: str, model=None, reference: str = "") -> str:
+def validation_message(error, origin: str, model=None, reference: str = "",
+                       moved: dict[str, str] | None = None) -> str:
     """One line naming the first invalid field of a pydantic ``ValidationError`` and its value.
 
     ``origin: field 'solver.tolerance': Input should be a finite number (got nan)``; the value
     is left out when it is a whole table (a dict), and cut when it is long. An unknown key of
     ``model`` (the validated pydantic model class) reads ``origin: unknown key
     'solver.max_iteration' (did you mean 'solver.max_iterations'?)``, followed by
-    ``reference`` (where every known key is listed).
+    ``reference`` (where every known key is listed); a key of an earlier version that
+    ``moved`` (old dotted key → new) names reads ``... unknown key 'discovery.w_yaw' (moved to
+    'costs.w_yaw')``.
     """
     problems = error.errors(include_url=False)
     if not problems:
@@ -71,7 +74,7 @@ def validation_message(error, origin: str, model=None, reference: str = "") -> s
     if model is not None and first.get("type") == "extra_forbidden":
         from ciplan.settings_reference import suggestion
 
-        hint = suggestion(model, tuple(first.get("loc", ())))
+        hint = suggestion(model, tuple(first.get("loc", ())), moved or {})
         more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
         return f"{origin}: unknown key '{field}'{hint}{more}{reference}"
     value = first.get("input")

@@ -295,15 +295,15 @@ class Planner:
         discovery = None
         stages = []
         if modes is None and start == "discovery":
-            md = discover(model, terrain, x0, goal, settings.discovery, settings.solver, seed,
-                          problems=cache, progress=progress, monitor=monitor)
+            md = discover(model, terrain, x0, goal, settings.discovery, settings.costs, settings.solver,
+                          seed, problems=cache, progress=progress, monitor=monitor)
             discovery = md.trajectory
             stages += [dict(s.to_dict(), stage="MD") for s in md.stages]
             start_trajectory = discovery
         else:  # the periodic fallback and a fixed gait (base interpolated to the goal)
             start_trajectory = periodic_guess(model, x0, goal, settings.discovery, seed, terrain)
         mr = refine(model, terrain, x0, goal, start_trajectory, settings.refinement,
-                    settings.discovery, settings.solver, problems=cache, given_modes=modes,
+                    settings.costs, settings.solver, problems=cache, given_modes=modes,
                     progress=progress, monitor=monitor)
         stages += [dict(s.to_dict(), stage="MR") for s in mr.stages]
 

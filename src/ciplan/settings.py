@@ -1,15 +1,22 @@
 """Typed, frozen, documented settings of the planner (SI units), loadable from TOML.
 
-A config file has up to three tables, each optional, each field optional::
+A config file has up to four tables, each optional, each field optional: the settings both
+stages share, then those of each stage::
 
+    [costs]                # cost weights of both stages
+    w_terminal = 1000.0
     [discovery]            # stage MD
     knot_interval = 0.08
     [refinement]           # stage MR
     dt = 0.04
-    [solver]
+    [solver]               # IPOPT, for every solve
     max_iterations = 3000
 
-Unknown keys, wrong types and NaN/infinite numbers are rejected with the field's name.
+Unknown keys, wrong types and NaN/infinite numbers are rejected with the field's name; a key
+that moved to another table is rejected with its new place (``MOVED_KEYS``).
+
+Descriptions give a setting's meaning and unit; why a default is what it is (the
+measurements behind it) is written in a comment beside the field.
 """
 
 from __future__ import annotations
@@ -25,23 +32,10 @@ from ciplan.errors import InputError, short_repr, validation_message
 _STRICT = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
-class DiscoverySettings(BaseModel):
-    """Stage MD (paper Sec. V-A): Hermite-Simpson collocation with soft contact physics."""
+class CostSettings(BaseModel):
+    """Weights of the costs both stages share: regularization L_reg (9) and terminal cost L_f (8)."""
 
     model_config = _STRICT
-    knot_interval: float = Field(
-        0.2, gt=0, description="target time between knots, s. The discovered gait inherits the "
-        "period of the initial pattern (one phase per knot interval): 0.2 s makes its phases as "
-        "long as the shortest swing that the refinement allows; 0.08 s gave ~6 Hz one-interval "
-        "phases that the refinement could not turn into a valid gait (measured: local "
-        "infeasibility), and 2.5x the problem size")
-    noise_std: float = Field(1e-3, ge=0, description="std of the Gaussian noise of the initial guess (SI units)")
-    init_force_bump: float = Field(
-        0.5, gt=0, description="height of the periodic normal-force bulges of the initial guess, "
-        "in m·g per foot (knot slopes ±4·bump/h)")
-    init_height_bump: float = Field(
-        0.05, gt=0, description="height of the periodic foot-height bulges of the initial guess, m")
-    # --- regularization L_reg (9) and terminal cost L_f (8)
     w_base_xy: float = Field(50.0, ge=0, description="weight on base x-y error to the linear reference, 1/(m² s)")
     w_base_height: float = Field(50.0, ge=0, description="weight on CoM height error to nominal, 1/(m² s)")
     w_yaw: float = Field(20.0, ge=0, description="weight on yaw error to the linear reference, 1/(rad² s)")
@@ -58,6 +52,29 @@ class DiscoverySettings(BaseModel):
     w_terminal_foot_height: float = Field(
         1e4, ge=0, description="terminal weight on foot heights, 1/m²: without it the discovery "
         "stage ends with feet in the air, which no stance-at-end refinement can repair")
+    swing_height: float = Field(
+        0.08, gt=0, description="h_nominal: desired swing foot height, m (the target of the "
+        "discovery stage's ground-clearance cost; the refinement's mode initialization "
+        "measures foot heights against it)")
+
+
+class DiscoverySettings(BaseModel):
+    """Stage MD (paper Sec. V-A): Hermite-Simpson collocation with soft contact physics."""
+
+    model_config = _STRICT
+    # The discovered gait inherits the period of the initial pattern (one phase per knot
+    # interval): 0.2 s makes its phases as long as the shortest swing that the refinement
+    # allows; 0.08 s gave ~6 Hz one-interval phases that the refinement could not turn into a
+    # valid gait (measured: local infeasibility), and 2.5x the problem size.
+    knot_interval: float = Field(
+        0.2, gt=0, description="target time between knots, s (the discovered gait inherits one "
+        "phase per knot interval from the initial pattern)")
+    noise_std: float = Field(1e-3, ge=0, description="std of the Gaussian noise of the initial guess (SI units)")
+    init_force_bump: float = Field(
+        0.5, gt=0, description="height of the periodic normal-force bulges of the initial guess, "
+        "in m·g per foot (knot slopes ±4·bump/h)")
+    init_height_bump: float = Field(
+        0.05, gt=0, description="height of the periodic foot-height bulges of the initial guess, m")
     # --- contact physics L_CP (10), ground clearance L_GC (11)
     w_contact: tuple[float, ...] = Field(
         (1e3, 1e4, 1e5), min_length=1,
@@ -67,40 +84,39 @@ class DiscoverySettings(BaseModel):
     w_clearance: float = Field(1.0, ge=0, description="weight of the ground-clearance barrier, 1/s")
     clearance_gate_scale: float = Field(0.01, gt=0, description="a of g(−f_N) in L_GC, in m·g")
     clearance_gate_offset: float = Field(-2.0, description="b of g(−f_N) in L_GC")
-    swing_height: float = Field(0.08, gt=0, description="h_nominal: desired swing foot height, m")
     barrier_relaxation: float = Field(0.05, gt=0, description="δ of the relaxed log barrier, m")
     terrain_smoothing: tuple[float, ...] = Field(
         (0.02, 0.005, 0.001, 0.0), min_length=1,
         description="σ of the terrain that discovery sees, m: the softplus width of the edge "
         "corners (0: the terrain as written), first for the preliminary sub-stage, then one "
-        "per main solve of the w_contact continuation (the last repeats). A smooth terrain "
-        "lets the solver feel a step or a gap before a foot reaches it; sharpening it to the "
-        "terrain as written keeps the discovered footholds off the steep edge ramps, where "
-        "refinement (which sees the terrain as written) cannot load a foot. Level ground is "
+        "per main solve of the w_contact continuation (the last repeats); level ground is "
         "never smoothed")
+    # A smooth terrain lets the solver feel a step or a gap before a foot reaches it;
+    # sharpening it to the terrain as written keeps the discovered footholds off the steep
+    # edge ramps, where refinement (which sees the terrain as written) cannot load a foot.
     # --- preliminary sub-stage
     preliminary_limit_factor: float = Field(2.0, ge=1, description="factor on f_N,limit and v_limit in the preliminary sub-stage")
+    # The paper's reading; with hard collocation the preliminary solve wandered off, base
+    # 11 m up, in 500 iterations.
     preliminary_soft_dynamics: bool = Field(
-        True, description="also soften the collocation constraints in the preliminary sub-stage "
-        "(the paper's reading; with hard collocation the preliminary solve wandered off, "
-        "base 11 m up, in 500 iterations)")
+        True, description="also soften the collocation constraints in the preliminary sub-stage")
     preliminary_max_iterations: int = Field(500, gt=0, description="IPOPT iteration cap of the preliminary sub-stage")
+    # A stiffer penalty leaves the preliminary solution closer to the dynamics, so the main
+    # sub-stage starts nearer its feasible set. Measured on the four goals of the issues (seed
+    # 0 / seed 1, MD median): 1e3 27.4 s (two preliminary solves at the 500 cap, one main
+    # sub-stage of 911 iterations), 1e4 13.5 / 12.1 s, 3e4 11.5 / 9.2 s, 1e5 22.1 s.
     w_soft_constraints: float = Field(
         3e4, gt=0, description="quadratic penalty weight of the collocation constraints in the "
         "preliminary sub-stage, on residuals in state units (rates times the knot interval), "
-        "1/(state unit)². A stiffer penalty leaves the preliminary solution closer to the "
-        "dynamics, so the main sub-stage starts nearer its feasible set. Measured on the "
-        "four goals of the issues (seed 0 / seed 1, MD median): 1e3 27.4 s (two preliminary "
-        "solves at the 500 cap, one main sub-stage of 911 iterations), 1e4 13.5 / 12.1 s, "
-        "3e4 11.5 / 9.2 s, 1e5 22.1 s")
+        "1/(state unit)²")
+    # Measured with the earlier collocation penalty of 1e3 on the 19 goals of
+    # benchmarks/goals.toml (every plan strict either way): 1e3 left feet ~5 cm outside the box
+    # on a backward walk, after which the main sub-stage was infeasible; MD → MR itself
+    # planned 15/19 goals with 1e3, 16/19 with 3e3, 18/19 with 1e4 (but not the default goal).
+    # With the collocation penalty at 3e4, 3e3 planned 18/19 by MD → MR.
     w_soft_kinematics: float = Field(
         3e3, gt=0, description="quadratic penalty weight of the kinematic box in the "
-        "preliminary sub-stage, 1/m². Measured with the earlier collocation penalty of 1e3 "
-        "on the 19 goals of benchmarks/goals.toml (every plan strict either way): 1e3 left "
-        "feet ~5 cm outside the box on a backward walk, after which the main sub-stage was "
-        "infeasible; MD → MR itself planned 15/19 goals with 1e3, 16/19 with 3e3, 18/19 with "
-        "1e4 (but not the default goal). With the collocation penalty at 3e4, 3e3 planned "
-        "18/19 by MD → MR")
+        "preliminary sub-stage, 1/m²")
 
 
 class RefinementSettings(BaseModel):
@@ -117,32 +133,33 @@ class RefinementSettings(BaseModel):
         "refinement.problem.initial_modes for the measurements behind the default)")
     mode_init_threshold: float = Field(0.05, gt=0, description="normal force threshold of the mode initialization, in m·g")
     epsilons: tuple[float, ...] = Field((1e-3, 1e-6), min_length=1, description="ε continuation of z(1 − z) ≤ ε (31)")
+    # 'auto': at ε = 1e-6 the big-M bounds already hold f_N, φ and slip far inside the
+    # verifier's tolerances, so the re-solve buys nothing measurable after a clean ε solve.
     fixed_mode_resolve: Literal["auto", "always", "never"] = Field(
         "auto", description="round the modes and re-solve the smooth problem that remains: "
-        "'auto' only when the last ε solve failed or left a mode farther than 1e-3 from 0 or 1 "
-        "(at ε = 1e-6 the big-M bounds already hold f_N, φ and slip far inside the verifier's "
-        "tolerances, so the re-solve buys nothing measurable)")
+        "'auto' only when the last ε solve failed or left a mode farther than 1e-3 from 0 or 1")
     stance_at_start: bool = Field(True, description="all feet in contact in the first interval")
     stance_at_end: bool = Field(True, description="all feet in contact in the last interval")
     min_feet_in_contact: int = Field(2, ge=0, le=4, description="fewest feet in contact at any step")
     min_phase_durations: bool = Field(True, description="enforce the robot's shortest swing and stance durations")
+    # Measured on the 19-goal suite with 0.08: MD → MR planned the same 16/19 goals, but fewer
+    # plans tracked in MuJoCo (8/13 against 11/13; the tracking controller lifts swing feet by
+    # its own bump), so it is off by default.
     swing_clearance_fraction: float = Field(
         0.0, ge=0, description="mid-swing ground clearance, as a fraction of the nominal base "
-        "height (0: off, the paper's formulation). Imposed through the modes (see "
-        "refinement/modes.py), against foot scuffing. Measured on the 19-goal suite with 0.08: "
-        "MD → MR planned the same 16/19 goals, but fewer plans tracked in MuJoCo (8/13 "
-        "against 11/13; the tracking controller lifts swing feet by its own bump), so it is "
-        "off by default")
+        "height (0: off, the paper's formulation), imposed through the modes against foot "
+        "scuffing (refinement/modes.py)")
     w_mode_switch: float = Field(1.0, ge=0, description="P of the switch cost L_FC (23), per switch")
+    # Measured: every MR solve that converged took at most 140 iterations; those that ended
+    # infeasible ran 270-1760 iterations (up to 270 s) before saying so, so the cap hands a
+    # hopeless start to the retry policy sooner.
     max_iterations: int = Field(
         400, gt=0, description="IPOPT iteration cap of each MR solve (and solver.max_iterations "
-        "if lower). Measured: every MR solve that converged took at most 140 iterations; "
-        "those that ended infeasible ran 270-1760 iterations (up to 270 s) before saying so, "
-        "so the cap hands a hopeless start to the retry policy sooner")
+        "if lower)")
 
 
 class SolverSettings(BaseModel):
-    """IPOPT and time limits of each solve."""
+    """IPOPT and time limits of each solve, both stages."""
 
     model_config = _STRICT
     max_iterations: int = Field(3000, gt=0, description="IPOPT iteration limit per solve")
@@ -151,24 +168,24 @@ class SolverSettings(BaseModel):
     constraint_tolerance: float = Field(1e-8, gt=0, description="IPOPT constr_viol_tol")
     linear_solver_ordering: Literal["metis", "amd", "auto"] = Field(
         "metis", description="MUMPS pivot ordering; METIS measured 2.8x cheaper per iteration than auto")
+    # With 'rigorous' and mumps_permuting_scaling 'off' the fixed trot on flat ground took 31
+    # and 29 IPOPT iterations on two goals where IPOPT's scaling took 300 and 346 (median wall
+    # ratio 2.1 over seven goals, benchmarks/results/speed.md), and the fixed trots onto a
+    # 0.1 m step, a raised floor and a 10° slope verified in 150, 39 and 116 (IPOPT's: 400,
+    # the cap, and not verified; 143; 67).
     mumps_scaling: Literal["auto", "none", "iterative", "rigorous"] = Field(
         "rigorous", description="MUMPS scaling of the KKT matrix, ICNTL(8) = 77 ('auto': "
         "MUMPS chooses, IPOPT's default), 0, 7 or 8 (row and column scaling, iterative or "
-        "its more rigorous variant). With 'rigorous' and mumps_permuting_scaling 'off' the "
-        "fixed trot on flat ground took 31 and 29 IPOPT iterations on two goals where "
-        "IPOPT's scaling took 300 and 346 (median wall ratio 2.1 over seven goals, "
-        "benchmarks/results/speed.md), and the fixed trots onto a 0.1 m step, a raised "
-        "floor and a 10° slope verified in 150, 39 and 116 (IPOPT's: 400, the cap, and not "
-        "verified; 143; 67)")
+        "its more rigorous variant)")
     mumps_permuting_scaling: Literal["auto", "off"] = Field(
         "off", description="MUMPS permuting scaling, ICNTL(6) = 7 ('auto', IPOPT's default) "
         "or 0; see mumps_scaling")
+    # 'adaptive' with nlp_scaling 'none' took fewer iterations on 6 of the 7 goals of
+    # benchmarks/speed.py (fixed trot median 27 against 32), but MD → MR lost the 4 s goal to
+    # the fallback, so both stay at IPOPT's defaults; either one alone was worse on
+    # (1, 1, π/2) in 3 s (MD main 331 → 689 and 547 iterations).
     mu_strategy: Literal["monotone", "adaptive"] = Field(
-        "monotone", description="IPOPT barrier parameter update (mu_strategy). 'adaptive' "
-        "with nlp_scaling 'none' took fewer iterations on 6 of the 7 goals of "
-        "benchmarks/speed.py (fixed trot median 27 against 32), but MD → MR lost the 4 s goal "
-        "to the fallback, so both stay at IPOPT's defaults; either one alone was worse on "
-        "(1, 1, π/2) in 3 s (MD main 331 → 689 and 547 iterations)")
+        "monotone", description="IPOPT barrier parameter update (mu_strategy)")
     nlp_scaling: Literal["gradient-based", "none"] = Field(
         "gradient-based", description="IPOPT NLP scaling (nlp_scaling_method); see "
         "mu_strategy. The gradient-based scaling only scales down, so with 'none' IPOPT's "
@@ -181,14 +198,21 @@ class PlannerSettings(BaseModel):
     """All settings of one planning run."""
 
     model_config = _STRICT
+    costs: CostSettings = CostSettings()
     discovery: DiscoverySettings = DiscoverySettings()
     refinement: RefinementSettings = RefinementSettings()
     solver: SolverSettings = SolverSettings()
 
 
+MOVED_KEYS = {f"discovery.{name}": f"costs.{name}" for name in CostSettings.model_fields}
+"""Keys of earlier versions that live in another table now (old key → new key): the cost
+weights both stages use moved from [discovery] to [costs]."""
+
+
 def _first_error(error: ValidationError, origin: str) -> InputError:
     return InputError(validation_message(
-        error, origin, PlannerSettings, "; 'ciplan config --defaults' lists every setting"))
+        error, origin, PlannerSettings, "; 'ciplan config --defaults' lists every setting",
+        MOVED_KEYS))
 
 
 def _as_tuples(value):

@@ -116,9 +116,13 @@ def markdown(values: BaseModel, title: str, intro: str) -> str:
     return "\n".join(lines)
 
 
-def suggestion(model: type[BaseModel], location: tuple) -> str:
+def suggestion(model: type[BaseModel], location: tuple, moved: dict[str, str] | None = None) -> str:
     """" (did you mean 'solver.max_iterations'?)" for an unknown key at ``location`` (the
-    key path of a validation error), or "" when no known key is close."""
+    key path of a validation error), " (moved to 'costs.w_yaw')" for a key that ``moved``
+    (old dotted key → new) names, or "" when no known key is close."""
+    dotted = ".".join(str(part) for part in location)
+    if moved and dotted in moved:
+        return f" (moved to '{moved[dotted]}')"
     *parents, key = [str(part) for part in location] or [""]
     for part in parents:
         field = model.model_fields.get(part)

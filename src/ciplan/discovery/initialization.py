@@ -19,9 +19,9 @@ from __future__ import annotations
 import numpy as np
 
 from ciplan.goal import Goal
-from ciplan.model.rotations import rotation_matrix
 from ciplan.model.srb import LAYOUT, SRBModel
 from ciplan.settings import DiscoverySettings
+from ciplan.task import reference_pose
 from ciplan.terrain import Terrain
 from ciplan.transcription.splines import HermiteSpline, Trajectory
 
@@ -38,32 +38,6 @@ def periodic_guess(model: SRBModel, x0: np.ndarray, goal: Goal, settings: Discov
     """``periodic_initial_guess`` on the MD knots of the goal's horizon (every start uses it)."""
     knots = np.linspace(0.0, goal.horizon, knot_count(goal.horizon, settings) + 1)
     return periodic_initial_guess(model, x0, goal, knots, settings, seed, terrain)
-
-
-def reference_pose(model: SRBModel, x0: np.ndarray, goal: Goal, t: np.ndarray,
-                   terrain: Terrain | None = None) -> dict:
-    """Linear interpolation of the commanded base quantities, and the rates that go with it.
-
-    Along the way the robot stands as ``SRBModel.standing_pose`` puts it on the terrain (None:
-    flat ground at height 0): feet on the terrain under their nominal stance, base height and
-    attitude following them, so the reference follows steps and slopes without any
-    task-specific knowledge.
-    """
-    horizon = goal.horizon
-    s = np.clip(t / horizon, 0.0, 1.0)[:, None]
-    start_xy = x0[LAYOUT.base_position][:2]
-    start_yaw = x0[LAYOUT.base_euler][0]
-    goal_yaw = goal.yaw if goal.yaw_commanded else start_yaw
-    xy = start_xy + s * (np.array([goal.x, goal.y]) - start_xy)
-    yaw = start_yaw + s[:, 0] * (goal_yaw - start_yaw)
-    velocity_xy = np.tile((np.array([goal.x, goal.y]) - start_xy) / horizon, (len(t), 1))
-    yaw_rate = np.full(len(t), (goal_yaw - start_yaw) / horizon)
-    poses = [model.standing_pose(xy[j], angle, terrain) for j, angle in enumerate(yaw)]
-    feet = np.array([pose[2] for pose in poses])
-    return {"xy": xy, "yaw": yaw, "velocity_xy": velocity_xy, "yaw_rate": yaw_rate,
-            "feet_xy": feet[..., :2], "feet_z": feet[..., 2],
-            "base_z": np.array([pose[0][2] for pose in poses]),
-            "pitch_roll": np.array([pose[1][1:] for pose in poses])}
 
 
 def periodic_initial_guess(model: SRBModel, x0: np.ndarray, goal: Goal, knot_times: np.ndarray,

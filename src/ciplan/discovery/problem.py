@@ -33,33 +33,18 @@ from ciplan.contact import (
     relaxed_log_barrier,
     smooth_step,
 )
-from ciplan.costs import N_GOAL, N_REF, goal_vector, reference_columns, regularization, terminal
+from ciplan.costs import regularization, terminal
 from ciplan.discovery.initialization import knot_count, periodic_initial_guess
 from ciplan.goal import Goal
 from ciplan.model.srb import INPUT_LABELS, LAYOUT, STATE_LABELS, SRBModel
 from ciplan.robots import FOOT_NAMES
-from ciplan.settings import DiscoverySettings, SolverSettings
+from ciplan.settings import CostSettings, DiscoverySettings, SolverSettings
+from ciplan.solver import ipopt_options, warm_start_options
+from ciplan.task import TaskParameters
 from ciplan.terrain import Terrain
 from ciplan.transcription.hermite_simpson import HermiteSimpson
 from ciplan.transcription.nlp import NLPBuilder, SolveMonitor, SolveStats
 from ciplan.transcription.splines import Trajectory
-
-
-MUMPS_SCALING = {"auto": 77, "none": 0, "iterative": 7, "rigorous": 8}
-"""MUMPS ICNTL(8) code of each ``solver.mumps_scaling`` choice."""
-
-
-def ipopt_options(solver: SolverSettings, **overrides) -> dict:
-    ordering = {"metis": 5, "amd": 0, "auto": 7}[solver.linear_solver_ordering]
-    options = {"max_iter": solver.max_iterations, "max_wall_time": solver.max_wall_time,
-               "tol": solver.tolerance, "constr_viol_tol": solver.constraint_tolerance,
-               "mumps_pivot_order": ordering,
-               "mumps_scaling": MUMPS_SCALING[solver.mumps_scaling],
-               "mumps_permuting_scaling": {"auto": 7, "off": 0}[solver.mumps_permuting_scaling],
-               "mu_strategy": solver.mu_strategy, "nlp_scaling_method": solver.nlp_scaling,
-               "print_level": solver.print_level, "sb": "yes"}
-    options.update(overrides)
-    return {"ipopt": options}
 
 
 @dataclass
@@ -76,10 +61,10 @@ class DiscoveryResult:
 
 class DiscoveryProblem:
     def __init__(self, model: SRBModel, terrain: Terrain, horizon: float,
-                 settings: DiscoverySettings, solver: SolverSettings, preliminary: bool,
-                 smoothing: float = 0.0):
+                 settings: DiscoverySettings, costs: CostSettings, solver: SolverSettings,
+                 preliminary: bool, smoothing: float = 0.0):
         start = time.perf_counter()
-        self.model, self.terrain, self.settings = model, terrain, settings
+        self.model, self.terrain, self.settings, self.costs = model, terrain, settings, costs
         self.horizon, self.preliminary = horizon, preliminary
         robot = model.robot
         self.n_intervals = knot_count(horizon, settings)
@@ -92,8 +77,7 @@ class DiscoveryProblem:
                             input_labels=INPUT_LABELS)
         self.transcription = hs
         n_points = 2 * self.n_intervals + 1
-        self.reference = builder.parameter("reference", N_REF, n_points)
-        self.goal_parameter = builder.parameter("goal", N_GOAL, 1)
+        self.task = TaskParameters(builder, model, hs.points.times)
         self.contact_weight = builder.parameter("contact_weight", 1, 1, settings.w_contact[0])
         # the terrain continuation: discovery sees the terrain smoothed by σ = ``smoothing`` m,
         # sharper solve after solve; refinement sees it as written
@@ -142,12 +126,12 @@ class DiscoveryProblem:
                                grid="point", labels=AXIS_LABELS)
 
         # ---- costs
-        builder.cost("regularization", hs.integral(regularization(model, settings), self.reference))
+        builder.cost("regularization",
+                     hs.integral(regularization(model, costs), self.task.reference))
         contact_cost, clearance_cost = self._contact_terms()
         builder.cost("contact_physics", self.contact_weight * hs.integral(contact_cost))
         builder.cost("ground_clearance", settings.w_clearance * hs.integral(clearance_cost))
-        builder.cost("terminal", terminal(model, settings, hs.X[:, -1], self.goal_parameter,
-                                          contact.gap))
+        builder.cost("terminal", terminal(model, costs, hs.X[:, -1], self.task.goal, contact.gap))
         cap = {"max_iter": settings.preliminary_max_iterations} if preliminary else {}
         builder.build(ipopt_options(solver, **cap))
         self.build_time = time.perf_counter() - start
@@ -166,7 +150,7 @@ class DiscoveryProblem:
             unloaded = smooth_step(-normal_force[i], s.clearance_gate_scale * robot.weight,
                                    s.clearance_gate_offset)
             contact_cost += loaded * (gap[i] ** 2 + ca.sumsqr(slip[2 * i:2 * i + 2]))
-            clearance_cost += unloaded * relaxed_log_barrier(gap[i] - s.swing_height,
+            clearance_cost += unloaded * relaxed_log_barrier(gap[i] - self.costs.swing_height,
                                                              s.barrier_relaxation)
         return (ca.Function("L_CP", [x, u, ud], [contact_cost]),
                 ca.Function("L_GC", [x, u, ud], [clearance_cost]))
@@ -174,14 +158,7 @@ class DiscoveryProblem:
     # ---- solving -------------------------------------------------------------------------
     def set_task(self, x0: np.ndarray, goal: Goal) -> None:
         """Initial state and goal: bounds and parameters of the built NLP (no rebuild)."""
-        builder, hs = self.builder, self.transcription
-        K = self.n_intervals
-        builder.set_bounds("X", lb=x0, ub=x0, cols=0)
-        set_terminal_box(builder, "X", K, goal)
-        terrain = self.stage_terrain
-        builder.set_parameter("reference", reference_columns(self.model, x0, goal,
-                                                             hs.points.times, terrain))
-        builder.set_parameter("goal", goal_vector(self.model, x0, goal, terrain))
+        self.task.set(x0, goal, self.stage_terrain)
 
     def initial_values(self, trajectory: Trajectory) -> dict[str, np.ndarray]:
         return self.transcription.initial_guess(trajectory)
@@ -190,33 +167,10 @@ class DiscoveryProblem:
               multipliers: dict | None = None, warm: bool = False,
               monitor: SolveMonitor | None = None):
         self.builder.set_parameter("contact_weight", contact_weight)
-        overrides = ({"warm_start_init_point": "yes", "mu_init": 1e-4,
-                      "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6}
-                     if warm else None)
+        overrides = warm_start_options(mu_init=1e-4) if warm else None
         values, stats, lam = self.builder.solve(name, initial, multipliers if warm else None,
                                                 ipopt_overrides=overrides, monitor=monitor)
         return values, stats, lam
-
-
-TERMINAL_BOX_MARGIN = 1e-4
-"""How far inside the goal's tolerances (m, rad) the optimizer's terminal box lies: plans often
-end on the box's edge, and IPOPT meets bounds only to its constraint tolerance (1e-8), so
-without the margin a plan could end a few nm outside the tolerance the user asked for."""
-
-
-def set_terminal_box(builder: NLPBuilder, name: str, column: int, goal: Goal) -> None:
-    """Terminal box (20)/(34) on base x-y (and yaw when commanded) as bounds of one state column."""
-    lb, ub = builder.bounds(name)
-    position_box = max(goal.position_tolerance - TERMINAL_BOX_MARGIN, 0.5 * goal.position_tolerance)
-    yaw_box = max(goal.yaw_tolerance - TERMINAL_BOX_MARGIN, 0.5 * goal.yaw_tolerance)
-    lb[0:2, column] = [goal.x - position_box, goal.y - position_box]
-    ub[0:2, column] = [goal.x + position_box, goal.y + position_box]
-    yaw_row = LAYOUT.base_euler.start
-    if goal.yaw_commanded:
-        lb[yaw_row, column] = goal.yaw - yaw_box
-        ub[yaw_row, column] = goal.yaw + yaw_box
-    else:
-        lb[yaw_row, column], ub[yaw_row, column] = -np.inf, np.inf
 
 
 def standing_on(x0: np.ndarray, terrain: Terrain) -> np.ndarray:
@@ -236,8 +190,8 @@ def standing_on(x0: np.ndarray, terrain: Terrain) -> np.ndarray:
 
 
 def discover(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
-             settings: DiscoverySettings, solver: SolverSettings, seed: int = 0,
-             problems: dict | None = None, progress=None,
+             settings: DiscoverySettings, costs: CostSettings, solver: SolverSettings,
+             seed: int = 0, problems: dict | None = None, progress=None,
              monitor: SolveMonitor | None = None) -> DiscoveryResult:
     """Initialization → preliminary sub-stage → main sub-stage (contact-weight continuation).
 
@@ -249,12 +203,13 @@ def discover(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
 
     def problem(preliminary: bool, smoothing: float) -> DiscoveryProblem:
         smoothing = 0.0 if terrain.is_level else smoothing
-        key = ("MD", preliminary, smoothing, goal.horizon, terrain.fingerprint(), settings, solver)
+        key = ("MD", preliminary, smoothing, goal.horizon, terrain.fingerprint(), settings, costs,
+               solver)
         if key not in problems:
             if progress:
                 progress(f"building MD {'preliminary' if preliminary else 'main'} problem")
-            problems[key] = DiscoveryProblem(model, terrain, goal.horizon, settings, solver,
-                                             preliminary, smoothing)
+            problems[key] = DiscoveryProblem(model, terrain, goal.horizon, settings, costs,
+                                             solver, preliminary, smoothing)
             problems[key].fresh_build_time = problems[key].build_time
         else:
             problems[key].fresh_build_time = 0.0

@@ -25,14 +25,17 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ciplan.contact import (AXIS_LABELS, FRICTION_LABELS, TANGENT_LABELS, ContactConditions,
-                            bound_base_tilt)
-from ciplan.costs import N_GOAL, N_REF, goal_vector, reference_columns, regularization, terminal
-from ciplan.discovery.problem import ipopt_options, set_terminal_box
+from ciplan.contact import (
+    AXIS_LABELS,
+    FRICTION_LABELS,
+    TANGENT_LABELS,
+    ContactConditions,
+    bound_base_tilt,
+)
+from ciplan.costs import regularization, terminal
 from ciplan.goal import Goal
 from ciplan.model.srb import INPUT_LABELS, LAYOUT, STATE_LABELS, SRBModel
 from ciplan.refinement.footholds import foothold_bounds
-from ciplan.refinement.swing_paths import add_edge_cuts, cut_parameters, edge_dips
 from ciplan.refinement.modes import (
     add_mode_constraints,
     add_swing_clearance,
@@ -40,9 +43,13 @@ from ciplan.refinement.modes import (
     mode_constraints,
     steps_for,
 )
+from ciplan.refinement.swing_paths import add_edge_cuts, cut_parameters, edge_dips
 from ciplan.robots import FOOT_NAMES
-from ciplan.settings import DiscoverySettings, RefinementSettings, SolverSettings
+from ciplan.settings import CostSettings, RefinementSettings, SolverSettings
+from ciplan.solver import ipopt_options, warm_start_options
+from ciplan.task import TaskParameters
 from ciplan.terrain import Terrain
+from ciplan.transcription.forward_euler import ForwardEuler
 from ciplan.transcription.nlp import NLPBuilder, SolveMonitor, SolveStats
 from ciplan.transcription.splines import Trajectory
 
@@ -78,7 +85,7 @@ the samples of pure swing steps (1 cm) removed the dip in theory but made MR inf
 same step, from the trot and from the periodic guess, so it is not used."""
 
 def add_dynamics_and_limits(builder: NLPBuilder, model: SRBModel, terrain: Terrain,
-                            contact: ContactConditions, X: ca.MX, U: ca.MX, dt: float) -> ca.MX:
+                            contact: ContactConditions, euler: ForwardEuler) -> ca.MX:
     """Limits (16)-(18), forward Euler (24) and friction (26).
 
     On level ground the normal force is f_z and the gap z − h, so the force and height limits
@@ -87,11 +94,10 @@ def add_dynamics_and_limits(builder: NLPBuilder, model: SRBModel, terrain: Terra
     from the big-M bound (27) with M_f = the limit. Shared by MR and the baselines built on
     its transcription; returns X(k+1), k = 0..N−1.
     """
-    robot, n_steps = model.robot, U.size2()
+    robot, n_steps, X, U = model.robot, euler.n_steps, euler.X, euler.U
     velocity_limit = np.tile(robot.foot_velocity_limits, 4)[:, None]
     builder.set_bounds("X", lb=-velocity_limit, ub=velocity_limit, rows=LAYOUT.foot_velocity)
-    x_next = model.f_dt.map(n_steps)(X[:, :-1], U, dt)
-    builder.constraint("dynamics", X[:, 1:] - x_next, grid="step", labels=STATE_LABELS)
+    euler.add_dynamics()
     X_next = X[:, 1:]
     if terrain.is_level:
         ground = terrain.level_height
@@ -115,31 +121,16 @@ def add_dynamics_and_limits(builder: NLPBuilder, model: SRBModel, terrain: Terra
 
 
 def add_kinematics_and_costs(builder: NLPBuilder, model: SRBModel, contact: ContactConditions,
-                             costs: DiscoverySettings, X: ca.MX, U: ca.MX, dt: float,
-                             reference: ca.MX, goal_parameter: ca.MX) -> None:
+                             costs: CostSettings, euler: ForwardEuler,
+                             task: TaskParameters) -> None:
     """Kinematic box (32) at every sample, regularization (Euler-integrated) and terminal cost."""
-    n_steps = U.size2()
+    n_steps, X = euler.n_steps, euler.X
     builder.constraint("kinematic_box", contact.feet_in_base.map(n_steps + 1)(X),
                        lb=np.tile(contact.box_min[:, None], (1, n_steps + 1)),
                        ub=np.tile(contact.box_max[:, None], (1, n_steps + 1)),
                        grid="knot", labels=AXIS_LABELS)
-    input_rate = ca.horzcat((U[:, 1:] - U[:, :-1]) / dt, ca.MX.zeros(LAYOUT.nu, 1))
-    stage = regularization(model, costs).map(n_steps)(X[:, :-1], U, input_rate, reference)
-    builder.cost("regularization", dt * ca.sum2(stage))
-    builder.cost("terminal", terminal(model, costs, X[:, -1], goal_parameter, contact.gap))
-
-
-class EulerTask:
-    """``set_task`` of a forward-Euler problem with ``builder``, ``model``, ``terrain``,
-    ``times`` and ``n_steps``."""
-
-    def set_task(self, x0: np.ndarray, goal: Goal) -> None:
-        """Initial state and goal: bounds and parameters of the built NLP (no rebuild)."""
-        self.builder.set_bounds("X", lb=x0, ub=x0, cols=0)
-        set_terminal_box(self.builder, "X", self.n_steps, goal)
-        self.builder.set_parameter("reference", reference_columns(self.model, x0, goal,
-                                                                  self.times[:-1], self.terrain))
-        self.builder.set_parameter("goal", goal_vector(self.model, x0, goal, self.terrain))
+    builder.cost("regularization", euler.integral(regularization(model, costs), task.reference))
+    builder.cost("terminal", terminal(model, costs, X[:, -1], task.goal, contact.gap))
 
 
 def terrain_relief(terrain: Terrain, robot, x0: np.ndarray, goal: Goal) -> float:
@@ -160,9 +151,10 @@ FOOTHOLD_ROWS = [row for i in range(4) for row in (LAYOUT.foot(i, LAYOUT.foot_po
 """The state rows of the feet's x and y (the rows a fixed foothold bounds)."""
 
 
-class RefinementProblem(EulerTask):
+class RefinementProblem:
     def set_task(self, x0: np.ndarray, goal: Goal) -> None:
-        super().set_task(x0, goal)
+        """Initial state, goal and the gap big-M over the task's region (no rebuild)."""
+        self.task.set(x0, goal, self.terrain)
         self.builder.set_parameter("gap_big_m", self.contact.max_gap
                                    + terrain_relief(self.terrain, self.model.robot, x0, goal))
         self.hold_footholds(None)
@@ -180,26 +172,21 @@ class RefinementProblem(EulerTask):
                                     cols=slice(1, None))
 
     def __init__(self, model: SRBModel, terrain: Terrain, horizon: float,
-                 settings: RefinementSettings, costs: DiscoverySettings, solver: SolverSettings,
+                 settings: RefinementSettings, costs: CostSettings, solver: SolverSettings,
                  fixed_modes: bool = False):
         start = time.perf_counter()
         self.model, self.settings, self.terrain = model, settings, terrain
         robot = model.robot
         N = step_count(horizon, settings)
-        self.n_steps, self.dt = N, horizon / N
-        self.times = np.linspace(0.0, horizon, N + 1)
-        dt = self.dt
         builder = NLPBuilder()
         self.builder = builder
-        builder.set_grid("knot", self.times)
-        builder.set_grid("step", self.times[:-1])  # a step's inputs act from its start
-        X = builder.variable("X", LAYOUT.nx, N + 1, labels=STATE_LABELS, grid="knot")
-        U = builder.variable("U", LAYOUT.nu, N, labels=INPUT_LABELS, grid="step")
+        euler = ForwardEuler(builder, model.f_dt, N, horizon, STATE_LABELS, INPUT_LABELS)
+        self.n_steps, self.dt, self.times = N, euler.dt, euler.times
+        dt, U = self.dt, euler.U
         Z = builder.variable("Z", 4, N, lb=0.0, ub=1.0,
                              labels=tuple(f"mode {foot}" for foot in FOOT_NAMES), grid="step")
         self.epsilon = builder.parameter("epsilon", 1, 1, settings.epsilons[0])
-        self.reference = builder.parameter("reference", N_REF, N)
-        self.goal_parameter = builder.parameter("goal", N_GOAL, 1)
+        self.task = TaskParameters(builder, model, self.times[:-1])
         contact = ContactConditions(robot, terrain)
         self.contact = contact
         # M_φ: the highest a foot can be above the terrain (kinematic box, plus the relief of
@@ -209,7 +196,7 @@ class RefinementProblem(EulerTask):
         self.mode_constraints = mode_constraints(N, robot, dt, settings)
 
         # ---- limits (16)-(18), dynamics (24), friction (26)
-        X_next = add_dynamics_and_limits(builder, model, terrain, contact, X, U, dt)
+        X_next = add_dynamics_and_limits(builder, model, terrain, contact, euler)
 
         # ---- big-M complementarity (27)-(29), orthogonality (31)
         normal = contact.normal_force.map(N)(U, X_next)
@@ -228,15 +215,14 @@ class RefinementProblem(EulerTask):
                             settings.swing_clearance_fraction * robot.nominal_base_height)
         self.has_edge_cuts = fixed_modes and not terrain.is_level
         if self.has_edge_cuts:
-            add_edge_cuts(builder, X)
+            add_edge_cuts(builder, euler.X)
         if not fixed_modes:
             builder.constraint("mode_orthogonality", Z * (1 - Z) - self.epsilon, lb=-np.inf,
                                ub=0.0, grid="step", labels=FOOT_NAMES)
             add_mode_constraints(builder, Z, self.mode_constraints)
 
         # ---- kinematics (32), costs (21)-(23)
-        add_kinematics_and_costs(builder, model, contact, costs, X, U, dt, self.reference,
-                                 self.goal_parameter)
+        add_kinematics_and_costs(builder, model, contact, costs, euler, self.task)
         builder.cost("mode_switches", settings.w_mode_switch * ca.sumsqr(Z[:, 1:] - Z[:, :-1]))
         builder.build(ipopt_options(solver, max_iter=min(solver.max_iterations,
                                                          settings.max_iterations)))
@@ -353,8 +339,7 @@ def _cut_edge_dips(fixed: RefinementProblem, terrain: Terrain, values: dict, mul
             progress(f"MR: {len(dips)} swing segments dip through an edge; cut and solve again")
         values, stats, multipliers = fixed.builder.solve(
             f"MR (edge cuts: {len(cuts)})", values, multipliers,
-            {"warm_start_init_point": "yes", "mu_init": 1e-5, "warm_start_bound_push": 1e-6,
-             "warm_start_mult_bound_push": 1e-6}, monitor)
+            warm_start_options(mu_init=1e-5), monitor)
         stages.append(stats)
         if not stats.success:
             break
@@ -362,7 +347,7 @@ def _cut_edge_dips(fixed: RefinementProblem, terrain: Terrain, values: dict, mul
 
 
 def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
-           discovery: Trajectory | None, settings: RefinementSettings, costs: DiscoverySettings,
+           discovery: Trajectory | None, settings: RefinementSettings, costs: CostSettings,
            solver: SolverSettings, problems: dict | None = None, given_modes: np.ndarray | None = None,
            progress=None, monitor: SolveMonitor | None = None) -> RefinementResult:
     """ε continuation from the MD solution, then the fixed-mode re-solve.
@@ -417,9 +402,7 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
             if progress:
                 progress(f"MR: ε = {epsilon:g}")
             relaxed.builder.set_parameter("epsilon", epsilon)
-            overrides = ({"warm_start_init_point": "yes", "mu_init": 1e-5,
-                          "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6}
-                         if j > 0 else None)
+            overrides = warm_start_options(mu_init=1e-5) if j > 0 else None
             values, stats, multipliers = relaxed.builder.solve(
                 f"MR (ε={epsilon:g})", values, multipliers if j > 0 else None, overrides, monitor)
             stats.build_time = relaxed.fresh_build_time if j == 0 else 0.0

@@ -1,0 +1,31 @@
+"""IPOPT options of every solve, from ``SolverSettings`` (one place for both stages)."""
+
+from __future__ import annotations
+
+from ciplan.settings import SolverSettings
+
+MUMPS_SCALING = {"auto": 77, "none": 0, "iterative": 7, "rigorous": 8}
+"""MUMPS ICNTL(8) code of each ``solver.mumps_scaling`` choice."""
+
+MUMPS_ORDERING = {"metis": 5, "amd": 0, "auto": 7}
+"""MUMPS ICNTL(7) code of each ``solver.linear_solver_ordering`` choice."""
+
+
+def ipopt_options(solver: SolverSettings, **overrides) -> dict:
+    """The nlpsol options of a solve with ``solver``, IPOPT options replaced by ``overrides``."""
+    options = {"max_iter": solver.max_iterations, "max_wall_time": solver.max_wall_time,
+               "tol": solver.tolerance, "constr_viol_tol": solver.constraint_tolerance,
+               "mumps_pivot_order": MUMPS_ORDERING[solver.linear_solver_ordering],
+               "mumps_scaling": MUMPS_SCALING[solver.mumps_scaling],
+               "mumps_permuting_scaling": {"auto": 7, "off": 0}[solver.mumps_permuting_scaling],
+               "mu_strategy": solver.mu_strategy, "nlp_scaling_method": solver.nlp_scaling,
+               "print_level": solver.print_level, "sb": "yes"}
+    options.update(overrides)
+    return {"ipopt": options}
+
+
+def warm_start_options(mu_init: float) -> dict:
+    """IPOPT overrides of a solve warm-started from the primal-dual solution of the last one,
+    with barrier parameter ``mu_init`` (small: the start is already near an optimum)."""
+    return {"warm_start_init_point": "yes", "mu_init": mu_init,
+            "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6}
