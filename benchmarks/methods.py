@@ -29,7 +29,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import ciplan
-from ciplan.contact import TANGENT_LABELS, ContactConditions
+from ciplan.conditions import complementarity, conditions
+from ciplan.contact import ContactConditions
 from ciplan.discovery import discover
 from ciplan.discovery.initialization import periodic_guess
 from ciplan.goal import Goal
@@ -45,7 +46,7 @@ from ciplan.pipeline import default_planner, discovery_contact
 from ciplan.plan import Plan
 from ciplan.refinement import refine
 from ciplan.refinement.problem import add_dynamics_and_limits, add_kinematics_and_costs, step_count
-from ciplan.robots import FOOT_NAMES, Robot, load_robot
+from ciplan.robots import Robot, load_robot
 from ciplan.settings import CostSettings, PlannerSettings, RefinementSettings, SolverSettings
 from ciplan.solver import ipopt_options, warm_start_options
 from ciplan.task import TaskParameters
@@ -141,13 +142,15 @@ def _stage_dicts(stats_list, stage: str) -> list[dict]:
 # ---- Posa-style contact-implicit TO ---------------------------------------------------------
 
 class ComplementarityProblem:
-    """The MR transcription (forward Euler, same bounds, constraints and costs) with the
-    contact modes replaced by complementarity on the forces (Posa et al. style):
+    """The MR transcription (forward Euler, the same conditions and costs) with another
+    condition set for contact: the gated contact conditions of MR replaced by
+    complementarity on the forces (Posa et al. style),
 
         f̂_N(k) φ(k+1) ≤ ε,   f̂_N(k) v_T,j(k+1) ≤ ε,   −f̂_N(k) v_T,j(k+1) ≤ ε   (j = 1, 2)
         0 ≤ f_N ≤ f_N,max,   φ ≥ 0,   friction pyramid,   f̂_N = f_N / m·g
 
-    No mode variables, hence no switch cost and no constraints on modes.
+    built from the same registry entries (``ciplan.conditions``). No mode variables, hence
+    no switch cost and no constraints on modes.
     """
 
     def __init__(self, model: SRBModel, terrain: Terrain, horizon: float,
@@ -160,24 +163,19 @@ class ComplementarityProblem:
         self.builder = builder
         euler = ForwardEuler(builder, model.f_dt, N, horizon, STATE_LABELS, INPUT_LABELS)
         self.n_steps, self.dt, self.times = N, euler.dt, euler.times
-        U = euler.U
         self.epsilon = builder.parameter("epsilon", 1, 1, POSA_EPSILONS[0])
         self.task = TaskParameters(builder, model, self.times[:-1])
         contact = ContactConditions(robot, terrain)
+        registry = conditions(robot, terrain, contact)
 
-        # the same limits, dynamics and friction as MR
-        X_next = add_dynamics_and_limits(builder, model, terrain, contact, euler)
-        normal = contact.normal_force.map(N)(U, X_next) / robot.weight
-        gap = contact.gap.map(N)(X_next)
-        builder.constraint("complementarity_gap", normal * gap - self.epsilon, lb=-np.inf,
-                           ub=0.0, grid="step", labels=FOOT_NAMES)
-        slip = contact.tangential_velocity.map(N)(X_next)
-        normal_tangent = normal[[0, 0, 1, 1, 2, 2, 3, 3], :]
-        builder.constraint("complementarity_slip_pos", normal_tangent * slip - self.epsilon,
-                           lb=-np.inf, ub=0.0, grid="step", labels=TANGENT_LABELS)
-        builder.constraint("complementarity_slip_neg", -normal_tangent * slip - self.epsilon,
-                           lb=-np.inf, ub=0.0, grid="step", labels=TANGENT_LABELS)
-        add_kinematics_and_costs(builder, model, contact, costs, euler, self.task)
+        # the same dynamics, limits and friction as MR, without modes to gate them
+        add_dynamics_and_limits(builder, registry, euler, gated=False)
+        steps = euler.samples("sample")
+        force = registry["normal_force_limit"]
+        for name, short in (("no_penetration", "gap"), ("slip", "slip")):
+            complementarity(builder, force, registry[name], steps, self.epsilon, robot.weight,
+                            f"complementarity_{short}")
+        add_kinematics_and_costs(builder, model, contact, registry, costs, euler, self.task)
         builder.build(ipopt_options(solver))
         self.build_time = time.perf_counter() - start
 

@@ -1,10 +1,10 @@
-"""Contact conditions, each written once as a residual with bounds.
+"""Contact quantities of the SRB model on a terrain, as CasADi Functions.
 
 For every foot: the gap φ (m), the normal and tangential force components (N), the
-tangential velocity (m/s), and the foot position in the base frame (kinematic box). The
-discovery stage turns these residuals into penalties that are zero inside their bounds; the
-refinement stage imposes them hard, gated by the contact modes; the verifier does not use
-this module (it recomputes everything from the plan on its own).
+tangential velocity (m/s), the friction-pyramid margins and the foot position in the base
+frame. ``ciplan.conditions`` writes each condition on them once (bounds, grid, labels, and
+how the contact modes gate it); the discovery costs L_CP and L_GC use them directly; the
+verifier does not use this module (it recomputes everything from the plan on its own).
 """
 
 from __future__ import annotations
@@ -28,14 +28,8 @@ MAX_BASE_TILT = 0.8
 collide with the terrain and its kinematic box turns with the base, so on a smoothed step the
 discovery stage could flip the body over (measured: base 0.4 m below the ground with the feet
 on it); no real stance needs more than this tilt on the terrains we plan over (the steepest,
-TOWR's slope, is 35°). Level ground needs no bound and gets none (its plans never tilt far)."""
-
-
-def bound_base_tilt(builder, names: tuple[str, ...]) -> None:
-    """|pitch|, |roll| ≤ MAX_BASE_TILT as bounds of the state variables ``names``."""
-    rows = slice(LAYOUT.base_euler.start + 1, LAYOUT.base_euler.stop)
-    for name in names:
-        builder.set_bounds(name, lb=-MAX_BASE_TILT, ub=MAX_BASE_TILT, rows=rows)
+TOWR's slope, is 35°). Level ground needs no bound and gets none (its plans never tilt far):
+the condition ``base_tilt`` of ``ciplan.conditions``."""
 
 
 class ContactConditions:

@@ -25,19 +25,12 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ciplan.contact import (
-    AXIS_LABELS,
-    FRICTION_LABELS,
-    ContactConditions,
-    bound_base_tilt,
-    relaxed_log_barrier,
-    smooth_step,
-)
+from ciplan.conditions import add_hard, conditions, penalty
+from ciplan.contact import ContactConditions, relaxed_log_barrier, smooth_step
 from ciplan.costs import regularization, terminal
 from ciplan.discovery.initialization import knot_count, periodic_initial_guess
 from ciplan.goal import Goal
 from ciplan.model.srb import INPUT_LABELS, LAYOUT, STATE_LABELS, SRBModel
-from ciplan.robots import FOOT_NAMES
 from ciplan.settings import CostSettings, DiscoverySettings, SolverSettings
 from ciplan.solver import ipopt_options, warm_start_options
 from ciplan.task import TaskParameters
@@ -45,6 +38,18 @@ from ciplan.terrain import Terrain
 from ciplan.transcription.hermite_simpson import HermiteSimpson
 from ciplan.transcription.nlp import NLPBuilder, SolveMonitor, SolveStats
 from ciplan.transcription.splines import Trajectory
+
+CONDITIONS = ("foot_velocity_limit", "base_tilt", "no_penetration", "normal_force_limit",
+              "friction_pyramid", "kinematic_box")
+"""The conditions MD imposes (those the terrain calls for), in this order; contact itself is
+soft (the costs L_CP and L_GC)."""
+
+RELAXED_IN_PRELIMINARY = ("foot_velocity_limit", "normal_force_limit")
+"""Limits that the preliminary sub-stage widens by ``preliminary_limit_factor``."""
+
+SOFT_IN_PRELIMINARY = {"kinematic_box": "kinematic_penalty"}
+"""Conditions that the preliminary sub-stage turns into penalties (condition → cost name),
+weighted by ``w_soft_kinematics``."""
 
 
 @dataclass
@@ -76,7 +81,6 @@ class DiscoveryProblem:
                             soft_dynamics_weight=soft, state_labels=STATE_LABELS,
                             input_labels=INPUT_LABELS)
         self.transcription = hs
-        n_points = 2 * self.n_intervals + 1
         self.task = TaskParameters(builder, model, hs.points.times)
         self.contact_weight = builder.parameter("contact_weight", 1, 1, settings.w_contact[0])
         # the terrain continuation: discovery sees the terrain smoothed by σ = ``smoothing`` m,
@@ -84,46 +88,23 @@ class DiscoveryProblem:
         self.stage_terrain = terrain if terrain.is_level else terrain.smoothed(smoothing)
         contact = ContactConditions(robot, self.stage_terrain)
         self.contact = contact
+        registry = conditions(robot, self.stage_terrain, contact)
         factor = settings.preliminary_limit_factor if preliminary else 1.0
-        force_limit = factor * robot.max_normal_force
-        velocity_limit = np.tile(factor * robot.foot_velocity_limits, 4)
 
-        # ---- limits (16)-(18): on level ground the normal force is f_z and the gap z − h,
-        # so they are variable bounds; elsewhere they are constraints at knots and midpoints
-        points = hs.points
-        for name in ("X", "Xm"):
-            builder.set_bounds(name, lb=-velocity_limit[:, None], ub=velocity_limit[:, None],
-                               rows=LAYOUT.foot_velocity)
-        if terrain.is_level:
-            for name in ("X", "Xm"):
-                for i in range(4):
-                    z_row = LAYOUT.foot(i, LAYOUT.foot_position).start + 2
-                    builder.set_bounds(name, lb=terrain.level_height, rows=z_row)
-            for name in ("U", "Um"):
-                for i in range(4):
-                    fz_row = LAYOUT.foot(i, LAYOUT.foot_force).start + 2
-                    builder.set_bounds(name, lb=0.0, ub=force_limit, rows=fz_row)
-        else:
-            bound_base_tilt(builder, ("X", "Xm"))
-            builder.constraint("no_penetration", contact.gap.map(n_points)(points.states),
-                               lb=0.0, ub=np.inf, grid="point", labels=FOOT_NAMES)
-            builder.constraint("normal_force_limit",
-                               contact.normal_force.map(n_points)(points.inputs, points.states),
-                               lb=0.0, ub=force_limit, grid="point", labels=FOOT_NAMES)
-
-        # ---- path constraints at knots and midpoints
-        friction = contact.friction_margin.map(n_points)(points.inputs, points.states)
-        builder.constraint("friction_pyramid", friction, lb=0.0, ub=np.inf, grid="point",
-                           labels=FRICTION_LABELS)
-        feet_in_base = contact.feet_in_base.map(n_points)(points.states)
-        box_min = np.tile(contact.box_min[:, None], (1, n_points))
-        box_max = np.tile(contact.box_max[:, None], (1, n_points))
-        if preliminary:
-            excess = ca.fmax(box_min - feet_in_base, 0) + ca.fmax(feet_in_base - box_max, 0)
-            builder.cost("kinematic_penalty", settings.w_soft_kinematics * ca.sumsqr(excess))
-        else:
-            builder.constraint("kinematic_box", feet_in_base, lb=box_min, ub=box_max,
-                               grid="point", labels=AXIS_LABELS)
+        # ---- conditions (15)-(19): in the preliminary sub-stage the limits are relaxed and
+        # the kinematic box is a penalty
+        for name in CONDITIONS:
+            condition = registry.get(name)
+            if condition is None:
+                continue
+            if preliminary and name in RELAXED_IN_PRELIMINARY:
+                condition = condition.scaled(factor)
+            samples = hs.samples(condition.grid)
+            if preliminary and name in SOFT_IN_PRELIMINARY:
+                builder.cost(SOFT_IN_PRELIMINARY[name],
+                             penalty(condition, samples, settings.w_soft_kinematics))
+            else:
+                add_hard(builder, condition, samples)
 
         # ---- costs
         builder.cost("regularization",

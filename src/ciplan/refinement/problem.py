@@ -25,13 +25,15 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ciplan.contact import (
-    AXIS_LABELS,
-    FRICTION_LABELS,
-    TANGENT_LABELS,
-    ContactConditions,
-    bound_base_tilt,
+from ciplan.conditions import (
+    Condition,
+    add_gated,
+    add_hard,
+    add_limits,
+    conditions,
+    residual_on,
 )
+from ciplan.contact import ContactConditions
 from ciplan.costs import regularization, terminal
 from ciplan.goal import Goal
 from ciplan.model.srb import INPUT_LABELS, LAYOUT, STATE_LABELS, SRBModel
@@ -84,51 +86,43 @@ through the edge, which the verifier rejected; eighths halve the bound. A cleara
 the samples of pure swing steps (1 cm) removed the dip in theory but made MR infeasible on the
 same step, from the trot and from the periodic guess, so it is not used."""
 
-def add_dynamics_and_limits(builder: NLPBuilder, model: SRBModel, terrain: Terrain,
-                            contact: ContactConditions, euler: ForwardEuler) -> ca.MX:
-    """Limits (16)-(18), forward Euler (24) and friction (26).
+LIMITS = ("foot_velocity_limit", "base_tilt", "no_penetration", "normal_force_limit",
+          "friction_pyramid")
+"""The conditions every forward-Euler problem imposes hard (those the terrain calls for)."""
 
-    On level ground the normal force is f_z and the gap z − h, so the force and height limits
-    are variable bounds; elsewhere no penetration is a constraint at every step and on the
-    foot's straight path between steps (``SWING_PATH_SAMPLES``), and the force limit comes
-    from the big-M bound (27) with M_f = the limit. Shared by MR and the baselines built on
-    its transcription; returns X(k+1), k = 0..N−1.
+GATED = ("normal_force_limit", "no_penetration", "slip")
+"""The contact conditions MR gates by the modes, in the order of eqs. (27)-(29)."""
+
+
+def add_dynamics_and_limits(builder: NLPBuilder, registry: dict[str, Condition],
+                            euler: ForwardEuler, gated: bool) -> None:
+    """Forward Euler (24), the ``LIMITS`` (16)-(18) and friction (26), ``gated`` (MR: beside
+    the gated rows, see ``add_limits``) or not (a baseline without modes).
+
+    Where the gap is no variable bound (off level ground), no penetration also holds on the
+    foot's straight path between steps (``SWING_PATH_SAMPLES``); on level ground a straight
+    path between two points above the ground stays above it. Shared by MR and the baselines
+    built on its transcription.
     """
-    robot, n_steps, X, U = model.robot, euler.n_steps, euler.X, euler.U
-    velocity_limit = np.tile(robot.foot_velocity_limits, 4)[:, None]
-    builder.set_bounds("X", lb=-velocity_limit, ub=velocity_limit, rows=LAYOUT.foot_velocity)
     euler.add_dynamics()
-    X_next = X[:, 1:]
-    if terrain.is_level:
-        ground = terrain.level_height
-        for i in range(4):
-            z_row = LAYOUT.foot(i, LAYOUT.foot_position).start + 2
-            builder.set_bounds("X", lb=ground, ub=ground + contact.max_gap, rows=z_row)
-            builder.set_bounds("U", lb=0.0, ub=robot.max_normal_force,
-                               rows=LAYOUT.foot(i, LAYOUT.foot_force).start + 2)
-    else:
-        bound_base_tilt(builder, ("X",))
-        builder.constraint("no_penetration", contact.gap.map(n_steps)(X_next), lb=0.0,
-                           ub=np.inf, grid="step", labels=FOOT_NAMES)
-        for fraction in SWING_PATH_SAMPLES:
-            between = X[:, :-1] + fraction * (X[:, 1:] - X[:, :-1])
-            builder.constraint(f"path_above_terrain[s={fraction:g}]",
-                               contact.gap.map(n_steps)(between), lb=0.0, ub=np.inf,
-                               grid="step", labels=FOOT_NAMES)
-    builder.constraint("friction_pyramid", contact.friction_margin.map(n_steps)(U, X_next),
-                       lb=0.0, ub=np.inf, grid="step", labels=FRICTION_LABELS)
-    return X_next
+    for name in LIMITS:
+        condition = registry.get(name)
+        if condition is None:
+            continue
+        add_limits(builder, condition, euler.samples(condition.grid), gated)
+        if name == "no_penetration" and condition.variable_rows is None:
+            for fraction in SWING_PATH_SAMPLES:
+                add_hard(builder, condition, euler.between_steps(fraction),
+                         name=f"path_above_terrain[s={fraction:g}]")
 
 
 def add_kinematics_and_costs(builder: NLPBuilder, model: SRBModel, contact: ContactConditions,
-                             costs: CostSettings, euler: ForwardEuler,
-                             task: TaskParameters) -> None:
-    """Kinematic box (32) at every sample, regularization (Euler-integrated) and terminal cost."""
-    n_steps, X = euler.n_steps, euler.X
-    builder.constraint("kinematic_box", contact.feet_in_base.map(n_steps + 1)(X),
-                       lb=np.tile(contact.box_min[:, None], (1, n_steps + 1)),
-                       ub=np.tile(contact.box_max[:, None], (1, n_steps + 1)),
-                       grid="knot", labels=AXIS_LABELS)
+                             registry: dict[str, Condition], costs: CostSettings,
+                             euler: ForwardEuler, task: TaskParameters) -> None:
+    """Kinematic box (32) at every knot, regularization (Euler-integrated) and terminal cost."""
+    kinematic_box = registry["kinematic_box"]
+    add_hard(builder, kinematic_box, euler.samples(kinematic_box.grid))
+    X = euler.X
     builder.cost("regularization", euler.integral(regularization(model, costs), task.reference))
     builder.cost("terminal", terminal(model, costs, X[:, -1], task.goal, contact.gap))
 
@@ -182,36 +176,29 @@ class RefinementProblem:
         self.builder = builder
         euler = ForwardEuler(builder, model.f_dt, N, horizon, STATE_LABELS, INPUT_LABELS)
         self.n_steps, self.dt, self.times = N, euler.dt, euler.times
-        dt, U = self.dt, euler.U
+        dt = self.dt
         Z = builder.variable("Z", 4, N, lb=0.0, ub=1.0,
                              labels=tuple(f"mode {foot}" for foot in FOOT_NAMES), grid="step")
         self.epsilon = builder.parameter("epsilon", 1, 1, settings.epsilons[0])
         self.task = TaskParameters(builder, model, self.times[:-1])
         contact = ContactConditions(robot, terrain)
         self.contact = contact
+        registry = conditions(robot, terrain, contact)
         # M_φ: the highest a foot can be above the terrain (kinematic box, plus the relief of
         # the terrain over the task's region, set with the task)
-        M_f, M_v = robot.max_normal_force, robot.max_foot_velocity
         M_phi = builder.parameter("gap_big_m", 1, 1, contact.max_gap)
         self.mode_constraints = mode_constraints(N, robot, dt, settings)
 
-        # ---- limits (16)-(18), dynamics (24), friction (26)
-        X_next = add_dynamics_and_limits(builder, model, terrain, contact, euler)
+        # ---- dynamics (24), limits (16)-(18), friction (26)
+        add_dynamics_and_limits(builder, registry, euler, gated=True)
 
         # ---- big-M complementarity (27)-(29), orthogonality (31)
-        normal = contact.normal_force.map(N)(U, X_next)
-        builder.constraint("force_needs_contact", normal - M_f * Z, lb=-np.inf, ub=0.0,
-                           grid="step", labels=FOOT_NAMES)
-        gap = contact.gap.map(N)(X_next)
-        builder.constraint("contact_closes_gap", gap - M_phi * (1 - Z), lb=-np.inf, ub=0.0,
-                           grid="step", labels=FOOT_NAMES)
-        slip = contact.tangential_velocity.map(N)(X_next)
-        Z_tangent = ca.repmat(Z, 1, 1)[[0, 0, 1, 1, 2, 2, 3, 3], :]
-        builder.constraint("contact_stops_slip_pos", slip - M_v * (1 - Z_tangent), lb=-np.inf,
-                           ub=0.0, grid="step", labels=TANGENT_LABELS)
-        builder.constraint("contact_stops_slip_neg", -slip - M_v * (1 - Z_tangent), lb=-np.inf,
-                           ub=0.0, grid="step", labels=TANGENT_LABELS)
-        add_swing_clearance(builder, Z, gap,
+        steps = euler.samples("sample")
+        for name in GATED:
+            condition = registry[name]
+            add_gated(builder, condition, steps, Z,
+                      big_m=M_phi if condition.gate.grows_with_relief else None)
+        add_swing_clearance(builder, Z, residual_on(registry["no_penetration"], steps),
                             settings.swing_clearance_fraction * robot.nominal_base_height)
         self.has_edge_cuts = fixed_modes and not terrain.is_level
         if self.has_edge_cuts:
@@ -222,7 +209,7 @@ class RefinementProblem:
             add_mode_constraints(builder, Z, self.mode_constraints)
 
         # ---- kinematics (32), costs (21)-(23)
-        add_kinematics_and_costs(builder, model, contact, costs, euler, self.task)
+        add_kinematics_and_costs(builder, model, contact, registry, costs, euler, self.task)
         builder.cost("mode_switches", settings.w_mode_switch * ca.sumsqr(Z[:, 1:] - Z[:, :-1]))
         builder.build(ipopt_options(solver, max_iter=min(solver.max_iterations,
                                                          settings.max_iterations)))

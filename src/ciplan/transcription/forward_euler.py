@@ -2,7 +2,7 @@
 
 Decision variables, by name: states X (nx, N+1) at the knots t_k = k·dt and inputs U (nu, N),
 piecewise constant: input k acts on [t_k, t_k+1). Constraint ``dynamics``:
-X(k+1) = f_dt(X(k), U(k), dt). A condition of a step (``step_samples``) is judged on the
+X(k+1) = f_dt(X(k), U(k), dt). A condition of a step (``samples``) is judged on the
 input of the step and the state it leads to, (U(k), X(k+1)), as the time-stepping
 complementarity of the paper pairs them. The running cost is the Euler sum dt·Σ L(X(k), U(k),
 U̇(k)) with U̇(k) the forward difference of the inputs (zero in the last step).
@@ -13,7 +13,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ciplan.transcription.nlp import NLPBuilder
+from ciplan.transcription.nlp import NLPBuilder, Samples
 
 
 class ForwardEuler:
@@ -39,10 +39,20 @@ class ForwardEuler:
         x_next = self._step.map(self.n_steps)(X[:, :-1], U, self.dt)
         self.builder.constraint("dynamics", X[:, 1:] - x_next, grid="step", labels=self._labels)
 
-    @property
-    def step_samples(self) -> tuple[ca.MX, ca.MX]:
-        """(states, inputs) of the step grid: X(k+1) with U(k), k = 0..N−1."""
-        return self.X[:, 1:], self.U
+    def samples(self, grid: str) -> Samples:
+        """The samples of a condition's grid: for "sample" each step's input with the state it
+        leads to, (U(k), X(k+1)), k = 0..N−1; for "state" every knot state X(k), k = 0..N."""
+        if grid == "sample":
+            return Samples(self.X[:, 1:], self.U, "step", ("X",), ("U",))
+        if grid == "state":
+            return Samples(self.X, ca.DM.zeros(self.U.size1(), self.n_steps + 1), "knot",
+                           ("X",), ())
+        raise ValueError(f"unknown condition grid '{grid}'")
+
+    def between_steps(self, fraction: float) -> Samples:
+        """The straight path X(k) + fraction·(X(k+1) − X(k)) between knots, with U(k)."""
+        X = self.X
+        return Samples(X[:, :-1] + fraction * (X[:, 1:] - X[:, :-1]), self.U, "step", (), ())
 
     @property
     def input_rates(self) -> ca.MX:

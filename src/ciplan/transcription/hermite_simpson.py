@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ciplan.transcription.nlp import NLPBuilder
+from ciplan.transcription.nlp import NLPBuilder, Samples
 from ciplan.transcription.splines import (
     HermiteSpline,
     Trajectory,
@@ -102,6 +102,14 @@ class HermiteSimpson:
             times=np.linspace(0.0, horizon, 2 * K + 1),
             weights=_simpson_weights(K, h))
         self._dynamics = dynamics
+
+    def samples(self, grid: str) -> Samples:
+        """The samples of a condition's grid: every one of the 2K+1 points, knots and
+        midpoints, for "sample" (state with input) and "state" alike."""
+        if grid not in ("sample", "state"):
+            raise ValueError(f"unknown condition grid '{grid}'")
+        return Samples(self.points.states, self.points.inputs, "point", ("X", "Xm"),
+                       ("U", "Um"))
 
     def integral(self, stage_cost: ca.Function, *extra) -> ca.MX:
         """Simpson quadrature of stage_cost(x, u, u̇, *extra) over the horizon (extra: columns per point)."""

@@ -42,6 +42,23 @@ class _ConstraintGroup:
     grid: str  # "knot", "midpoint", "interval", "initial", "terminal", ...
 
 
+@dataclass(frozen=True)
+class Samples:
+    """Where a transcription judges a condition: the states and inputs of one grid's samples
+    (columns), the grid's name (for reports), and the variable blocks that hold those samples
+    (where a condition on a variable row becomes bounds)."""
+
+    states: ca.MX
+    inputs: ca.MX | ca.DM
+    grid: str
+    state_blocks: tuple[str, ...]
+    input_blocks: tuple[str, ...]
+
+    @property
+    def count(self) -> int:
+        return self.states.size2()
+
+
 @dataclass
 class SolveStats:
     """Statistics of one NLP solve (times in s)."""
