@@ -89,6 +89,7 @@ class DiscoveryProblem:
         contact = ContactConditions(robot, self.stage_terrain)
         self.contact = contact
         registry = conditions(robot, self.stage_terrain, contact)
+        self.conditions = registry
         factor = settings.preliminary_limit_factor if preliminary else 1.0
 
         # ---- conditions (15)-(19): in the preliminary sub-stage the limits are relaxed and
@@ -119,18 +120,24 @@ class DiscoveryProblem:
 
     # ---- cost terms ---------------------------------------------------------------------
     def _contact_terms(self) -> tuple[ca.Function, ca.Function]:
-        s, robot = self.settings, self.model.robot
+        """L_CP and L_GC per unit time. L_CP is the soft form of the contact conditions that
+        vanish in stance (the gap and the slip, the same registry entries that MR gates by
+        the modes): their squares on each foot, weighted by how loaded the foot is."""
+        s, robot, registry = self.settings, self.model.robot, self.conditions
         x, u, ud = ca.SX.sym("x", LAYOUT.nx), ca.SX.sym("u", LAYOUT.nu), ca.SX.sym("ud", LAYOUT.nu)
-        gap = self.contact.gap(x)
-        normal_force = self.contact.normal_force(u, x)
-        slip = self.contact.tangential_velocity(x)
+        gap = registry["no_penetration"].residual(x, u)
+        normal_force = registry["normal_force_limit"].residual(x, u)
+        closing = [(condition.residual(x, u), condition.feet) for condition in registry.values()
+                   if condition.gate is not None and condition.gate.vanishes_in == "stance"]
         contact_cost, clearance_cost = 0, 0
         for i in range(4):
             loaded = smooth_step(normal_force[i], s.contact_gate_scale * robot.weight,
                                  s.contact_gate_offset)
             unloaded = smooth_step(-normal_force[i], s.clearance_gate_scale * robot.weight,
                                    s.clearance_gate_offset)
-            contact_cost += loaded * (gap[i] ** 2 + ca.sumsqr(slip[2 * i:2 * i + 2]))
+            squares = [ca.sumsqr(residual[[row for row, foot in enumerate(feet) if foot == i]])
+                       for residual, feet in closing]
+            contact_cost += loaded * sum(squares[1:], squares[0])
             clearance_cost += unloaded * relaxed_log_barrier(gap[i] - self.costs.swing_height,
                                                              s.barrier_relaxation)
         return (ca.Function("L_CP", [x, u, ud], [contact_cost]),
