@@ -209,6 +209,10 @@ class NLPBuilder:
             value = value.reshape(old.shape)
         self._params[name] = (symbol, np.broadcast_to(value, old.shape).copy())
 
+    def parameter_value(self, name: str) -> np.ndarray:
+        """The current value of a parameter (a copy)."""
+        return self._params[name][1].copy()
+
     def constraint(self, name: str, expr: ca.MX, lb=0.0, ub=0.0, grid: str = "",
                    labels: tuple[str, ...] | None = None) -> None:
         """Add g = expr (matrix: rows are components, columns grid points) with lb ≤ g ≤ ub."""
