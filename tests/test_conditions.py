@@ -7,8 +7,15 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from ciplan.conditions import (add_gated, add_hard, add_limits, complementarity, conditions,
-                               penalty, residual_on)
+from ciplan.conditions import (
+    add_gated,
+    add_hard,
+    add_limits,
+    complementarity,
+    conditions,
+    penalty,
+    residual_on,
+)
 from ciplan.model.srb import LAYOUT, SRBModel
 from ciplan.robots import load_robot
 from ciplan.terrain import FlatGround, Ramp, Terrain
