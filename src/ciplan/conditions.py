@@ -89,10 +89,6 @@ class Condition:
     gate: Gate | None = None
     lower_implied_by: str = ""
 
-    @property
-    def size(self) -> int:
-        return len(self.labels)
-
     def scaled(self, factor: float) -> Condition:
         """The condition with its bounds times ``factor`` (a relaxed limit)."""
         return replace(self, lower=factor * self.lower, upper=factor * self.upper)
