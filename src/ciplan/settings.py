@@ -33,7 +33,8 @@ _STRICT = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class CostSettings(BaseModel):
-    """Weights of the costs both stages share: regularization L_reg (9) and terminal cost L_f (8)."""
+    """The costs both stages share: the weights of regularization L_reg (9) and terminal cost
+    L_f (8), and the nominal swing height."""
 
     model_config = _STRICT
     w_base_xy: float = Field(50.0, ge=0, description="weight on base x-y error to the linear reference, 1/(m² s)")
