@@ -14,7 +14,8 @@ Costs (named registry, values reported after each solve):
 Constraints: collocation (13), initial state (14, bounds), friction pyramid (15), normal
 force limits (16, bounds), foot velocity limits (17, bounds), no penetration (18, bounds),
 kinematic box (19), terminal box (20, bounds). In the preliminary sub-stage the nonlinear
-ones (collocation, kinematic box) are quadratic penalties and the limits are relaxed.
+ones (collocation, kinematic box) are quadratic penalties and the limits are relaxed. The
+conditions (15)-(19) are the registry's (``ciplan.conditions``, ``CONDITIONS`` below).
 """
 
 from __future__ import annotations

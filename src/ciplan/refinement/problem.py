@@ -12,6 +12,8 @@ Contact modes z_i(k) ∈ [0, 1] (30) gate the time-stepping complementarity with
     z(k) (1 − z(k)) ≤ ε                      (31)
 
 Every big-M equals a bound that the variable has anyway, so none cuts off a feasible plan.
+The conditions are the registry's (``ciplan.conditions``): the limits hard (``LIMITS``,
+``add_limits``), the contact conditions gated by the modes (``GATED``, ``add_gated``).
 ε is driven down by continuation (each solve warm-started from the last); then the now
 nearly binary modes are rounded and fixed, and the smooth problem that remains is solved
 again, so that the returned plan is exactly complementary.
