@@ -203,7 +203,9 @@ def add_limits(builder: NLPBuilder, condition: Condition, samples: Samples,
     min(upper, big-M)]: the big-M is the largest the residual can be, a constant there. As
     constraint rows beside the gated ones, the sides that those rows (residual ≤ big-M) or
     another condition (``lower_implied_by``) already impose are left out, and a condition
-    with no side left adds no rows.
+    with no side left adds no rows. Either way the feasible set is the same; the rows left
+    out are the ones MR never had, and IPOPT's path (so every measured plan) depends on the
+    rows it is given.
     """
     gate, lower, upper = condition.gate, condition.lower, condition.upper
     if gate is not None and condition.variable_rows is not None:
