@@ -84,3 +84,19 @@ def test_segments_above_the_edge_or_not_crossing_it_have_no_dip():
     assert edge_dips(STEP, over) == {}
     on_top = _states_with_foot_path(0, np.array([[0.7, 0.0, 0.1], [0.8, 0.0, 0.1]]))
     assert edge_dips(STEP, on_top) == {}
+
+
+def test_a_round_foot_is_held_away_from_the_foot_of_a_step_but_not_from_its_top_edge():
+    from ciplan.refinement.footholds import is_valley
+
+    assert is_valley(STEP, 0, 0.6, 0.0)  # the floor meets the rising ramp
+    assert not is_valley(STEP, 0, 0.63, 0.0)  # the ramp meets the top: a convex edge
+    modes = np.ones((2, 4))
+    states = np.zeros((LAYOUT.nx, 3))
+    row = LAYOUT.foot(1, LAYOUT.foot_position).start
+    states[row] = 0.5  # RH on the floor before the step
+    lb, ub = foothold_bounds(STEP, states, modes, max_slope=0.7, edge_margin=0.03)
+    assert ub[row, 1] == pytest.approx(0.57)
+    states[row] = 0.7  # on the top: 1 mm from the convex edge, 3 cm from the far valley
+    lb, ub = foothold_bounds(STEP, states, modes, max_slope=0.7, edge_margin=0.03)
+    assert lb[row, 1] == pytest.approx(0.631)

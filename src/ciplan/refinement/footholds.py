@@ -75,13 +75,25 @@ def foothold_cell(terrain: Terrain, x: float, y: float, max_slope: float,
     return min(flatter)[1] if flatter else here
 
 
-def held_interval(lo: float, hi: float, edge_margin: float) -> tuple[float, float]:
-    """The part of a cell's side [lo, hi) m a foothold is held in: ``edge_margin`` inside its
-    kink lines where the cell is wide enough for the margin and 1 cm more, else
+def is_valley(terrain: Terrain, axis: int, line: float, at: float) -> bool:
+    """True when the kink line ``axis`` = ``line`` (m) is concave at the other coordinate
+    ``at``: the slope across it increases, so a round foot near it touches the rising face."""
+    step = 1e-4
+    point = lambda value: (value, at) if axis == 0 else (at, value)  # noqa: E731
+    heights = [float(terrain.height(*point(line + offset))) for offset in (-2 * step, -step,
+                                                                             step, 2 * step)]
+    return (heights[3] - heights[2]) - (heights[1] - heights[0]) > 1e-9
+
+
+def held_interval(lo: float, hi: float, margins: tuple[float, float]) -> tuple[float, float]:
+    """The part of a cell's side [lo, hi) m a foothold is held in: ``margins`` (m) inside its
+    lower and upper kink lines where the cell is wide enough for them and 1 cm more, else
     ``CELL_MARGIN`` inside, else (a cell narrower than that) its middle."""
-    for margin in (edge_margin, CELL_MARGIN):
-        if hi - lo > 2 * margin + (0.01 if margin > CELL_MARGIN else 0.0):
-            return lo + margin, hi - margin
+    for low, high in (margins, (CELL_MARGIN, CELL_MARGIN)):
+        low, high = max(low, CELL_MARGIN), max(high, CELL_MARGIN)
+        slack = 0.01 if max(low, high) > CELL_MARGIN else 0.0
+        if hi - lo > low + high + slack:
+            return lo + low, hi - high
     middle = 0.5 * (lo + hi)
     return middle, middle
 
@@ -93,9 +105,11 @@ def foothold_bounds(terrain: Terrain, states: np.ndarray, modes: np.ndarray, max
     ``states`` (nx, N+1) is the solution the cells are read from, ``modes`` (N, 4) the fixed
     binary modes. A stance on steps a..b−1 constrains the foot at knots a+1..b (conditions
     (28)-(29) act on the state after the step); knot 0 is the fixed start and stays free
-    here. ``edge_margin`` (m, e.g. the foot's radius) keeps a foothold that far from the
-    cell's kink lines (``held_interval``): a round foot must rest on the face, not hang over
-    its edge. Rows other than the stance feet's x and y are unbounded.
+    here. ``edge_margin`` (m, the foot's radius) keeps a foothold that far from the cell's
+    concave kink lines (``is_valley``, ``held_interval``): a round foot standing there would
+    touch the rising face beside it; at a convex edge (a step's top) its contact point stays
+    on the face, so the hold is only ``CELL_MARGIN`` there. Rows other than the stance feet's
+    x and y are unbounded.
     """
     n_knots = states.shape[1]
     lb = np.full((LAYOUT.nx, n_knots), -np.inf)
@@ -109,7 +123,11 @@ def foothold_bounds(terrain: Terrain, states: np.ndarray, modes: np.ndarray, max
         x, y = states[rows.start:rows.start + 2, stands].mean(axis=1)
         cell = foothold_cell(terrain, float(x), float(y), max_slope)
         for offset, side in enumerate(cell):
-            lo, hi = held_interval(*side, edge_margin)
+            other = float(y if offset == 0 else x)
+            margins = tuple(edge_margin if np.isfinite(line) and is_valley(terrain, offset, line,
+                                                                           other) else 0.0
+                            for line in side)
+            lo, hi = held_interval(*side, margins)
             lb[rows.start + offset, knots] = lo
             ub[rows.start + offset, knots] = hi
     return lb, ub
