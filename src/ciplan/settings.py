@@ -138,7 +138,8 @@ class RefinementSettings(BaseModel):
     # verifier's tolerances, so the re-solve buys nothing measurable after a clean ε solve.
     fixed_mode_resolve: Literal["auto", "always", "never"] = Field(
         "auto", description="round the modes and re-solve the smooth problem that remains: "
-        "'auto' only when the last ε solve failed or left a mode farther than 1e-3 from 0 or 1")
+        "'auto' only when the last ε solve failed or left a mode farther than 1e-3 from 0 or 1, "
+        "or, off level ground, left a swing segment dipping through an edge")
     stance_at_start: bool = Field(True, description="all feet in contact in the first interval")
     stance_at_end: bool = Field(True, description="all feet in contact in the last interval")
     min_feet_in_contact: int = Field(2, ge=0, le=4, description="fewest feet in contact at any step")

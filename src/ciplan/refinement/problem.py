@@ -416,8 +416,11 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
         else:
             modes = np.round(relaxed_modes)
             nearly_binary = np.abs(relaxed_modes - modes).max() <= BINARY_TOLERANCE
+            # off level ground a swing segment may still dip through an edge between the
+            # samples: the fixed-mode solve is where such segments are cut (swing_paths.py)
+            clear = terrain.is_level or not edge_dips(terrain, values["X"])
             if settings.fixed_mode_resolve == "never" or (
-                    settings.fixed_mode_resolve == "auto" and nearly_binary):
+                    settings.fixed_mode_resolve == "auto" and nearly_binary and clear):
                 return result(values, relaxed_modes)
     else:
         modes = np.asarray(given_modes, dtype=float)
