@@ -378,12 +378,21 @@ def test_ctrl_c_swallowed_by_the_solver_still_stops_the_plan(monkeypatch, tmp_pa
         raise SolveError("MD main: did not converge")
 
     monkeypatch.setattr(ciplan.pipeline.Planner, "_plan_once", plan_once_with_swallowing_solver)
-    handler_before = signal.getsignal(signal.SIGINT)  # not the default under `nohup ... &`
-    code, _, err = run_cli(["plan", "--out", str(tmp_path / "plan.npz")], capsys)
+    # a terminal user's Ctrl-C: under `nohup ... &` the suite starts with SIGINT ignored, which
+    # the planner respects (it installs no handler then), so give the test a terminal's handler
+    inherited = signal.getsignal(signal.SIGINT)
+    if inherited is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        handler_before = signal.getsignal(signal.SIGINT)
+        code, _, err = run_cli(["plan", "--out", str(tmp_path / "plan.npz")], capsys)
+        handler_after = signal.getsignal(signal.SIGINT)
+    finally:
+        signal.signal(signal.SIGINT, inherited)
     assert code == 130, err
     assert stages_started == ["MD preliminary"]
     assert err.strip() == "interrupted (Ctrl-C): no output file was written or changed"
-    assert signal.getsignal(signal.SIGINT) is handler_before  # handler restored
+    assert handler_after is handler_before  # the planner restored the handler it found
 
 
 def test_ctrl_c_in_other_commands_exits_130(monkeypatch, files, capsys):
