@@ -5,25 +5,32 @@ Transcription (multiple shooting on the plan's grid, N intervals of length dt):
 * nodes ``x_k = (q_k, q̇_k)`` (36 values, :mod:`ciplan.polish.model`), k = 0..N;
 * on interval k, held constant: joint torques ``τ_k`` (12, N·m) and foot forces ``f_k``
   (3 × 4, N, world, force of the ground on the foot);
-* one RK4 step per interval of the forward dynamics ``q̈ = M(q)⁻¹(Sᵀτ + Σ Jᵀf − h)``. No
-  matrix is inverted: the four stage accelerations ``a_k,s`` are variables tied to their
-  stage states by the equations of motion ``ID(q_s, q̇_s, a_s, f_k) = (0, τ_k)`` (18 rows
-  each; the first six say the base is unactuated), so the RK4 step is exactly the explicit
-  RK4 step of the forward dynamics, and every function stays sparse and cheap to
-  differentiate;
-* the RK4 defect ``x_k+1 − RK4(x_k)`` vanishes.
+* ``rk4_substeps`` RK4 steps per interval of the forward dynamics
+  ``q̈ = M(q)⁻¹(Sᵀτ + Σ Jᵀf − h)``, the state after every substep a variable (multiple
+  shooting on the substeps, inputs held over the plan's interval: exactly what the
+  full-robot verifier re-integrates). No matrix is inverted: the four stage accelerations of
+  a step are variables tied to their stage states by the equations of motion
+  ``ID(q_s, q̇_s, a_s, f_k) = (0, τ_k)`` (18 rows each; the first six say the base is
+  unactuated), so a step is exactly the explicit RK4 step of the forward dynamics, and
+  every function stays small, sparse and cheap to differentiate (:mod:`ciplan.polish.blocks`).
 
 Constraints (the paper's Sec. V-C list, plus limits): forces zero in swing; in stance the
-friction pyramid of the terrain's contact frame and a non-negative normal force; stance
-feet at their foothold and at rest at every node of the stance (gap zero, footholds
-tracked, no sliding); swing feet above the terrain, and at mid-swing at least ``swing_clearance``
-above the terrain under them; joint positions, velocities and torques within the URDF
-limits (torques times ``torque_margin``, the rest left for the tracking controller's
-feedback); the CoM ends in the goal box (and the yaw in its tolerance); the start is the
-seed's (the SRB plan's initial state on the full robot).
+friction pyramid of the terrain's contact frame and a non-negative normal force; a stance
+foot on the terrain (gap zero) at every node of its stance, within ``foothold_tolerance``
+of its foothold along the terrain, and not sliding: its velocity along the terrain zero at
+the end of every stance interval (where the verifier checks it). Sliding is ruled out by the
+velocity only: with forces held over an interval, also holding the foot's tangential
+position fixed at every node asks the held inputs to cancel the foot's acceleration and its
+rate of change (six conditions per stance leg on six inputs), leaving the base no control;
+IPOPT did not converge with it (docs/polish.md). The foot's normal velocity is left free for
+the same reason (its gap is zero at every node). Swing feet above the terrain, and at
+mid-swing at least ``swing_clearance`` above the terrain under them; joint positions,
+velocities and torques within the URDF limits (torques times ``torque_margin``, the rest
+left for the tracking controller's feedback); the CoM ends in the goal box (and the yaw in
+its tolerance); the start is the seed's (the SRB plan's initial state on the full robot).
 
-Cost: the SRB plan's CoM and orientation tracked, torques, force deviations from the SRB
-plan and accelerations regularized, the final state at rest.
+Cost: the SRB plan's CoM and orientation tracked, the footholds, torques, force deviations
+from the SRB plan and accelerations regularized, the final state at rest.
 """
 
 from __future__ import annotations
@@ -33,6 +40,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ciplan.polish.blocks import Block, StructuredNLP
 from ciplan.polish.model import SymbolicRobot
 
 RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
@@ -44,14 +52,14 @@ class PolishSettings:
 
     Attributes:
         swing_clearance: least height of a foot above the terrain under it at mid-swing, m.
-        stance_feet_at_rest: stance feet also at rest (zero velocity) at the stance nodes
-            (no sliding). Without it the stance feet are at their foothold at every node but
-            move at up to 0.84 m/s there (default goal) and a polished standing plan is not
-            at rest (joint speeds 0.08 rad/s); with it IPOPT did not converge on the default
-            goal in 300 iterations (measured, docs/polish.md).
+        rk4_substeps: RK4 steps per interval of the plan's grid (torques and forces held over
+            the interval, as the full-robot verifier re-integrates it).
+        foothold_tolerance: a stance foot's largest offset from its foothold along the
+            terrain, m (see the module docstring for why it is not zero).
         torque_margin: joint torques are bounded by this fraction of the URDF effort limits.
         velocity_margin: joint velocities by this fraction of the URDF velocity limits.
         w_com, w_orientation: tracking of the SRB plan's CoM (1/m²) and Euler angles (1/rad²).
+        w_foothold: a stance foot's offset from its foothold (1/m²).
         w_torque: torques, per (effort limit)².
         w_force: deviation from the SRB plan's forces, per (robot weight)².
         w_acceleration: stage accelerations (s⁴/m², s⁴/rad²).
@@ -67,11 +75,13 @@ class PolishSettings:
     """
 
     swing_clearance: float = 0.05
-    stance_feet_at_rest: bool = True
+    rk4_substeps: int = 4
+    foothold_tolerance: float = 0.01
     torque_margin: float = 0.8
     velocity_margin: float = 0.9
     w_com: float = 100.0
     w_orientation: float = 10.0
+    w_foothold: float = 100.0
     w_torque: float = 1.0
     w_force: float = 1.0
     w_acceleration: float = 1e-4
@@ -131,7 +141,7 @@ class Seed:
 
     q: np.ndarray          # (N+1, 18)
     qd: np.ndarray         # (N+1, 18)
-    qdd: np.ndarray        # (N, 4, 18) stage accelerations
+    qdd: np.ndarray        # (N, 18) accelerations (every RK4 stage of the interval)
     torque: np.ndarray     # (N, 12)
     force: np.ndarray      # (N, 4, 3)
     com: np.ndarray        # (N+1, 3) the SRB plan's CoM
@@ -142,137 +152,171 @@ class Seed:
 class Solution:
     q: np.ndarray
     qd: np.ndarray
-    qdd: np.ndarray
     torque: np.ndarray
     force: np.ndarray
     stats: dict
 
 
+FOOT_ROWS = 5
+"""Node rows per foot: gap, tangential velocity (2), tangential offset from the foothold (2)."""
+FRICTION_ROWS = 5
+"""Interval rows per foot: the four faces of the friction pyramid and the normal force."""
+PARAMETERS = 82
+"""Parameters of one interval: footholds (12), contact frames (36), CoM, Euler and joint
+references at its end node (18), reference forces (12), stance of its end node (4, 0/1)."""
+
+
 class PolishProblem:
-    """The NLP above for one plan; ``solve()`` runs IPOPT."""
+    """The NLP above for one plan; ``solve()`` runs IPOPT.
+
+    Every interval's constraints and cost residuals are one CasADi function
+    (:func:`interval_function`) mapped over the grid; what differs between intervals (stance
+    or swing, footholds, references) enters as its numeric parameters and row bounds.
+    """
 
     def __init__(self, symbolic: SymbolicRobot, seed: Seed, schedule: Schedule, dt: float,
                  mu: float, terrain, goal: dict, settings: PolishSettings):
         self.sym, self.seed, self.schedule, self.settings = symbolic, seed, schedule, settings
+        self.dt = dt
         robot = symbolic.robot
         n = len(schedule.stance)
         self.n = n
-        weight = robot.mass * 9.81
-        x = ca.MX.sym("x", 36, n + 1)
-        tau = ca.MX.sym("tau", 12, n)
-        force = ca.MX.sym("f", 12, n)
-        accel = ca.MX.sym("a", 72, n)
-        self._blocks = (x, tau, force, accel)
+        m = settings.rk4_substeps
+        self.substeps = m
+        # w = (z, τ, f, a): the states at every RK4 substep (every m-th one is a node of the
+        # plan), the intervals' torques and forces, the substeps' four stage accelerations
+        sizes = [36 * (n * m + 1), 12 * n, 12 * n, 72 * n * m]
+        offsets = np.concatenate([[0], np.cumsum(sizes)])
+        self._sizes = sizes
 
-        step = interval_function(symbolic, dt).map(n)
-        residual = step(x[:, :-1], x[:, 1:], tau, force, accel)  # (36 + 72, N)
-        defect, eom = residual[:36, :], residual[36:, :]
+        def index(block: int, width: int, items) -> np.ndarray:  # (width, len(items))
+            return offsets[block] + width * np.asarray(items)[None, :] + np.arange(width)[:, None]
 
-        g, lbg, ubg = [ca.vec(defect), ca.vec(eom)], [np.zeros(36 * n + 72 * n)], []
-        ubg.append(lbg[0])
-        feet_all = symbolic.feet.map(n + 1)(x[:18, :])  # (3, 4(N+1))
-        com_all = symbolic.com.map(n + 1)(x[:18, :])    # (3, N+1)
-        feet_velocity_all = symbolic.feet_velocity.map(n + 1)(x[:18, :], x[18:, :])
-
-        def add(expr, lower, upper):
-            g.append(expr)
-            lbg.append(np.broadcast_to(lower, expr.shape[0]).astype(float))
-            ubg.append(np.broadcast_to(upper, expr.shape[0]).astype(float))
-
-        for k in range(1, n + 1):
-            for i in range(4):
-                foot = feet_all[:, 4 * k + i]
-                if schedule.node_stance[k, i]:
-                    add(foot - schedule.footholds[k, i], 0.0, 0.0)
-                    if settings.stance_feet_at_rest:
-                        add(feet_velocity_all[:, 4 * k + i], 0.0, 0.0)
-                else:
-                    gap = foot[2] - terrain.height(foot[0], foot[1])
-                    add(gap, 0.0, np.inf)
-        for k, i in schedule.mid_swing:
-            foot = feet_all[:, 4 * k + i]
-            add(foot[2] - terrain.height(foot[0], foot[1]), settings.swing_clearance, np.inf)
-        for k in range(n):
-            for i in range(4):
-                if not schedule.stance[k, i]:
-                    continue
-                hold = schedule.footholds[k, i]
-                frame = np.asarray(terrain_frame(terrain, hold[0], hold[1]))
-                f = force[3 * i:3 * i + 3, k]
-                normal = ca.dot(ca.DM(frame[2]), f)
-                for row in frame[:2]:
-                    tangent = ca.dot(ca.DM(row), f)
-                    add(ca.vertcat(mu * normal - tangent, mu * normal + tangent), 0.0, np.inf)
-                add(normal, 0.0, np.inf)
-        if goal.get("x") is not None and goal.get("y") is not None:
-            tol = float(goal.get("position_tolerance", 0.05))
-            target = np.array([goal["x"], goal["y"]])
-            add(com_all[:2, n], target - tol, target + tol)
-        if goal.get("yaw") is not None:
-            tol = float(goal.get("yaw_tolerance", 0.05))
-            yaw = float(goal["yaw"])
-            # the seed's final yaw is unwrapped; the goal is matched on the same branch
-            yaw += 2 * np.pi * np.round((seed.euler[-1, 0] - yaw) / (2 * np.pi))
-            add(x[3, n], yaw - tol, yaw + tol)
-
-        s = settings
-        residuals = [
-            np.sqrt(s.w_com) * ca.vec(com_all - seed.com.T),
-            np.sqrt(s.w_orientation) * ca.vec(x[3:6, :] - seed.euler.T),
-            np.sqrt(s.w_posture) * ca.vec(x[6:18, :] - seed.q[:, 6:].T),
-            np.sqrt(s.w_velocity) * ca.vec(x[18:, :]),
-            np.sqrt(s.w_torque) * ca.vec(tau / robot.effort_limit[:, None]),
-            np.sqrt(s.w_force) * ca.vec(force - seed.force.reshape(n, 12).T) / weight,
-            np.sqrt(s.w_acceleration / 4) * ca.vec(accel),
-            np.sqrt(s.w_final_velocity) * x[18:, n],
-        ]
-        self.residual = ca.vertcat(*residuals)
-        cost = ca.sumsqr(self.residual)
-
-        self.w = ca.vertcat(ca.vec(x), ca.vec(tau), ca.vec(force), ca.vec(accel))
-        self.nlp = {"x": self.w, "f": cost, "g": ca.vertcat(*g)}
-        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
+        steps, intervals = np.arange(n * m), np.arange(n)
+        step = Block(
+            _with_residual(rk4_step_function(symbolic, dt / m),
+                           np.sqrt(settings.w_acceleration / (4 * m))),
+            np.concatenate([index(0, 36, steps), index(0, 36, steps + 1),
+                            index(1, 12, steps // m), index(2, 12, steps // m),
+                            index(3, 72, steps)]), np.zeros((0, n * m)))
+        interval = Block(interval_function(symbolic, settings, mu, terrain),
+                         np.concatenate([index(0, 36, m * (intervals + 1)),
+                                         index(1, 12, intervals), index(2, 12, intervals)]),
+                         self._parameters(terrain))
+        final_rows, final_lower, final_upper = final_function(symbolic, seed, goal, settings)
+        final = Block(final_rows, index(0, 36, [n * m]), np.zeros((0, 1)))
+        self.structured = StructuredNLP([step, interval, final], int(offsets[-1]))
+        lower, upper = self._interval_bounds()
+        self.lbg = np.concatenate([np.zeros(108 * n * m), lower.ravel(), final_lower])
+        self.ubg = np.concatenate([np.zeros(108 * n * m), upper.ravel(), final_upper])
+        self.w = self.structured.w
+        self.nlp = {"x": self.w, "f": self.structured.f, "g": self.structured.g}
         self.lbw, self.ubw = self._bounds(robot)
 
-    def _bounds(self, robot):
-        n, s, seed = self.n, self.settings, self.seed
+    def _parameters(self, terrain) -> np.ndarray:
+        """(PARAMETERS, N): each interval's numbers (see ``PARAMETERS``)."""
+        seed, schedule, n = self.seed, self.schedule, self.n
+        holds = np.nan_to_num(schedule.footholds[1:])  # (N, 4, 3), 0 off stance
+        frames = np.tile(np.eye(3), (n, 4, 1, 1))
+        for k, i in zip(*np.nonzero(schedule.node_stance[1:])):
+            frames[k, i] = terrain_frame(terrain, holds[k, i, 0], holds[k, i, 1])
+        return np.concatenate([
+            holds.reshape(n, 12), frames.reshape(n, 36), seed.com[1:], seed.euler[1:],
+            seed.q[1:, 6:], seed.force.reshape(n, 12), schedule.node_stance[1:]],
+            axis=1).T
+
+    def _interval_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(N, rows) lower and upper bounds of every interval's rows (see interval_function)."""
+        schedule, s, n = self.schedule, self.settings, self.n
         inf = np.inf
-        x_lo = np.full((n + 1, 36), -inf)
-        x_hi = np.full((n + 1, 36), inf)
-        x_lo[:, 6:18], x_hi[:, 6:18] = robot.position_lower, robot.position_upper
+        foot, foot_hi = np.zeros((n, 4, FOOT_ROWS)), np.zeros((n, 4, FOOT_ROWS))
+        swing = ~schedule.node_stance[1:]
+        foot_hi[swing, 0] = inf  # a swing foot above the terrain
+        for k, i in schedule.mid_swing:
+            foot[k - 1, i, 0] = s.swing_clearance
+        sliding = ~schedule.stance  # velocity free unless the node ends a stance interval
+        foot[sliding, 1:3], foot_hi[sliding, 1:3] = -inf, inf
+        foot[swing, 3:5], foot_hi[swing, 3:5] = -inf, inf
+        stance = schedule.node_stance[1:]
+        foot[stance, 3:5], foot_hi[stance, 3:5] = -s.foothold_tolerance, s.foothold_tolerance
+        friction = np.zeros((n, 4 * FRICTION_ROWS))  # friction pyramid and pushing force ≥ 0
+        return (np.concatenate([foot.reshape(n, -1), friction], axis=1),
+                np.concatenate([foot_hi.reshape(n, -1), friction + inf], axis=1))
+
+    def _bounds(self, robot):
+        n, s, seed, m = self.n, self.settings, self.seed, self.substeps
+        inf = np.inf
+        z_lo = np.full((n * m + 1, 36), -inf)
+        z_hi = np.full((n * m + 1, 36), inf)
+        z_lo[:, 6:18], z_hi[:, 6:18] = robot.position_lower, robot.position_upper
         speed = s.velocity_margin * robot.velocity_limit
-        x_lo[:, 24:36], x_hi[:, 24:36] = -speed, speed
+        z_lo[:, 24:36], z_hi[:, 24:36] = -speed, speed
         start = np.concatenate([seed.q[0], seed.qd[0]])
-        x_lo[0], x_hi[0] = start, start
+        z_lo[0], z_hi[0] = start, start
         effort = s.torque_margin * robot.effort_limit
         tau_lo, tau_hi = np.tile(-effort, (n, 1)), np.tile(effort, (n, 1))
         f_lo = np.full((n, 4, 3), -inf)
         f_hi = np.full((n, 4, 3), inf)
         f_lo[~self.schedule.stance], f_hi[~self.schedule.stance] = 0.0, 0.0
-        a_lo, a_hi = np.full((n, 72), -inf), np.full((n, 72), inf)
-        lo = np.concatenate([x_lo.ravel(), tau_lo.ravel(), f_lo.reshape(n, 12).ravel(),
-                             a_lo.ravel()])
-        hi = np.concatenate([x_hi.ravel(), tau_hi.ravel(), f_hi.reshape(n, 12).ravel(),
-                             a_hi.ravel()])
+        a = np.full(n * m * 72, inf)
+        lo = np.concatenate([z_lo.ravel(), tau_lo.ravel(), f_lo.reshape(n, 12).ravel(), -a])
+        hi = np.concatenate([z_hi.ravel(), tau_hi.ravel(), f_hi.reshape(n, 12).ravel(), a])
         return lo, hi
 
-    def initial_guess(self) -> np.ndarray:
-        seed, n = self.seed, self.n
-        x = np.concatenate([seed.q, seed.qd], axis=1)
-        return np.concatenate([x.ravel(), seed.torque.ravel(), seed.force.reshape(n, 12).ravel(),
-                               seed.qdd.reshape(n, 72).ravel()])
+    def initial_guess(self, coarse: Solution | None = None) -> np.ndarray:
+        """The NLP's starting point: from the seed (substep states interpolated linearly
+        between the nodes), or from a `coarse` solution (e.g. one RK4 step per interval):
+        each interval integrated from its node by the substeps' RK4 with its torques and
+        forces, the last substep state replaced by the coarse next node."""
+        seed, n, m = self.seed, self.n, self.substeps
+        if coarse is None:
+            x = np.concatenate([seed.q, seed.qd], axis=1)
+            fraction = (np.arange(n * m + 1) % m / m)[:, None]
+            node = np.minimum(np.arange(n * m + 1) // m, n)
+            z = (1 - fraction) * x[node] + fraction * x[np.minimum(node + 1, n)]
+            accel = np.repeat(np.tile(seed.qdd, 4), m, axis=0)
+            torque, force = seed.torque, seed.force
+        else:
+            z, accel = self._integrated(coarse)
+            torque, force = coarse.torque, coarse.force
+        return np.concatenate([z.ravel(), torque.ravel(), force.reshape(n, 12).ravel(),
+                               accel.ravel()])
+
+    def _integrated(self, coarse: Solution) -> tuple[np.ndarray, np.ndarray]:
+        """Substep states (N·m + 1, 36) and stage accelerations (N·m, 72) of `coarse`'s inputs."""
+        n, m = self.n, self.substeps
+        h = self.dt / m
+        z, accel = np.zeros((n * m + 1, 36)), np.zeros((n * m, 72))
+        dynamics = self.sym.forward_dynamics
+        for k in range(n):
+            q, qd = coarse.q[k].copy(), coarse.qd[k].copy()
+            torque, forces = coarse.torque[k], coarse.force[k].T
+            for j in range(k * m, (k + 1) * m):
+                z[j] = np.concatenate([q, qd])
+                a0 = dynamics(q, qd, torque, forces)
+                v1 = qd + 0.5 * h * a0
+                a1 = dynamics(q + 0.5 * h * qd, v1, torque, forces)
+                v2 = qd + 0.5 * h * a1
+                a2 = dynamics(q + 0.5 * h * v1, v2, torque, forces)
+                v3 = qd + h * a2
+                a3 = dynamics(q + h * v2, v3, torque, forces)
+                accel[j] = np.concatenate([a0, a1, a2, a3])
+                q = q + h / 6 * (qd + 2 * v1 + 2 * v2 + v3)
+                qd = qd + h / 6 * (a0 + 2 * a1 + 2 * a2 + a3)
+        z[n * m] = np.concatenate([coarse.q[n], coarse.qd[n]])
+        return z, accel
 
     def unpack(self, w: np.ndarray) -> tuple[np.ndarray, ...]:
-        n = self.n
-        sizes = [36 * (n + 1), 12 * n, 12 * n, 72 * n]
-        parts = np.split(np.asarray(w).ravel(), np.cumsum(sizes)[:-1])
-        x = parts[0].reshape(n + 1, 36)
-        return (x[:, :18], x[:, 18:], parts[3].reshape(n, 4, 18), parts[1].reshape(n, 12),
-                parts[2].reshape(n, 4, 3))
+        """(q, q̇) at the nodes, torques and forces of the intervals from the NLP's variables."""
+        n, m = self.n, self.substeps
+        parts = np.split(np.asarray(w).ravel(), np.cumsum(self._sizes[:3]))
+        x = parts[0].reshape(n * m + 1, 36)[::m]
+        return x[:, :18], x[:, 18:], parts[1].reshape(n, 12), parts[2].reshape(n, 4, 3)
 
-    def solve(self, options: dict | None = None) -> Solution:
-        """Solve with IPOPT (see docs/polish.md for why not an SQP method); `options` are
-        nlpsol options that replace the defaults."""
+    def solve(self, options: dict | None = None, coarse: Solution | None = None) -> Solution:
+        """Solve with IPOPT (see docs/polish.md for the choice) from the seed or from a
+        `coarse` solution (:meth:`initial_guess`); `options` are nlpsol options that replace
+        the defaults."""
         import time
 
         s = self.settings
@@ -282,42 +326,123 @@ class PolishProblem:
                 "ipopt.hessian_approximation": s.hessian, "ipopt.sb": "yes"}
         opts.update(options or {})
         start = time.perf_counter()
+        opts.update(self.structured.derivative_functions())
         nlp = ca.nlpsol("polish", solver, self.nlp, opts)
         built = time.perf_counter() - start
-        result = nlp(x0=self.initial_guess(), lbx=self.lbw, ubx=self.ubw, lbg=self.lbg,
+        result = nlp(x0=self.initial_guess(coarse), lbx=self.lbw, ubx=self.ubw, lbg=self.lbg,
                      ubg=self.ubg)
         stats = nlp.stats()
         w = np.asarray(result["x"]).ravel()
         g = np.asarray(result["g"]).ravel()
         violation = float(np.max(np.maximum(0, np.maximum(self.lbg - g, g - self.ubg))))
-        q, qd, qdd, torque, force = self.unpack(w)
-        return Solution(q, qd, qdd, torque, force, {
+        q, qd, torque, force = self.unpack(w)
+        return Solution(q, qd, torque, force, {
             "solver": solver, "return_status": stats.get("return_status"),
             "success": bool(stats.get("success")), "iterations": int(stats.get("iter_count", -1)),
             "cost": float(result["f"]), "constraint_violation": violation,
             "build_time": built, "solve_time": time.perf_counter() - start - built})
 
 
-def interval_function(symbolic: SymbolicRobot, dt: float) -> ca.Function:
-    """Residuals of one interval: the RK4 defect (36) and the stage equations of motion (72).
+def rk4_step_function(symbolic: SymbolicRobot, h: float) -> ca.Function:
+    """Residuals of one RK4 step of length h: its defect (36) and stage equations of motion (72).
 
-    Inputs ``x_k, x_k+1`` (36), ``τ_k`` (12), ``f_k`` (12, foot after foot) and the stage
-    accelerations ``a_k`` (72, stage after stage).
+    Inputs ``x, x_next`` (36), ``τ`` (12), ``f`` (12, foot after foot) and the four stage
+    accelerations (72, stage after stage); zero residuals make ``x_next`` the explicit RK4
+    step of the forward dynamics from ``x``.
     """
     x0, x1 = ca.SX.sym("x0", 36), ca.SX.sym("x1", 36)
     tau, force, accel = ca.SX.sym("tau", 12), ca.SX.sym("f", 12), ca.SX.sym("a", 72)
     q, qd = x0[:18], x0[18:]
-    stages = [(q, qd)]
-    for s, h in enumerate((0.5 * dt, 0.5 * dt, dt)):
-        stages.append((q + h * stages[-1][1], qd + h * accel[18 * s:18 * s + 18]))
+    a = [accel[18 * s:18 * s + 18] for s in range(4)]
+    velocities = [qd, qd + 0.5 * h * a[0], qd + 0.5 * h * a[1], qd + h * a[2]]
+    positions = [q, q + 0.5 * h * velocities[0], q + 0.5 * h * velocities[1],
+                 q + h * velocities[2]]
     forces = ca.reshape(force, 3, 4)
     actuated = ca.vertcat(ca.SX.zeros(6), tau)
-    eom = [symbolic.inverse_dynamics(qs, qds, accel[18 * s:18 * s + 18], forces) - actuated
-           for s, (qs, qds) in enumerate(stages)]
-    next_q = q + dt / 6 * sum(w * qds for w, (_, qds) in zip(RK4_WEIGHTS, stages))
-    next_qd = qd + dt / 6 * sum(w * accel[18 * s:18 * s + 18] for s, w in enumerate(RK4_WEIGHTS))
-    residual = ca.vertcat(x1 - ca.vertcat(next_q, next_qd), *eom)
-    return ca.Function("interval", [x0, x1, tau, force, accel], [residual])
+    eom = [symbolic.inverse_dynamics(qs, vs, a_s, forces) - actuated
+           for qs, vs, a_s in zip(positions, velocities, a)]
+    next_q = q + h / 6 * sum(w * v for w, v in zip(RK4_WEIGHTS, velocities))
+    next_qd = qd + h / 6 * sum(w * a_s for w, a_s in zip(RK4_WEIGHTS, a))
+    return ca.Function("rk4_step", [x0, x1, tau, force, accel],
+                       [ca.vertcat(x1 - ca.vertcat(next_q, next_qd), *eom)])
+
+
+def _with_residual(step: ca.Function, accel_weight: float) -> ca.Function:
+    """The RK4 step as a block ``(v, p) -> (residuals, weighted stage accelerations)``."""
+    v, p = ca.SX.sym("v", 168), ca.SX.sym("p", 0)
+    rows = step(v[:36], v[36:72], v[72:84], v[84:96], v[96:])
+    return ca.Function("rk4_step_block", [v, p], [rows, accel_weight * v[96:]])
+
+
+def final_function(symbolic: SymbolicRobot, seed: Seed, goal: dict, settings: PolishSettings):
+    """The final node's block ``(x_N, ·) -> (goal rows, weighted velocity)`` and its bounds.
+
+    The CoM ends in the goal's box and the yaw within its tolerance (the rows a goal sets).
+    """
+    x, p = ca.SX.sym("x", 36), ca.SX.sym("p", 0)
+    rows, lower, upper = [], [], []
+    if goal.get("x") is not None and goal.get("y") is not None:
+        tol = float(goal.get("position_tolerance", 0.05))
+        target = np.array([goal["x"], goal["y"]])
+        rows.append(symbolic.com(x[:18])[:2])
+        lower.append(target - tol)
+        upper.append(target + tol)
+    if goal.get("yaw") is not None:
+        tol = float(goal.get("yaw_tolerance", 0.05))
+        yaw = float(goal["yaw"])
+        # the seed's final yaw is unwrapped; the goal is matched on the same branch
+        yaw += 2 * np.pi * np.round((seed.euler[-1, 0] - yaw) / (2 * np.pi))
+        rows.append(x[3])
+        lower.append(np.array([yaw - tol]))
+        upper.append(np.array([yaw + tol]))
+    function = ca.Function("final_block", [x, p], [ca.vertcat(*rows) if rows else ca.SX(0, 1),
+                                                   np.sqrt(settings.w_final_velocity) * x[18:]])
+    return function, np.concatenate([np.zeros(0), *lower]), np.concatenate([np.zeros(0), *upper])
+
+
+def interval_function(symbolic: SymbolicRobot, settings: PolishSettings, mu: float,
+                      terrain) -> ca.Function:
+    """Contact rows and cost residuals of interval k (its dynamics: :func:`rk4_step_function`).
+
+    Inputs ``v = (x_k+1 (36), τ_k (12), f_k (12, foot after foot))`` and the parameters
+    ``p`` (``PARAMETERS``). Rows: per foot at node k+1 its gap above the terrain, its velocity
+    along the two contact tangents and its offset from the foothold along them
+    (``FOOT_ROWS``); per foot on the interval the friction pyramid and the normal force
+    (``FRICTION_ROWS``). Which rows bind (stance, swing) is set by their bounds.
+    """
+    symbol = ca.MX if terrain.needs_mx else ca.SX
+    robot = symbolic.robot
+    v, p = symbol.sym("v", 60), symbol.sym("p", PARAMETERS)
+    x1, tau, force = v[:36], v[36:48], v[48:60]
+    holds, frames = ca.reshape(p[:12], 3, 4), p[12:48]
+    com_ref, euler_ref, joints_ref, force_ref = p[48:51], p[51:54], p[54:66], p[66:78]
+    node_stance = p[78:82]
+    forces = ca.reshape(force, 3, 4)
+    feet = symbolic.feet(x1[:18])
+    feet_velocity = symbolic.feet_velocity(x1[:18], x1[18:])
+    rows, offsets = [], []
+    for i in range(4):
+        frame = ca.reshape(frames[9 * i:9 * i + 9], 3, 3).T  # rows t1, t2, n
+        offset = frame[:2, :] @ (feet[:, i] - holds[:, i])
+        offsets.append(node_stance[i] * offset)
+        rows += [terrain.gap(feet[:, i]), frame[:2, :] @ feet_velocity[:, i], offset]
+    for i in range(4):
+        frame = ca.reshape(frames[9 * i:9 * i + 9], 3, 3).T
+        local = frame @ forces[:, i]
+        rows += [mu * local[2] - local[0], mu * local[2] + local[0], mu * local[2] - local[1],
+                 mu * local[2] + local[1], local[2]]
+
+    s = settings
+    weight = robot.mass * 9.81
+    residual = ca.vertcat(
+        np.sqrt(s.w_com) * (symbolic.com(x1[:18]) - com_ref),
+        np.sqrt(s.w_orientation) * (x1[3:6] - euler_ref),
+        np.sqrt(s.w_posture) * (x1[6:18] - joints_ref),
+        np.sqrt(s.w_velocity) * x1[18:],
+        np.sqrt(s.w_foothold) * ca.vertcat(*offsets),
+        np.sqrt(s.w_torque) * tau / robot.effort_limit,
+        np.sqrt(s.w_force) * (force - force_ref) / weight)
+    return ca.Function("interval_block", [v, p], [ca.vertcat(*rows), residual])
 
 
 def terrain_frame(terrain, x: float, y: float) -> np.ndarray:

@@ -2,10 +2,13 @@
 
 The base link's pose follows from the plan's CoM and orientation (``p = c − R c_B``, ``c_B``
 the CoM in the base frame at the standing joint angles); the joint angles from inverse
-kinematics of the plan's feet (the simulation's leg IK), with swing feet lifted by
-``1.2 · swing_clearance · sin²(π s)`` (s the swing phase) so that the guess already clears
-the terrain; velocities and accelerations by finite differences; forces the plan's (zero in
-swing); torques from the equations of motion at the guess.
+kinematics (the simulation's leg IK) of the schedule's footholds in stance and of the plan's
+feet in swing, lifted by ``1.2 · swing_clearance · sin²(π s)`` (s the swing phase) so that
+the guess already clears the terrain; velocities and accelerations by finite differences.
+Forces and torques then follow from the equations of motion at the guess: on each interval
+the stance forces closest to the plan's that make the base rows vanish (least squares; the
+SRB plan's forces do not balance the full robot's motion exactly), and the torques the
+joint rows ask for.
 """
 
 from __future__ import annotations
@@ -41,7 +44,7 @@ def seed_from_plan(plan, models, symbolic, schedule: Schedule, clearance: float)
     n = plan.n_intervals
     euler = plan.base_euler_zyx.copy()
     euler[:, 0] = np.unwrap(euler[:, 0])
-    feet = plan.foot_position.copy()
+    feet = np.where(schedule.node_stance[:, :, None], schedule.footholds, plan.foot_position)
     feet[:, :, 2] += swing_lift(schedule.node_stance, SEED_LIFT * clearance)
     centres = feet + np.array([0.0, 0.0, robot.foot_radius])
     q = np.zeros((n + 1, 18))
@@ -57,11 +60,39 @@ def seed_from_plan(plan, models, symbolic, schedule: Schedule, clearance: float)
                and np.allclose(plan.foot_velocity[0], 0, atol=1e-6))
     if at_rest:
         qd[0] = 0.0
-    qdd = np.repeat((np.diff(qd, axis=0) / plan.dt[:, None])[:, None, :], 4, axis=1)
+    qdd = np.diff(qd, axis=0) / plan.dt[:, None]
     force = plan.foot_force.copy()
     force[~schedule.stance] = 0.0
-    torque = np.array([
-        np.asarray(symbolic.inverse_dynamics(q[k], qd[k], qdd[k, 0], force[k].T)).ravel()[6:]
-        for k in range(n)])
+    torque = np.zeros((n, 12))
+    for k in range(n):
+        force[k], torque[k] = balanced_inputs(symbolic, q[k], qd[k], qdd[k], force[k],
+                                              schedule.stance[k])
     return Seed(q=q, qd=qd, qdd=qdd, torque=torque, force=force,
                 com=plan.base_position.copy(), euler=euler)
+
+
+FORCE_REGULARIZATION = 1e-3
+"""Weight of the plan's forces against the base rows in :func:`balanced_inputs` (1/N)."""
+
+
+def balanced_inputs(symbolic, q, qd, qdd, reference, stance):
+    """(forces (4, 3), torques (12,)) for the motion (q, q̇, q̈): the stance forces nearest to
+    `reference` that zero the base rows of the equations of motion, in least squares."""
+    generalized = np.asarray(symbolic.inverse_dynamics(q, qd, qdd, np.zeros((3, 4)))).ravel()
+    feet = [i for i in range(4) if stance[i]]
+    force = np.zeros((4, 3))
+    if feet:
+        columns = []  # each force component's generalized force (the equations are linear in f)
+        for i in feet:
+            for axis in range(3):
+                unit = np.zeros((3, 4))
+                unit[axis, i] = 1.0
+                columns.append(generalized - np.asarray(
+                    symbolic.inverse_dynamics(q, qd, qdd, unit)).ravel())
+        jacobian_t = np.array(columns).T  # (18, 3 · stance feet): Σ Jᵀ f
+        weight = FORCE_REGULARIZATION
+        lhs = np.vstack([jacobian_t[:6], weight * np.eye(len(columns))])
+        rhs = np.concatenate([generalized[:6], weight * reference[feet].ravel()])
+        force[feet] = np.linalg.lstsq(lhs, rhs, rcond=None)[0].reshape(-1, 3)
+    torque = np.asarray(symbolic.inverse_dynamics(q, qd, qdd, force.T)).ravel()[6:]
+    return force, torque

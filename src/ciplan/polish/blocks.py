@@ -1,0 +1,118 @@
+"""A structured NLP: every constraint and cost term is one SX function mapped over instances.
+
+The polishing NLP repeats a few small functions (an RK4 step, an interval's contact rows, the
+final node's goal rows) hundreds of times. CasADi differentiates a mapped call inside an MX
+graph by directional derivatives, one per colour of the Jacobian's sparsity (about as many as
+one instance has inputs), so the Jacobian and the Hessian cost hundreds of function
+evaluations. Here each block's Jacobian and Hessian are built once in SX (sparse, simplified),
+mapped over its instances, and scattered into the NLP's matrices; the NLP solver receives
+them as its ``jac_g`` and ``hess_lag`` functions.
+
+A block is ``F(v, p) -> (c, r)``: ``v`` its variables (gathered from the NLP's ``w`` by an
+index table), ``p`` numeric parameters of the instance, ``c`` constraint rows (consecutive
+in ``g``, instance after instance) and ``r`` residuals whose squares are summed in the cost.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+
+@dataclass
+class Block:
+    """One SX function over its instances (see the module docstring)."""
+
+    function: ca.Function
+    """``(v, p) -> (c, r)``, SX."""
+    variables: np.ndarray
+    """(len(v), instances) indices into w."""
+    parameters: np.ndarray
+    """(len(p), instances) numbers."""
+
+    @property
+    def instances(self) -> int:
+        return self.variables.shape[1]
+
+
+class StructuredNLP:
+    """The NLP of a list of blocks over variables ``w`` (``n_w`` values)."""
+
+    def __init__(self, blocks: list[Block], n_w: int):
+        self.blocks, self.n_w = blocks, n_w
+        w = ca.MX.sym("w", n_w)
+        self.w = w
+        constraints, residuals, self._row_offset = [], [], []
+        offset = 0
+        for block in blocks:
+            c, r = block.function.map(block.instances)(self._gather(w, block),
+                                                       ca.DM(block.parameters))
+            constraints.append(ca.vec(c))
+            residuals.append(ca.vec(r))
+            self._row_offset.append(offset)
+            offset += c.numel()
+        self.n_g = offset
+        self.g = ca.vertcat(*constraints)
+        self.residual = ca.vertcat(*residuals)
+        self.f = ca.sumsqr(self.residual)
+
+    @staticmethod
+    def _gather(w, block: Block):
+        n_v, count = block.variables.shape
+        return ca.reshape(w[block.variables.T.ravel().tolist()], n_v, count)
+
+    def derivative_functions(self) -> dict:
+        """``{"jac_g": ..., "hess_lag": ...}`` for nlpsol's options."""
+        w, p = self.w, ca.MX.sym("p", 0)
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
+        jac_parts, hess_parts = [], []
+        jac_sparsities, hess_sparsities = [], []
+        for block, row0 in zip(self.blocks, self._row_offset):
+            f = block.function
+            symbol = ca.MX if f.is_a("MXFunction") else ca.SX
+            v, q = symbol.sym("v", f.size1_in(0)), symbol.sym("p", f.size1_in(1))
+            c, r = f(v, q)
+            n_c, count = c.numel(), block.instances
+            jac = ca.jacobian(c, v)
+            sigma, lam = symbol.sym("sigma"), symbol.sym("lam", n_c)
+            hess = ca.hessian(sigma * ca.sumsqr(r) + ca.dot(lam, c), v)[0]
+            jac_values = ca.Function("block_jacobian", [v, q], [jac.nz[:]]).map(count)(
+                self._gather(w, block), ca.DM(block.parameters))
+            instance_rows = row0 + n_c * np.arange(count)
+            lam_block = ca.reshape(lam_g[(instance_rows[None, :] + np.arange(n_c)[:, None])
+                                   .T.ravel().tolist()], n_c, count)
+            hess_values = ca.Function("block_hessian", [v, q, sigma, lam], [hess.nz[:]]).map(
+                count)(self._gather(w, block), ca.DM(block.parameters),
+                       ca.repmat(lam_f, 1, count), lam_block)
+            jr, jc = jac.sparsity().get_triplet()
+            jr, jc = np.asarray(jr, int), np.asarray(jc, int)
+            jac_sparsities.append((instance_rows[None, :] + jr[:, None],
+                                   block.variables[jc, :]))
+            hr, hc = hess.sparsity().get_triplet()
+            hr, hc = np.asarray(hr, int), np.asarray(hc, int)
+            hess_sparsities.append((block.variables[hr, :], block.variables[hc, :]))
+            jac_parts.append(ca.vec(jac_values))
+            hess_parts.append(ca.vec(hess_values))
+        jac = self._assemble(jac_parts, jac_sparsities, (self.n_g, self.n_w))
+        hess = self._assemble(hess_parts, hess_sparsities, (self.n_w, self.n_w), upper=True)
+        return {"jac_g": ca.Function("polish_jac_g", [w, p], [self.g, jac]),
+                "hess_lag": ca.Function("polish_hess_lag", [w, p, lam_f, lam_g], [hess])}
+
+    @staticmethod
+    def _assemble(parts, positions, shape, upper: bool = False):
+        """The global sparse matrix of the blocks' mapped nonzeros (summed where they meet)."""
+        rows = np.concatenate([r.T.ravel() for r, _ in positions])
+        cols = np.concatenate([c.T.ravel() for _, c in positions])
+        values = ca.vertcat(*parts)
+        source = np.arange(len(rows))
+        if upper:
+            keep = rows <= cols
+            rows, cols, source = rows[keep], cols[keep], source[keep]
+        pattern, mapping = ca.Sparsity.triplet(shape[0], shape[1], rows.tolist(), cols.tolist(),
+                                               True)
+        mapping = np.asarray(mapping, dtype=int)
+        assembly = ca.DM(ca.Sparsity.triplet(pattern.nnz(), values.numel(), mapping.tolist(),
+                                             source.tolist()), 1.0)
+        return ca.MX(pattern, ca.mtimes(assembly, values))
