@@ -11,8 +11,13 @@ time in torque saturation and the lowest mid-swing foot height in the simulation
 from __future__ import annotations
 
 import argparse
+import os
+import platform
 import time
+from datetime import datetime, timezone
 from pathlib import Path
+
+import casadi
 
 import numpy as np
 
@@ -70,7 +75,12 @@ def main() -> None:
     header = ("| goal | polish | iter | polish s | verified | SRB tracked | SRB CoM err m | "
               "SRB sat ms | SRB mid-swing m | pol. tracked | pol. CoM err m | pol. sat ms | "
               "pol. mid-swing m |\n|" + "---|" * 13)
-    lines = [header]
+    stamp = (f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC · {platform.node()} · "
+             f"{os.cpu_count()} cores · load average {os.getloadavg()[0]:.1f} at the start · "
+             f"Python {platform.python_version()} · CasADi {casadi.__version__} · "
+             f"ciplan {ciplan.__version__}")
+    lines = [stamp, "", header]
+    print(stamp, flush=True)
     print(header, flush=True)
     for name in args.goals:
         r = row(goals[name])

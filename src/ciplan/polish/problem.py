@@ -17,13 +17,11 @@ Transcription (multiple shooting on the plan's grid, N intervals of length dt):
 Constraints (the paper's Sec. V-C list, plus limits): forces zero in swing; in stance the
 friction pyramid of the terrain's contact frame and a non-negative normal force; a stance
 foot on the terrain (gap zero) at every node of its stance, within ``foothold_tolerance``
-of its foothold along the terrain, and not sliding: its velocity along the terrain zero at
-the end of every stance interval (where the verifier checks it). Sliding is ruled out by the
-velocity only: with forces held over an interval, also holding the foot's tangential
-position fixed at every node asks the held inputs to cancel the foot's acceleration and its
-rate of change (six conditions per stance leg on six inputs), leaving the base no control;
-IPOPT did not converge with it (docs/polish.md). The foot's normal velocity is left free for
-the same reason (its gap is zero at every node). Swing feet above the terrain, and at
+of its foothold along the terrain, and at rest at the end of every stance interval (where the
+verifier checks slip). The tangential position is not also pinned at every node: with forces
+held over an interval, position and velocity both fixed ask the held inputs to cancel the
+foot's acceleration and its rate of change (six conditions per stance leg on six inputs),
+leaving the base no control; IPOPT did not converge with it (docs/polish.md). Swing feet above the terrain, and at
 mid-swing at least ``swing_clearance`` above the terrain under them; joint positions,
 velocities and torques within the URDF limits (torques times ``torque_margin``, the rest
 left for the tracking controller's feedback); the CoM ends in the goal box (and the yaw in
@@ -75,7 +73,7 @@ class PolishSettings:
     """
 
     swing_clearance: float = 0.05
-    rk4_substeps: int = 4
+    rk4_substeps: int = 1
     foothold_tolerance: float = 0.01
     torque_margin: float = 0.8
     velocity_margin: float = 0.9
@@ -157,8 +155,9 @@ class Solution:
     stats: dict
 
 
-FOOT_ROWS = 5
-"""Node rows per foot: gap, tangential velocity (2), tangential offset from the foothold (2)."""
+FOOT_ROWS = 6
+"""Node rows per foot: gap, velocity along the contact frame (tangents, normal), tangential
+offset from the foothold (2)."""
 FRICTION_ROWS = 5
 """Interval rows per foot: the four faces of the friction pyramid and the normal force."""
 PARAMETERS = 82
@@ -235,10 +234,10 @@ class PolishProblem:
         for k, i in schedule.mid_swing:
             foot[k - 1, i, 0] = s.swing_clearance
         sliding = ~schedule.stance  # velocity free unless the node ends a stance interval
-        foot[sliding, 1:3], foot_hi[sliding, 1:3] = -inf, inf
-        foot[swing, 3:5], foot_hi[swing, 3:5] = -inf, inf
+        foot[sliding, 1:4], foot_hi[sliding, 1:4] = -inf, inf
+        foot[swing, 4:6], foot_hi[swing, 4:6] = -inf, inf
         stance = schedule.node_stance[1:]
-        foot[stance, 3:5], foot_hi[stance, 3:5] = -s.foothold_tolerance, s.foothold_tolerance
+        foot[stance, 4:6], foot_hi[stance, 4:6] = -s.foothold_tolerance, s.foothold_tolerance
         friction = np.zeros((n, 4 * FRICTION_ROWS))  # friction pyramid and pushing force ≥ 0
         return (np.concatenate([foot.reshape(n, -1), friction], axis=1),
                 np.concatenate([foot_hi.reshape(n, -1), friction + inf], axis=1))
@@ -406,7 +405,7 @@ def interval_function(symbolic: SymbolicRobot, settings: PolishSettings, mu: flo
 
     Inputs ``v = (x_k+1 (36), τ_k (12), f_k (12, foot after foot))`` and the parameters
     ``p`` (``PARAMETERS``). Rows: per foot at node k+1 its gap above the terrain, its velocity
-    along the two contact tangents and its offset from the foothold along them
+    in the contact frame (tangents, normal) and its offset from the foothold along them
     (``FOOT_ROWS``); per foot on the interval the friction pyramid and the normal force
     (``FRICTION_ROWS``). Which rows bind (stance, swing) is set by their bounds.
     """
@@ -425,7 +424,7 @@ def interval_function(symbolic: SymbolicRobot, settings: PolishSettings, mu: flo
         frame = ca.reshape(frames[9 * i:9 * i + 9], 3, 3).T  # rows t1, t2, n
         offset = frame[:2, :] @ (feet[:, i] - holds[:, i])
         offsets.append(node_stance[i] * offset)
-        rows += [terrain.gap(feet[:, i]), frame[:2, :] @ feet_velocity[:, i], offset]
+        rows += [terrain.gap(feet[:, i]), frame @ feet_velocity[:, i], offset]
     for i in range(4):
         frame = ca.reshape(frames[9 * i:9 * i + 9], 3, 3).T
         local = frame @ forces[:, i]
