@@ -73,7 +73,7 @@ class PolishSettings:
     """
 
     swing_clearance: float = 0.05
-    rk4_substeps: int = 1
+    rk4_substeps: int = 4
     foothold_tolerance: float = 0.01
     torque_margin: float = 0.8
     velocity_margin: float = 0.9
@@ -320,9 +320,13 @@ class PolishProblem:
 
         s = self.settings
         solver = "ipopt"
+        # MUMPS' pivot tolerance 1e-3 (IPOPT's default 1e-6): with the default, the substeps'
+        # KKT systems were factored with wrong inertia (Hessian regularization every
+        # iteration) and IPOPT crawled at steps of 1e-3 (docs/polish.md).
         opts = {"expand": s.expand, "ipopt.print_level": 0, "print_time": False,
                 "ipopt.max_iter": s.max_iterations, "ipopt.tol": s.tolerance,
-                "ipopt.hessian_approximation": s.hessian, "ipopt.sb": "yes"}
+                "ipopt.hessian_approximation": s.hessian, "ipopt.sb": "yes",
+                "ipopt.mumps_pivtol": 1e-3, "ipopt.mumps_pivtolmax": 0.1}
         opts.update(options or {})
         start = time.perf_counter()
         opts.update(self.structured.derivative_functions())
