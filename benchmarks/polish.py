@@ -14,11 +14,10 @@ import argparse
 import os
 import platform
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import casadi
-
 import numpy as np
 
 import ciplan
@@ -75,7 +74,7 @@ def main() -> None:
     header = ("| goal | polish | iter | polish s | verified | SRB tracked | SRB CoM err m | "
               "SRB sat ms | SRB mid-swing m | pol. tracked | pol. CoM err m | pol. sat ms | "
               "pol. mid-swing m |\n|" + "---|" * 13)
-    stamp = (f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC · {platform.node()} · "
+    stamp = (f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC · {platform.node()} · "
              f"{os.cpu_count()} cores · load average {os.getloadavg()[0]:.1f} at the start · "
              f"Python {platform.python_version()} · CasADi {casadi.__version__} · "
              f"ciplan {ciplan.__version__}")

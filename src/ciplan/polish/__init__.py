@@ -60,18 +60,11 @@ def polish_plan(plan, settings: PolishSettings | None = None):
     schedule = Schedule.from_plan(stance, plan.foot_position)
     seed = seed_from_plan(plan, models, symbolic, schedule, settings.swing_clearance)
     terrain = terrain_from_description(plan.terrain)
-    arguments = (symbolic, seed, schedule, float(plan.dt[0]), float(plan.robot["mu"]), terrain,
-                 plan.goal or {})
-    # One RK4 step per interval first (IPOPT converges from the seed), then the substeps
-    # from its solution: from the seed directly IPOPT crawled (docs/polish.md).
-    coarse = None
-    if settings.rk4_substeps > 1:
-        coarse = PolishProblem(*arguments, replace(settings, rk4_substeps=1)).solve()
-    solution = PolishProblem(*arguments, settings).solve(coarse=coarse)
+    problem = PolishProblem(symbolic, seed, schedule, float(plan.dt[0]),
+                            float(plan.robot["mu"]), terrain, plan.goal or {}, settings)
+    solution = problem.solve()
     stats = solution.stats | {"stage": "polish", "wall_time": time.perf_counter() - start,
                               "settings": settings.to_dict()}
-    if coarse is not None:
-        stats["coarse"] = coarse.stats
     return polished_plan(plan, symbolic, solution, stance, stats)
 
 

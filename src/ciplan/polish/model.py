@@ -151,8 +151,7 @@ class SymbolicRobot:
     * ``com(q) -> (3,)``: whole-body CoM, world, m;
     * ``inverse_dynamics(q, qd, qdd, f) -> (18,)``: ``M q̈ + h − Σ Jᵀ f``, the generalized
       force the actuators must supply (N, N·m; the first six rows must vanish, the last
-      twelve are the joint torques);
-    * ``mass_matrix(q) -> (18, 18)``: M(q).
+      twelve are the joint torques).
     """
 
     def __init__(self, robot: FullRobot):
@@ -222,10 +221,3 @@ class SymbolicRobot:
                                          [ca.reshape(ca.jtimes(ca.vec(feet), q, qd), 3, 4)])
         self.inverse_dynamics = ca.Function("inverse_dynamics", [q, qd, qdd, forces],
                                             [generalized])
-        self.mass_matrix = ca.Function("mass_matrix", [q], [ca.jacobian(generalized, qdd)])
-
-    def forward_dynamics(self, q, qd, torque, forces) -> np.ndarray:
-        """q̈ (18,) with joint torques (12,) and foot forces (3, 4) (NumPy)."""
-        bias = np.asarray(self.inverse_dynamics(q, qd, np.zeros(18), forces)).ravel()
-        actuated = np.concatenate([np.zeros(6), torque])
-        return np.linalg.solve(np.asarray(self.mass_matrix(q)), actuated - bias)

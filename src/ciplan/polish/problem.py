@@ -176,7 +176,6 @@ class PolishProblem:
     def __init__(self, symbolic: SymbolicRobot, seed: Seed, schedule: Schedule, dt: float,
                  mu: float, terrain, goal: dict, settings: PolishSettings):
         self.sym, self.seed, self.schedule, self.settings = symbolic, seed, schedule, settings
-        self.dt = dt
         robot = symbolic.robot
         n = len(schedule.stance)
         self.n = n
@@ -262,48 +261,16 @@ class PolishProblem:
         hi = np.concatenate([z_hi.ravel(), tau_hi.ravel(), f_hi.reshape(n, 12).ravel(), a])
         return lo, hi
 
-    def initial_guess(self, coarse: Solution | None = None) -> np.ndarray:
-        """The NLP's starting point: from the seed (substep states interpolated linearly
-        between the nodes), or from a `coarse` solution (e.g. one RK4 step per interval):
-        each interval integrated from its node by the substeps' RK4 with its torques and
-        forces, the last substep state replaced by the coarse next node."""
+    def initial_guess(self) -> np.ndarray:
+        """The seed, its substep states interpolated linearly between the nodes."""
         seed, n, m = self.seed, self.n, self.substeps
-        if coarse is None:
-            x = np.concatenate([seed.q, seed.qd], axis=1)
-            fraction = (np.arange(n * m + 1) % m / m)[:, None]
-            node = np.minimum(np.arange(n * m + 1) // m, n)
-            z = (1 - fraction) * x[node] + fraction * x[np.minimum(node + 1, n)]
-            accel = np.repeat(np.tile(seed.qdd, 4), m, axis=0)
-            torque, force = seed.torque, seed.force
-        else:
-            z, accel = self._integrated(coarse)
-            torque, force = coarse.torque, coarse.force
-        return np.concatenate([z.ravel(), torque.ravel(), force.reshape(n, 12).ravel(),
-                               accel.ravel()])
-
-    def _integrated(self, coarse: Solution) -> tuple[np.ndarray, np.ndarray]:
-        """Substep states (N·m + 1, 36) and stage accelerations (N·m, 72) of `coarse`'s inputs."""
-        n, m = self.n, self.substeps
-        h = self.dt / m
-        z, accel = np.zeros((n * m + 1, 36)), np.zeros((n * m, 72))
-        dynamics = self.sym.forward_dynamics
-        for k in range(n):
-            q, qd = coarse.q[k].copy(), coarse.qd[k].copy()
-            torque, forces = coarse.torque[k], coarse.force[k].T
-            for j in range(k * m, (k + 1) * m):
-                z[j] = np.concatenate([q, qd])
-                a0 = dynamics(q, qd, torque, forces)
-                v1 = qd + 0.5 * h * a0
-                a1 = dynamics(q + 0.5 * h * qd, v1, torque, forces)
-                v2 = qd + 0.5 * h * a1
-                a2 = dynamics(q + 0.5 * h * v1, v2, torque, forces)
-                v3 = qd + h * a2
-                a3 = dynamics(q + h * v2, v3, torque, forces)
-                accel[j] = np.concatenate([a0, a1, a2, a3])
-                q = q + h / 6 * (qd + 2 * v1 + 2 * v2 + v3)
-                qd = qd + h / 6 * (a0 + 2 * a1 + 2 * a2 + a3)
-        z[n * m] = np.concatenate([coarse.q[n], coarse.qd[n]])
-        return z, accel
+        x = np.concatenate([seed.q, seed.qd], axis=1)
+        fraction = (np.arange(n * m + 1) % m / m)[:, None]
+        node = np.minimum(np.arange(n * m + 1) // m, n)
+        z = (1 - fraction) * x[node] + fraction * x[np.minimum(node + 1, n)]
+        accel = np.repeat(np.tile(seed.qdd, 4), m, axis=0)
+        return np.concatenate([z.ravel(), seed.torque.ravel(),
+                               seed.force.reshape(n, 12).ravel(), accel.ravel()])
 
     def unpack(self, w: np.ndarray) -> tuple[np.ndarray, ...]:
         """(q, q̇) at the nodes, torques and forces of the intervals from the NLP's variables."""
@@ -312,10 +279,9 @@ class PolishProblem:
         x = parts[0].reshape(n * m + 1, 36)[::m]
         return x[:, :18], x[:, 18:], parts[1].reshape(n, 12), parts[2].reshape(n, 4, 3)
 
-    def solve(self, options: dict | None = None, coarse: Solution | None = None) -> Solution:
-        """Solve with IPOPT (see docs/polish.md for the choice) from the seed or from a
-        `coarse` solution (:meth:`initial_guess`); `options` are nlpsol options that replace
-        the defaults."""
+    def solve(self, options: dict | None = None) -> Solution:
+        """Solve with IPOPT (see docs/polish.md for the choice); `options` are nlpsol options
+        that replace the defaults."""
         import time
 
         s = self.settings
@@ -332,7 +298,7 @@ class PolishProblem:
         opts.update(self.structured.derivative_functions())
         nlp = ca.nlpsol("polish", solver, self.nlp, opts)
         built = time.perf_counter() - start
-        result = nlp(x0=self.initial_guess(coarse), lbx=self.lbw, ubx=self.ubw, lbg=self.lbg,
+        result = nlp(x0=self.initial_guess(), lbx=self.lbw, ubx=self.ubw, lbg=self.lbg,
                      ubg=self.ubg)
         stats = nlp.stats()
         w = np.asarray(result["x"]).ravel()
