@@ -100,14 +100,11 @@ def test_polished_standing_plan_is_verified(polished_standing):
     assert "dynamics" not in names  # the SRB dynamics do not apply to the full robot
 
 
-@pytest.mark.xfail(strict=True, reason="stance feet are at rest only at the ends of stance "
-                   "intervals and within 1 cm of their footholds: the polished standing plan "
-                   "moves its joints at up to 0.025 rad/s (docs/polish.md)")
 def test_polished_standing_plan_is_at_rest(polished_standing):
     plan = polished_standing
     # The start is the SRB plan's pose on the full robot (inverse kinematics), which is not
     # exactly the full robot's equilibrium: the polished plan may settle, by well under a
-    # millimetre.
+    # millimetre (measured: joint speeds up to 3.6e-3 rad/s, the base 0.15 mm).
     assert np.abs(plan.joint_velocity).max() < 5e-3
     assert np.abs(plan.base_linear_velocity).max() < 1e-3
     assert np.ptp(plan.base_position, axis=0).max() < 2e-4
