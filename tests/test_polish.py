@@ -169,18 +169,31 @@ def test_version_1_plan_files_still_load(tmp_path):
     assert not plan.polished and plan.n_intervals == 20
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the polished default plan fails the full-robot "
-                   "verifier's RK4 defect (one RK4 step per interval; IPOPT does not converge "
-                   "with four substeps yet, docs/polish.md)")
-def test_default_plan_polished_tracks_better_than_its_srb_plan():
-    """The default goal (1 m forward, 2 s): planned, polished, both tracked in MuJoCo."""
+@pytest.fixture(scope="module")
+def default_plans():
+    """The default goal (1 m forward, 2 s): its SRB plan and that plan polished."""
     import ciplan
-    from ciplan.sim import simulate
 
     srb = ciplan.plan((1.0, 0.0, 0.0), progress=False)
-    polished = polish_plan(srb)
+    return srb, polish_plan(srb)
+
+
+@pytest.mark.slow
+def test_default_plan_polished_passes_the_full_robot_verifier(default_plans):
+    _, polished = default_plans
     assert polished.stages[-1]["success"], polished.stages[-1]
+    report = verify(polished)
+    assert report.passed, report.summary_line()
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="the polished default plan passes the verifier but is "
+                   "not tracked in MuJoCo: a shank touches the ground at 1.91 s (docs/polish.md)")
+def test_default_plan_polished_tracks_better_than_its_srb_plan(default_plans):
+    """Both plans of the default goal tracked in MuJoCo."""
+    from ciplan.sim import simulate
+
+    srb, polished = default_plans
     srb_report, polished_report = simulate(srb), simulate(polished)
     assert polished_report.success, polished_report.failed_checks
     assert polished_report.saturation_time == 0.0
