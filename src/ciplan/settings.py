@@ -102,6 +102,13 @@ class DiscoverySettings(BaseModel):
     preliminary_soft_dynamics: bool = Field(
         True, description="also soften the collocation constraints in the preliminary sub-stage")
     preliminary_max_iterations: int = Field(500, gt=0, description="IPOPT iteration cap of the preliminary sub-stage")
+    # MUMPS scaling 8 in MD changed the local optimum it hands to MR: on the 19-goal suite
+    # MD → MR itself planned hyq_forward_1m_2s with IPOPT's scaling in MD (MR ε = 1e-3 solve in
+    # 74-93 iterations) and not with scaling 8 (400, the cap; fallback plan), both with MR on
+    # scaling 8. MR keeps solver.mumps_scaling: its fixed trots are what scaling 8 speeds up.
+    mumps_scaling: Literal["ipopt", "solver"] = Field(
+        "ipopt", description="MUMPS scaling of MD's solves: 'ipopt' IPOPT's own (ICNTL(8) = 77, "
+        "ICNTL(6) = 7), 'solver' solver.mumps_scaling and solver.mumps_permuting_scaling")
     # A stiffer penalty leaves the preliminary solution closer to the dynamics, so the main
     # sub-stage starts nearer its feasible set. Measured on the four goals of the issues (seed
     # 0 / seed 1, MD median): 1e3 27.4 s (two preliminary solves at the 500 cap, one main
@@ -176,7 +183,8 @@ class SolverSettings(BaseModel):
     # 0.1 m step, a raised floor and a 10° slope verified in 150, 39 and 116 (IPOPT's: 400,
     # the cap, and not verified; 143; 67).
     mumps_scaling: Literal["auto", "none", "iterative", "rigorous"] = Field(
-        "rigorous", description="MUMPS scaling of the KKT matrix, ICNTL(8) = 77 ('auto': "
+        "rigorous", description="MUMPS scaling of the KKT matrix (MR, and MD where "
+        "discovery.mumps_scaling = 'solver'), ICNTL(8) = 77 ('auto': "
         "MUMPS chooses, IPOPT's default), 0, 7 or 8 (row and column scaling, iterative or "
         "its more rigorous variant)")
     mumps_permuting_scaling: Literal["auto", "off"] = Field(

@@ -7,6 +7,9 @@ from ciplan.settings import SolverSettings
 MUMPS_SCALING = {"auto": 77, "none": 0, "iterative": 7, "rigorous": 8}
 """MUMPS ICNTL(8) code of each ``solver.mumps_scaling`` choice."""
 
+MUMPS_PERMUTING_SCALING = {"auto": 7, "off": 0}
+"""MUMPS ICNTL(6) code of each ``solver.mumps_permuting_scaling`` choice."""
+
 MUMPS_ORDERING = {"metis": 5, "amd": 0, "auto": 7}
 """MUMPS ICNTL(7) code of each ``solver.linear_solver_ordering`` choice."""
 
@@ -17,7 +20,7 @@ def ipopt_options(solver: SolverSettings, **overrides) -> dict:
                "tol": solver.tolerance, "constr_viol_tol": solver.constraint_tolerance,
                "mumps_pivot_order": MUMPS_ORDERING[solver.linear_solver_ordering],
                "mumps_scaling": MUMPS_SCALING[solver.mumps_scaling],
-               "mumps_permuting_scaling": {"auto": 7, "off": 0}[solver.mumps_permuting_scaling],
+               "mumps_permuting_scaling": MUMPS_PERMUTING_SCALING[solver.mumps_permuting_scaling],
                "mu_strategy": solver.mu_strategy, "nlp_scaling_method": solver.nlp_scaling,
                "print_level": solver.print_level, "sb": "yes"}
     options.update(overrides)

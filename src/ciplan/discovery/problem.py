@@ -33,7 +33,7 @@ from ciplan.discovery.initialization import knot_count, periodic_initial_guess
 from ciplan.goal import Goal
 from ciplan.model.srb import INPUT_LABELS, LAYOUT, STATE_LABELS, SRBModel
 from ciplan.settings import CostSettings, DiscoverySettings, SolverSettings
-from ciplan.solver import ipopt_options, warm_start_options
+from ciplan.solver import MUMPS_PERMUTING_SCALING, MUMPS_SCALING, ipopt_options, warm_start_options
 from ciplan.task import TaskParameters
 from ciplan.terrain import Terrain
 from ciplan.transcription.hermite_simpson import HermiteSimpson
@@ -115,8 +115,11 @@ class DiscoveryProblem:
         builder.cost("contact_physics", self.contact_weight * hs.integral(contact_cost))
         builder.cost("ground_clearance", settings.w_clearance * hs.integral(clearance_cost))
         builder.cost("terminal", terminal(model, costs, hs.X[:, -1], self.task.goal, contact.gap))
-        cap = {"max_iter": settings.preliminary_max_iterations} if preliminary else {}
-        builder.build(ipopt_options(solver, **cap))
+        overrides = {"max_iter": settings.preliminary_max_iterations} if preliminary else {}
+        if settings.mumps_scaling == "ipopt":
+            overrides |= {"mumps_scaling": MUMPS_SCALING["auto"],
+                          "mumps_permuting_scaling": MUMPS_PERMUTING_SCALING["auto"]}
+        builder.build(ipopt_options(solver, **overrides))
         self.build_time = time.perf_counter() - start
 
     # ---- cost terms ---------------------------------------------------------------------
