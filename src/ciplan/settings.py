@@ -102,10 +102,13 @@ class DiscoverySettings(BaseModel):
     preliminary_soft_dynamics: bool = Field(
         True, description="also soften the collocation constraints in the preliminary sub-stage")
     preliminary_max_iterations: int = Field(500, gt=0, description="IPOPT iteration cap of the preliminary sub-stage")
-    # MUMPS scaling 8 in MD changed the local optimum it hands to MR: on the 19-goal suite
-    # MD → MR itself planned hyq_forward_1m_2s with IPOPT's scaling in MD (MR ε = 1e-3 solve in
-    # 74-93 iterations) and not with scaling 8 (400, the cap; fallback plan), both with MR on
-    # scaling 8. MR keeps solver.mumps_scaling: its fixed trots are what scaling 8 speeds up.
+    # MUMPS scaling 8 in MD changes the local optimum that MD hands to MR. 19-goal suite, same
+    # machine and load, MR on scaling 8 both times: with IPOPT's scaling in MD, MD → MR itself
+    # planned 18/19 (hyq_forward_1m_2s: relaxed MR in 93 iterations; go1_turn_left_90_2s from
+    # the fallback, as with either scaling), median 24.2 s, 430 iterations, MuJoCo 12/13 (the
+    # π turn fails: CoM error 0.16 m); with scaling 8 in MD 17/19 (the HyQ walk's MR at the
+    # 400 cap), 21.6 s, 421 iterations, MuJoCo 13/13. IPOPT's scaling in the preliminary
+    # sub-stage alone also planned the HyQ walk, and the π turn's track failed with it too.
     mumps_scaling: Literal["ipopt", "solver"] = Field(
         "ipopt", description="MUMPS scaling of MD's solves: 'ipopt' IPOPT's own (ICNTL(8) = 77, "
         "ICNTL(6) = 7), 'solver' solver.mumps_scaling and solver.mumps_permuting_scaling")
