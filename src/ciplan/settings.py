@@ -102,6 +102,16 @@ class DiscoverySettings(BaseModel):
     preliminary_soft_dynamics: bool = Field(
         True, description="also soften the collocation constraints in the preliminary sub-stage")
     preliminary_max_iterations: int = Field(500, gt=0, description="IPOPT iteration cap of the preliminary sub-stage")
+    # MUMPS scaling 8 in MD changes the local optimum that MD hands to MR. 19-goal suite, same
+    # machine and load, MR on scaling 8 both times: with IPOPT's scaling in MD, MD → MR itself
+    # planned 18/19 (hyq_forward_1m_2s: relaxed MR in 93 iterations; go1_turn_left_90_2s from
+    # the fallback, as with either scaling), median 24.2 s, 430 iterations, MuJoCo 12/13 (the
+    # π turn fails: CoM error 0.16 m); with scaling 8 in MD 17/19 (the HyQ walk's MR at the
+    # 400 cap), 21.6 s, 421 iterations, MuJoCo 13/13. IPOPT's scaling in the preliminary
+    # sub-stage alone also planned the HyQ walk, and the π turn's track failed with it too.
+    mumps_scaling: Literal["ipopt", "solver"] = Field(
+        "ipopt", description="MUMPS scaling of MD's solves: 'ipopt' IPOPT's own (ICNTL(8) = 77, "
+        "ICNTL(6) = 7), 'solver' solver.mumps_scaling and solver.mumps_permuting_scaling")
     # A stiffer penalty leaves the preliminary solution closer to the dynamics, so the main
     # sub-stage starts nearer its feasible set. Measured on the four goals of the issues (seed
     # 0 / seed 1, MD median): 1e3 27.4 s (two preliminary solves at the 500 cap, one main
@@ -176,7 +186,8 @@ class SolverSettings(BaseModel):
     # 0.1 m step, a raised floor and a 10° slope verified in 150, 39 and 116 (IPOPT's: 400,
     # the cap, and not verified; 143; 67).
     mumps_scaling: Literal["auto", "none", "iterative", "rigorous"] = Field(
-        "rigorous", description="MUMPS scaling of the KKT matrix, ICNTL(8) = 77 ('auto': "
+        "rigorous", description="MUMPS scaling of the KKT matrix (MR, and MD where "
+        "discovery.mumps_scaling = 'solver'), ICNTL(8) = 77 ('auto': "
         "MUMPS chooses, IPOPT's default), 0, 7 or 8 (row and column scaling, iterative or "
         "its more rigorous variant)")
     mumps_permuting_scaling: Literal["auto", "off"] = Field(
