@@ -107,8 +107,8 @@ def test_merging_keeps_every_link_mass():
         assert eig.min() > 0 and eig[0] + eig[1] >= eig[2] - 1e-12
 
 
-def test_feet_joints_and_limits_agree_between_models(models):
-    joints = models.standing_q + 0.1
+def _assert_feet_agree(models, joints):
+    """MuJoCo's foot sites equal pinocchio's foot frames (plus the sphere offsets) at ``joints``."""
     data = _mujoco_at(models, joints)
     q, pdata = _pinocchio_at(models, joints)
     pin.framesForwardKinematics(models.pin_model, pdata, q)
@@ -116,6 +116,10 @@ def test_feet_joints_and_limits_agree_between_models(models):
         placement = pdata.oMf[frame]
         expected = placement.translation + placement.rotation @ models.foot_offsets[i]
         np.testing.assert_allclose(data.site_xpos[models.foot_site_ids[i]], expected, atol=1e-9)
+
+
+def test_feet_joints_and_limits_agree_between_models(models):
+    _assert_feet_agree(models, models.standing_q + 0.1)
     np.testing.assert_allclose(models.effort_limit, 80.0)
     ranges = models.mj_model.actuator_ctrlrange[models.mj_actuator_index]
     np.testing.assert_allclose(ranges[:, 1], models.effort_limit)
@@ -128,14 +132,7 @@ def test_feet_joints_and_limits_agree_between_models(models):
 def test_every_shipped_robot_has_a_mujoco_model_that_stands(robot):
     models = load_models(robot, mu=0.7, physics_dt=SimSettings().physics_dt)
     assert models.mass == pytest.approx(pin.computeTotalMass(models.pin_model), rel=1e-9)
-    joints = models.standing_q + 0.1
-    data = _mujoco_at(models, joints)
-    q, pdata = _pinocchio_at(models, joints)
-    pin.framesForwardKinematics(models.pin_model, pdata, q)
-    for i, frame in enumerate(models.foot_frame_ids):
-        placement = pdata.oMf[frame]
-        expected = placement.translation + placement.rotation @ models.foot_offsets[i]
-        np.testing.assert_allclose(data.site_xpos[models.foot_site_ids[i]], expected, atol=1e-9)
+    _assert_feet_agree(models, models.standing_q + 0.1)
     plan = standing_plan(robot, horizon=1.0, dt=0.02)
     report = simulate(plan, settings=SimSettings(settle_time=0.5))  # the plan's robot
     assert report.robot == robot

@@ -65,6 +65,7 @@ def foothold_cell(terrain: Terrain, x: float, y: float, max_slope: float,
         px, py = _inside(cell[0], x, margin), _inside(cell[1], y, margin)
         return math.hypot(px - x, py - y), _slope(terrain, px, py)
 
+    max_slope = max_slope * (1 + 1e-6)  # a face exactly as steep as the limit still counts
     here = terrain.smooth_cell(x, y)
     if nearest(here)[1] <= max_slope:
         return here

@@ -86,7 +86,8 @@ Between two samples a straight path can still dip below a convex edge, by at mos
 change)·(spacing)/4: measured with samples in quarters, a trot up a 0.1 m step passed 3.5 mm
 through the edge, which the verifier rejected; eighths halve the bound. A clearance margin on
 the samples of pure swing steps (1 cm) removed the dip in theory but made MR infeasible on the
-same step, from the trot and from the periodic guess, so it is not used."""
+same step, from the trot and from the periodic guess, so it is not used; the dips the
+samples leave are cut exactly after the fixed-mode solve (``swing_paths``)."""
 
 LIMITS = ("foot_velocity_limit", "base_tilt", "no_penetration", "normal_force_limit",
           "friction_pyramid")
@@ -424,20 +425,19 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
                 return result(values, relaxed_modes)
     else:
         modes = np.asarray(given_modes, dtype=float)
-        values["Z"] = modes.T
     fixed = fixed or problem(True)
     fixed.set_task(x0, goal)
     fixed.fix_modes(modes)
     values["Z"] = modes.T
-    max_slope = model.robot.mu * (1 + 1e-6)
     # Off level ground the footholds are fixed to smooth cells with the modes, read from the
     # relaxed solution; a fixed gait has none, so its first solve is without them and they
     # are fixed from it when it fails.
-    hold = not terrain.is_level and given_modes is None
+    holds = ((False, True) if given_modes is not None and not terrain.is_level
+             else (not terrain.is_level,))
     build_time = fixed.fresh_build_time
-    while True:
+    for hold in holds:
         if hold:
-            fixed.hold_footholds(foothold_bounds(terrain, values["X"], modes, max_slope,
+            fixed.hold_footholds(foothold_bounds(terrain, values["X"], modes, model.robot.mu,
                                                  edge_margin=model.robot.foot_radius))
         if progress:
             progress("MR: fixed-mode re-solve" + (", footholds held" if hold else ""))
@@ -448,9 +448,9 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
             ipopt_overrides=warm, monitor=monitor)
         stats.build_time, build_time = build_time, 0.0
         stages.append(stats)
-        if stats.success and not terrain.is_level:
-            values = _cut_edge_dips(fixed, terrain, values, multipliers, stages, progress,
-                                    monitor)
-        if stats.success or hold or terrain.is_level:
-            return result(values, modes)
-        hold = True
+        if stats.success:
+            if not terrain.is_level:
+                values = _cut_edge_dips(fixed, terrain, values, multipliers, stages, progress,
+                                        monitor)
+            break
+    return result(values, modes)

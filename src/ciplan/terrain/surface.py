@@ -75,6 +75,11 @@ class Terrain:
     def faces(self) -> Terrain:
         """The same terrain with the exact normal of its faces (no blend at kinks): for
         judging what a face can carry, where a kink line of zero width cannot count."""
+        return self._faces
+
+    @cached_property
+    def _faces(self) -> Terrain:
+        """``faces()``, built once (its compiled functions with it)."""
         return Terrain(self.primitives, self.name, self.smoothing, frame_smoothing=0.0)
 
     @cached_property
