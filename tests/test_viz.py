@@ -161,13 +161,9 @@ def test_viewer_figure_frames_and_controls(trot):
     labels = [button.label for button in layout.updatemenus[0].buttons]
     assert any("Play" in label for label in labels) and any("Pause" in label for label in labels)
     assert len(layout.sliders[0].steps) == len(trot.t)
-    # every frame updates the same dynamic traces (body, edges, 4 legs, forces)
-    assert {len(frame.data) for frame in figure.frames} == {7}
+    # every frame updates the same dynamic traces (the robot drawings: test_viewer_meshes.py)
+    assert len({len(frame.data) for frame in figure.frames}) == 1
     assert figure.frames[0].traces == figure.frames[-1].traces
-    # the body box follows the base: its mean corner is within the box of the base position
-    body = figure.frames[-1].data[0]
-    centre = np.array([np.mean(body.x), np.mean(body.y), np.mean(body.z)])
-    assert np.linalg.norm(centre[:2] - trot.base_position[-1, :2]) < 0.05
 
 
 def test_viewer_force_lines_are_scaled(trot):

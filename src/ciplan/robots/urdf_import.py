@@ -474,6 +474,13 @@ class _Importer:
                 q[leg.q_index] = np.clip(q[leg.q_index] + step, lower, upper)
         return None
 
+    def leg_ik(self, foot: int, target_centre: np.ndarray, start: np.ndarray) -> np.ndarray | None:
+        """Joint angles (rad, hip to knee) of leg ``foot`` (index in FOOT_NAMES) that put its
+        foot-sphere centre at ``target_centre`` (m, base frame, base link at the origin), from
+        ``start``, within the leg's box ranges (the IK that checks the kinematic box); None
+        when not reached to 0.1 mm."""
+        return self._ik(self.legs[foot], target_centre, [start])
+
     # --- derivation -----------------------------------------------------------------------
 
     def derive(self, name: str, description: str, source: str, *, mu: float,
@@ -709,6 +716,15 @@ def derive_robot(robot: str | Path, *, name: str | None = None, srdf: str | Path
                            urdf=urdf_entry, srdf=srdf_entry)
 
 
+def standing_model(urdf: Path, srdf: Path | None, foot_frames: tuple[str, ...] | list[str],
+                   state: str = STATE, base_height: float | None = None) -> _Importer:
+    """The pinocchio model of a URDF at the standing pose of its import (as
+    :func:`standing_joint_angles` takes it): ``model``, ``q0`` (base link at the origin,
+    identity orientation), ``legs`` in foot order LH, RH, LF, RF and :meth:`_Importer.leg_ik`."""
+    return _Importer(Path(urdf), None if srdf is None else Path(srdf),
+                     dict(zip(FOOT_NAMES, foot_frames)), state, base_height)
+
+
 def standing_joint_angles(urdf: Path, srdf: Path | None, foot_frames: tuple[str, ...] | list[str],
                           state: str = STATE, base_height: float | None = None
                           ) -> dict[str, float]:
@@ -718,8 +734,7 @@ def standing_joint_angles(urdf: Path, srdf: Path | None, foot_frames: tuple[str,
     (:meth:`_Importer._standing_by_ik`) with the base ``base_height`` m up (None: the default
     extension). ``foot_frames`` in foot order LH, RH, LF, RF. InputError when there is no
     such state, or no joint angles within the URDF limits reach the ground."""
-    importer = _Importer(Path(urdf), None if srdf is None else Path(srdf),
-                         dict(zip(FOOT_NAMES, foot_frames)), state, base_height)
+    importer = standing_model(urdf, srdf, foot_frames, state, base_height)
     model = importer.model
     return {model.names[joint]: float(importer.q0[model.joints[joint].idx_q])
             for leg in importer.legs for joint in leg.joints}

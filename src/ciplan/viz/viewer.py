@@ -1,20 +1,29 @@
 """An animated 3D view of a plan as one self-contained HTML page (Plotly animation frames).
 
 The page embeds plotly.js inline, so it opens offline from a ``file://`` URL with no server
-and no network. It shows the base as a box oriented by the base Euler angles (its footprint is
-the rectangle of the robot's nominal hip points, i.e. the nominal foot x, y at base level),
-legs as lines from the hips at the body corners to the feet, contact forces as red lines
-(``force_scale`` m per N, 1 mm/N by default), footholds, the base path, the goal box and yaw,
-and play/pause buttons with a time slider (Plotly's own ``updatemenus`` and ``sliders``).
+and no network. It shows the robot, the feet (filled marker: in contact), contact forces as
+red lines (``force_scale`` m per N, 1 mm/N by default), footholds, the base path, the ground
+or terrain, the goal box and yaw, and play/pause buttons with a time slider (Plotly's own
+``updatemenus`` and ``sliders``).
+
+The robot is drawn with its visual meshes from its URDF, posed by the plan's joints or, for
+an SRB-only plan, by inverse kinematics of its feet (:mod:`ciplan.viz.robot_meshes`), one
+Mesh3d trace whose vertices each frame replaces. When the meshes cannot be drawn (pinocchio
+or example-robot-data not installed, a robot file without a URDF, ...) the robot is a box
+oriented by the base Euler angles (its footprint is the rectangle of the robot's nominal hip
+points, i.e. the nominal foot x, y at base level) with legs as lines from the hips at the
+body corners to the feet, and the title's second line says why.
 """
 
 from __future__ import annotations
 
+import html
 from pathlib import Path
 
 import numpy as np
 
 from ciplan._atomic import atomic_path
+from ciplan.errors import InputError
 from ciplan.robots import FOOT_NAMES
 from ciplan.viz._common import (
     CONTACT_THRESHOLD,
@@ -26,6 +35,7 @@ from ciplan.viz._common import (
     rotation_matrices,
     terrain_of,
 )
+from ciplan.viz.robot_meshes import TRIANGLE_BUDGET, robot_animation
 
 VIEWER_DIV_ID = "ciplan-viewer"
 
@@ -75,7 +85,24 @@ def _polyline(points_list):
     return xs, ys, zs
 
 
-def viewer_figure(plan, force_scale: float = 0.001, max_frames: int = MAX_FRAMES):
+def _robot_drawing(plan, frames_at: np.ndarray, triangle_budget: int):
+    """(RobotAnimation or None, the title's note on how the robot is drawn)."""
+    try:
+        animation = robot_animation(plan, frames_at, triangle_budget)
+    except InputError as error:
+        return None, f"robot drawn as a box with stick legs: {error}"
+    except Exception as error:  # a broken mesh file must not cost the page
+        return None, (f"robot drawn as a box with stick legs: its meshes could not be drawn "
+                      f"({type(error).__name__}: {error})")
+    note = (f"robot meshes from its URDF ({len(animation.faces)} of "
+            f"{animation.original_triangles} triangles), {animation.source}")
+    if animation.ik_misses:
+        note += f"; {animation.ik_misses} foot targets not reached, previous angles kept"
+    return animation, note
+
+
+def viewer_figure(plan, force_scale: float = 0.001, max_frames: int = MAX_FRAMES,
+                  triangle_budget: int = TRIANGLE_BUDGET):
     """The animated Plotly figure (``plotly.graph_objects.Figure``) of a plan."""
     import plotly.graph_objects as go
 
@@ -88,8 +115,39 @@ def viewer_figure(plan, force_scale: float = 0.001, max_frames: int = MAX_FRAMES
     forces = np.concatenate([plan.foot_force, plan.foot_force[-1:]], axis=0)
     contact = np.concatenate([plan.contact, plan.contact[-1:]], axis=0)
     corners_body = centre + _CORNER_SIGNS * half  # (8, 3)
+    frames_at = _frame_indices(len(plan.t), max_frames)
+    animation, robot_note = _robot_drawing(plan, frames_at, triangle_budget)
+    frame_of_sample = {int(k): frame for frame, k in enumerate(frames_at)}
 
-    def dynamic_traces(k: int) -> list:
+    def force_trace(k: int):
+        tips = feet[k] + force_scale * forces[k]
+        xs, ys, zs = _polyline(zip(feet[k], tips))
+        return go.Scatter3d(x=xs, y=ys, z=zs, mode="lines", line=dict(color="#d62728", width=6),
+                            name=f"contact force ({force_scale * 1000:g} mm/N)",
+                            hoverinfo="skip")
+
+    def mesh_traces(k: int, first: bool) -> list:
+        vertices = animation.vertices[frame_of_sample[k]]
+        if first:  # faces and colours are sent once; each frame replaces the vertices
+            robot = go.Mesh3d(
+                x=vertices[:, 0], y=vertices[:, 1], z=vertices[:, 2],
+                i=animation.faces[:, 0], j=animation.faces[:, 1], k=animation.faces[:, 2],
+                facecolor=animation.face_colors, flatshading=True, name="robot",
+                showlegend=True, hoverinfo="skip",
+                lighting=dict(ambient=0.55, diffuse=0.7, specular=0.15, roughness=0.6))
+        else:
+            robot = go.Mesh3d(x=vertices[:, 0], y=vertices[:, 1], z=vertices[:, 2])
+        on = contact[k] >= CONTACT_THRESHOLD
+        foot_markers = go.Scatter3d(
+            x=feet[k, :, 0], y=feet[k, :, 1], z=feet[k, :, 2], mode="markers", name="feet",
+            text=list(FOOT_NAMES),
+            marker=dict(size=[9 if c else 5 for c in on], color=list(FOOT_COLORS),
+                        symbol=["circle" if c else "circle-open" for c in on]),
+            hovertemplate="%{text} foot<br>x %{x:.3f} m<br>y %{y:.3f} m<br>z %{z:.3f} m"
+                          "<extra></extra>")
+        return [robot, foot_markers, force_trace(k)]
+
+    def box_traces(k: int) -> list:
         rot = rotations[k]
         corners = base[k] + corners_body @ rot.T
         hips_world = base[k] + hips @ rot.T
@@ -115,13 +173,11 @@ def viewer_figure(plan, force_scale: float = 0.001, max_frames: int = MAX_FRAMES
                             symbol=["circle", "circle" if on else "circle-open"]),
                 hovertemplate=f"{name} foot<br>x %{{x:.3f}} m<br>y %{{y:.3f}} m"
                               f"<br>z %{{z:.3f}} m<extra></extra>"))
-        tips = feet[k] + force_scale * forces[k]
-        xs, ys, zs = _polyline(zip(feet[k], tips))
-        traces.append(go.Scatter3d(x=xs, y=ys, z=zs, mode="lines",
-                                   line=dict(color="#d62728", width=6),
-                                   name=f"contact force ({force_scale * 1000:g} mm/N)",
-                                   hoverinfo="skip"))
+        traces.append(force_trace(k))
         return traces
+
+    def dynamic_traces(k: int, first: bool = False) -> list:
+        return box_traces(k) if animation is None else mesh_traces(k, first)
 
     static = []
     # ground patch
@@ -173,8 +229,7 @@ def viewer_figure(plan, force_scale: float = 0.001, max_frames: int = MAX_FRAMES
             name="goal" + ("" if goal["yaw"] is None else
                            f" (yaw {np.degrees(goal['yaw']):.0f}°)")))
 
-    frames_at = _frame_indices(len(plan.t), max_frames)
-    first = dynamic_traces(int(frames_at[0]))
+    first = dynamic_traces(int(frames_at[0]), first=True)
     n_static = len(static)
     dynamic_ids = list(range(n_static, n_static + len(first)))
     figure = go.Figure(data=static + first)
@@ -183,9 +238,12 @@ def viewer_figure(plan, force_scale: float = 0.001, max_frames: int = MAX_FRAMES
 
     # fixed axis ranges (a changing range would make the view jump while playing)
     pad = 0.15
-    span_lo = np.minimum(everything.min(axis=0), np.r_[lo, gz.min()]) - pad
-    span_hi = np.maximum(everything.max(axis=0) + [0, 0, BODY_HALF_HEIGHT],
-                         np.r_[hi, gz.max()]) + pad
+    drawn_lo, drawn_hi = everything.min(axis=0), everything.max(axis=0) + [0, 0, BODY_HALF_HEIGHT]
+    if animation is not None:
+        drawn_lo = np.minimum(drawn_lo, animation.vertices.min(axis=(0, 1)))
+        drawn_hi = np.maximum(drawn_hi, animation.vertices.max(axis=(0, 1)))
+    span_lo = np.minimum(drawn_lo, np.r_[lo, gz.min()]) - pad
+    span_hi = np.maximum(drawn_hi, np.r_[hi, gz.max()]) + pad
     extent = span_hi - span_lo
     ratio = extent / extent.max()
     step_ms = max(20, int(1000 * float(np.mean(np.diff(plan.t))) *
@@ -205,7 +263,8 @@ def viewer_figure(plan, force_scale: float = 0.001, max_frames: int = MAX_FRAMES
     robot_name = (plan.robot or {}).get("name", "robot")
     figure.update_layout(
         title=dict(text=f"{robot_name}: {n} intervals, {plan.t[-1] - plan.t[0]:.2f} s, "
-                        f"status {status}", x=0.02),
+                        f"status {status}<br><sup>{html.escape(robot_note, quote=False)}</sup>",
+                   x=0.02),
         scene=dict(
             xaxis=dict(title=dict(text="x [m]"), range=[span_lo[0], span_hi[0]]),
             yaxis=dict(title=dict(text="y [m]"), range=[span_lo[1], span_hi[1]]),
@@ -213,7 +272,7 @@ def viewer_figure(plan, force_scale: float = 0.001, max_frames: int = MAX_FRAMES
             aspectmode="manual", aspectratio=dict(x=ratio[0], y=ratio[1], z=ratio[2]),
             camera=dict(eye=dict(x=-1.2, y=-1.6, z=0.9)),
         ),
-        margin=dict(l=0, r=0, t=40, b=0), height=650,
+        margin=dict(l=0, r=0, t=60, b=0), height=650,
         legend=dict(x=0.01, y=0.92, bgcolor="rgba(255,255,255,0.7)"),
         uirevision="keep",
         updatemenus=[dict(type="buttons", direction="left", showactive=False, x=0.02,
