@@ -191,6 +191,7 @@ CASES = [
     ("view-out-missing-folder", ["view", "{good}", "--out", "{tmp}/nowhere/v.html"], "does not exist; create it first", 2),
     ("plot-out-missing-parent", ["plot", "{good}", "--out", "{tmp}/nowhere/figs"], "does not exist; create it first", 2),
     ("view-force-scale", ["view", "{good}", "--out", "{tmp}/v.html", "--force-scale", "0"], "--force-scale 0.0: must be positive", 2),
+    ("view-triangles", ["view", "{good}", "--out", "{tmp}/v.html", "--triangles", "10"], "--triangles 10: must be at least 100", 2),
     ("report-truncated", ["report", "{truncated}", "--out", "{tmp}/r.html"], "damaged or truncated", 2),
     ("report-out-under-file", ["report", "{good}", "--out", "{a_file}/r.html"], "is not a folder", 2),
     # --- simulate (the checks before MuJoCo is needed)

@@ -133,6 +133,10 @@ def test_viewer_renders_and_plays(browser, pages):
     before = watched.scene_shot()
     assert before.var() > MIN_SCENE_VARIANCE, "the 3D scene looks blank"
     assert watched.slider_step() == 0
+    robot_vertex = ("() => { const gd = document.getElementById('ciplan-viewer');"
+                    " const robot = gd._fullData.find(t => t.name === 'robot');"
+                    " return robot ? [robot.i.length, robot.x[0]] : null; }")
+    drawn = watched.page.evaluate(robot_vertex)
     play, pause = (watched.button_centre(label) for label in ("Play", "Pause"))
 
     # real mouse clicks at the buttons' places: Playwright's actionability checks wait for
@@ -144,6 +148,9 @@ def test_viewer_renders_and_plays(browser, pages):
     assert paused_at > 0, "the animation did not advance the time slider"
     after = watched.scene_shot()
     assert np.abs(after - before).mean() > 0.2, "the picture did not change while playing"
+    if drawn is not None:  # the robot's meshes (robots extra): the frames moved its vertices
+        faces, first_x = watched.page.evaluate(robot_vertex)
+        assert faces == drawn[0] > 1000 and first_x != drawn[1], (drawn, faces, first_x)
     time.sleep(1.0)
     assert watched.slider_step() == paused_at, "pause did not stop the animation"
 

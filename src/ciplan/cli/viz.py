@@ -15,6 +15,7 @@ from ciplan.cli._app import PlanArgument, app
 from ciplan.cli._paths import output_file, output_folder
 from ciplan.errors import InputError
 from ciplan.extras import require_extra
+from ciplan.viz.robot_meshes import TRIANGLE_BUDGET
 
 HTML = (".html", ".htm")
 FORMATS = ("png", "svg", "pdf")
@@ -59,6 +60,9 @@ def view_command(
     force_scale: Annotated[float, typer.Option(
         "--force-scale", metavar="MM_PER_N",
         help="length of the drawn contact forces, mm per N")] = 1.0,
+    triangles: Annotated[int, typer.Option(
+        "--triangles", metavar="N",
+        help="triangle budget of the robot's meshes (the page grows with it)")] = TRIANGLE_BUDGET,
 ):
     """Write an animated 3D view of the plan as a self-contained HTML page (offline)."""
     from ciplan.plan import load_plan
@@ -67,10 +71,13 @@ def view_command(
     output_file(out, "--out", HTML, "3D view")
     if not force_scale > 0:
         raise InputError(f"--force-scale {force_scale}: must be positive")
+    if triangles < 100:
+        raise InputError(f"--triangles {triangles}: must be at least 100")
     loaded = load_plan(plan)
     from ciplan.viz.viewer import write_viewer_html
 
-    _writing(lambda: write_viewer_html(loaded, out, force_scale=force_scale / 1000.0), out)
+    _writing(lambda: write_viewer_html(loaded, out, force_scale=force_scale / 1000.0,
+                                       triangle_budget=triangles), out)
     typer.echo(str(out))
 
 

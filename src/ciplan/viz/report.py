@@ -284,7 +284,7 @@ def report_html(plan, title: str | None = None) -> str:
 <h2>Verification</h2>{checks}
 <h2>3D view</h2>
 <p class="muted">Drag to rotate, scroll to zoom; ▶ Play animates, the slider picks a time.
-Red lines are contact forces.</p>
+Red lines are contact forces. The line under the title says how the robot is drawn.</p>
 {viewer_html_fragment(plan)}
 <h2>Figures</h2>{_figures_section(plan)}
 </body></html>
