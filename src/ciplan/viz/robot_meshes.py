@@ -25,6 +25,7 @@ draws its box and sticks instead.
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -88,7 +89,7 @@ class _LoadedRobot:
 
 def _import(module: str, extra: str):
     try:
-        return __import__(module)
+        return importlib.import_module(module)
     except ImportError:
         raise missing_extra(extra, module, PURPOSE) from None
 
@@ -111,19 +112,21 @@ def robot_animation(plan, samples: np.ndarray,
     samples = np.asarray(samples, dtype=int)
     rotations = rotation_matrices(plan.base_euler_zyx[samples])
     if plan.polished:
-        joints, source, misses = _plan_joints(plan, model, samples), "the plan's joints", 0
+        joints, source, misses = _plan_joints(pin, plan, model, samples), "the plan's joints", 0
+
+        def com_in_base(q):  # the whole-body CoM at the plan's joints (q's base at the origin)
+            return pin.centerOfMass(model, data, q)
     else:
         joints, misses = _leg_ik(plan, loaded, samples, rotations)
         source = "legs by inverse kinematics"
+
+        def com_in_base(q):  # the SRB model's body: the CoM where it is at standing
+            return loaded.com_standing
     n_vertices = sum(len(part.vertices) for part in loaded.parts)
     posed = np.empty((len(samples), n_vertices, 3), dtype=np.float32)
     for frame, (k, rotation, q) in enumerate(zip(samples, rotations, joints)):
         q = q.copy()
-        if plan.polished:
-            com_in_base = pin.centerOfMass(model, data, q)  # q's base is at the origin
-        else:
-            com_in_base = loaded.com_standing
-        q[:3] = plan.base_position[k] - rotation @ com_in_base
+        q[:3] = plan.base_position[k] - rotation @ com_in_base(q)
         q[3:7] = pin.Quaternion(rotation).coeffs()
         pin.forwardKinematics(model, data, q)
         pin.updateGeometryPlacements(model, data, loaded.visual_model, visual_data)
@@ -144,22 +147,16 @@ def robot_animation(plan, samples: np.ndarray,
                           original_triangles=loaded.original_triangles, cell=loaded.cell)
 
 
-def _plan_joints(plan, model, samples) -> np.ndarray:
+def _plan_joints(pin, plan, model, samples) -> np.ndarray:
     """Configurations (n_frames, nq), base at the origin, leg joints from the plan."""
     names = list(plan.joint_names)
     unknown = [name for name in names if not model.existJointName(name)]
     if unknown:
         raise InputError(f"the plan's joint {unknown[0]} is not in the robot's URDF")
     index = [model.joints[model.getJointId(name)].idx_q for name in names]
-    q = np.tile(_neutral(model), (len(samples), 1))
+    q = np.tile(np.array(pin.neutral(model), dtype=float), (len(samples), 1))
     q[:, index] = plan.joint_position[samples]
     return q
-
-
-def _neutral(model) -> np.ndarray:
-    import pinocchio as pin
-
-    return np.array(pin.neutral(model), dtype=float)
 
 
 def _leg_ik(plan, loaded: _LoadedRobot, samples, rotations) -> tuple[np.ndarray, int]:
@@ -276,23 +273,30 @@ def _clustered(vertices: np.ndarray, faces: np.ndarray, cell: float):
     these CAD meshes are many small closed pieces (Go1's trunk stalls at 30 000 of its
     351 000 triangles under quadric edge collapse)."""
     grid = np.floor(vertices / cell).astype(np.int64)
-    grid -= grid.min(axis=0)
-    span = grid.max(axis=0) + 1
-    _, cluster = np.unique((grid[:, 0] * span[1] + grid[:, 1]) * span[2] + grid[:, 2],
-                           return_inverse=True)
-    faces = cluster.ravel()[faces]
+    cluster = _row_ids(grid - grid.min(axis=0))
+    faces = cluster[faces]
     faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2])
                   & (faces[:, 0] != faces[:, 2])]
-    ordered = np.sort(faces, axis=1)
-    n = int(cluster.max()) + 1
-    _, first = np.unique((ordered[:, 0] * n + ordered[:, 1]) * n + ordered[:, 2],
-                         return_index=True)
+    if not len(faces):  # the part is smaller than a cell
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+    _, first = np.unique(_row_ids(np.sort(faces, axis=1)), return_index=True)
     faces = faces[np.sort(first)]
+    n = int(cluster.max()) + 1
     used, faces = np.unique(faces, return_inverse=True)
-    weights = np.bincount(cluster.ravel(), minlength=n)
-    means = np.stack([np.bincount(cluster.ravel(), vertices[:, axis], minlength=n)
+    weights = np.bincount(cluster, minlength=n)
+    means = np.stack([np.bincount(cluster, vertices[:, axis], minlength=n)
                       for axis in range(3)], axis=1) / np.maximum(weights, 1)[:, None]
     return means[used], faces.reshape(-1, 3)
+
+
+def _row_ids(rows: np.ndarray) -> np.ndarray:
+    """For non-negative integer rows (R, 3), ids 0.. numbering the distinct rows: one int64
+    key per row when the values fit (fast), else NumPy's row-wise unique."""
+    span = rows.max(axis=0) + 1
+    if float(np.prod(span.astype(float))) < 2.0**62:
+        keys = (rows[:, 0] * span[1] + rows[:, 1]) * span[2] + rows[:, 2]
+        return np.unique(keys, return_inverse=True)[1].ravel()
+    return np.unique(rows, axis=0, return_inverse=True)[1].ravel()
 
 
 _BOX_CORNERS = np.array([[sx, sy, sz] for sz in (-1, 1) for sy in (-1, 1) for sx in (-1, 1)],
