@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from synthetic import trot_plan
 
+from ciplan.errors import InputError
 from ciplan.viz.report import report_html
 from ciplan.viz.viewer import viewer_figure, write_viewer_html
 
@@ -152,6 +153,23 @@ def test_a_robot_without_urdf_is_drawn_as_box_and_sticks(trot):
     figure = viewer_figure(srb_only)
     assert "box with stick legs: robot 'anymal_c' names no URDF" in figure.layout.title.text
     assert {len(frame.data) for frame in figure.frames} == {7}
+
+
+@pytest.mark.robots
+def test_without_example_robot_data_the_viewer_draws_box_and_sticks(trot, monkeypatch):
+    pytest.importorskip("pinocchio")
+    from ciplan.robots import urdf_import
+
+    def not_installed():
+        raise InputError("example-robot-data is not installed; install it with: "
+                                     "pip install 'ciplan[robots]'")
+
+    monkeypatch.setattr(urdf_import, "erd_models_dir", not_installed)
+    # another robot entry than the other tests', so that no loaded robot is reused
+    plan = dataclasses.replace(trot, robot=dict(trot.robot, description="no data"))
+    figure = viewer_figure(plan)
+    assert ("box with stick legs: example-robot-data is not installed"
+            in figure.layout.title.text)
 
 
 @pytest.mark.robots
