@@ -189,3 +189,20 @@ def test_report_embeds_the_mesh_viewer(trot):
     text = report_html(trot)
     assert '"type":"mesh3d"' in text and '"name":"robot"' in text
     assert "robot meshes from its URDF" in text
+
+
+@pytest.mark.robots
+def test_view_command_says_why_on_the_terminal(trot, tmp_path):
+    pytest.importorskip("pinocchio")
+    from typer.testing import CliRunner
+
+    from ciplan.cli import app
+
+    srb_only = dataclasses.replace(trot, robot=dict(trot.robot, urdf="", srdf="",
+                                                    foot_frames=[]))
+    path = srb_only.save(tmp_path / "srb_only.npz")
+    result = CliRunner().invoke(app, ["view", str(path), "--out", str(tmp_path / "v.html")])
+    assert result.exit_code == 0, result.output
+    assert "note: robot drawn as a box with stick legs: robot 'anymal_c' names no URDF" in (
+        result.stderr)
+    assert (tmp_path / "v.html").is_file()

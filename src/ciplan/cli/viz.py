@@ -74,10 +74,13 @@ def view_command(
     if triangles < 100:
         raise InputError(f"--triangles {triangles}: must be at least 100")
     loaded = load_plan(plan)
-    from ciplan.viz.viewer import write_viewer_html
+    from ciplan.viz.viewer import BOX_AND_STICKS, viewer_figure, write_figure_html
 
-    _writing(lambda: write_viewer_html(loaded, out, force_scale=force_scale / 1000.0,
-                                       triangle_budget=triangles), out)
+    figure = viewer_figure(loaded, force_scale=force_scale / 1000.0, triangle_budget=triangles)
+    _writing(lambda: write_figure_html(figure, out), out)
+    note = figure.layout.meta["robot_drawing"]
+    if note.startswith(BOX_AND_STICKS):
+        typer.echo(f"note: {note}", err=True)
     typer.echo(str(out))
 
 

@@ -50,6 +50,9 @@ _HTML_OPTIONS = dict(include_plotlyjs=True, div_id=VIEWER_DIV_ID, auto_play=Fals
                      post_script=_QUIET_INTERRUPTED_ANIMATION,
                      config={"displaylogo": False, "responsive": True})
 MAX_FRAMES = 200
+BOX_AND_STICKS = "robot drawn as a box with stick legs"
+"""How the note on the robot's drawing (``figure.layout.meta["robot_drawing"]``, also the
+title's second line) starts when the meshes could not be drawn."""
 BODY_HALF_HEIGHT = 0.06  # m; the SRB model has no body shape, this only draws a slab
 
 # the 8 box corners as (±x, ±y, ±z) sign patterns and the 12 triangles of its faces
@@ -90,9 +93,9 @@ def _robot_drawing(plan, frames_at: np.ndarray, triangle_budget: int):
     try:
         animation = robot_animation(plan, frames_at, triangle_budget)
     except InputError as error:
-        return None, f"robot drawn as a box with stick legs: {error}"
+        return None, f"{BOX_AND_STICKS}: {error}"
     except Exception as error:  # a broken mesh file must not cost the page
-        return None, (f"robot drawn as a box with stick legs: its meshes could not be drawn "
+        return None, (f"{BOX_AND_STICKS}: its meshes could not be drawn "
                       f"({type(error).__name__}: {error})")
     note = (f"robot meshes from its URDF ({len(animation.faces)} of "
             f"{animation.original_triangles} triangles), {animation.source}")
@@ -275,6 +278,7 @@ def viewer_figure(plan, force_scale: float = 0.001, max_frames: int = MAX_FRAMES
         margin=dict(l=0, r=0, t=60, b=0), height=650,
         legend=dict(x=0.01, y=0.92, bgcolor="rgba(255,255,255,0.7)"),
         uirevision="keep",
+        meta={"robot_drawing": robot_note},
         updatemenus=[dict(type="buttons", direction="left", showactive=False, x=0.02,
                           y=0.02, xanchor="left", yanchor="bottom", pad=dict(r=10, t=10),
                           buttons=[play, pause])],
@@ -296,8 +300,12 @@ def viewer_html_fragment(plan, **options) -> str:
 
 def write_viewer_html(plan, path: str | Path, **options) -> Path:
     """Write the self-contained animated 3D viewer page to ``path`` (atomically)."""
+    return write_figure_html(viewer_figure(plan, **options), path)
+
+
+def write_figure_html(figure, path: str | Path) -> Path:
+    """Write a :func:`viewer_figure` as the self-contained viewer page (atomically)."""
     path = Path(path)
-    figure = viewer_figure(plan, **options)
     with atomic_path(path) as tmp:
         figure.write_html(tmp, full_html=True, **_HTML_OPTIONS)
     return path
