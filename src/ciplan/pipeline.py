@@ -10,7 +10,8 @@ Plan whose ``status`` is exactly the verdict ("verified" when ``verify(plan).pas
 Retry policy (``retry_schedule``): when the plan fails verification, the refinement runs
 again from the periodic guess itself (no discovery), then the whole continuation with the
 next seeds of the initial-guess noise (the discovered gait is path dependent), at most
-``solver.retries`` extra attempts (default 1). The verdict always comes from the verifier;
+``solver.retries`` extra attempts (default 1); off level ground a fixed trot (MR alone) is
+the last attempt (``solver.terrain_fallback_gait``). The verdict always comes from the verifier;
 the plan records which attempt and start produced it (``settings.attempt``/``start``), and
 every attempt's stages and verdict (``Plan.attempts``). The discovery solution is
 stored in the plan, sampled on the refinement grid, for comparison (the paper's Fig. 4).
@@ -148,15 +149,18 @@ def progress_reporter(progress: Callable[[str], None] | bool | None):
     return report
 
 
-def retry_schedule(seed: int, retries: int) -> list[tuple[str, int]]:
+def retry_schedule(seed: int, retries: int, fallback_gait: str = "none") -> list[tuple[str, int]]:
     """The attempts (start, seed): MD → MR first; then MR from the periodic guess; then MD → MR
-    with the next seeds. The periodic start skips discovery: it is the fallback that measured
-    more robust on goals where MR could not repair the discovered gait (benchmarks/README.md).
+    with the next seeds; then, if ``fallback_gait`` is a fixed gait, MR alone with it. The
+    periodic start skips discovery: it is the fallback that measured more robust on goals
+    where MR could not repair the discovered gait (benchmarks/README.md).
     """
     schedule = [("discovery", seed)]
     if retries >= 1:
         schedule.append(("periodic", seed))
     schedule += [("discovery", seed + k) for k in range(1, retries)]
+    if fallback_gait != "none":
+        schedule.append((fallback_gait, seed))
     return schedule
 
 
@@ -261,7 +265,8 @@ class Planner:
             modes = fixed_gait(gait, robot, goal.horizon, settings)
         model = SRBModel(robot)
         started = time.perf_counter()
-        schedule = (retry_schedule(seed, settings.solver.retries) if modes is None
+        fallback = "none" if terrain.is_level else settings.solver.terrain_fallback_gait
+        schedule = (retry_schedule(seed, settings.solver.retries, fallback) if modes is None
                     else [("fixed_gait", seed)])
         attempts = []
         with self.problems.lock, self._interruptible():
@@ -270,8 +275,10 @@ class Planner:
                     progress(f"retry {attempt}/{len(schedule) - 1}: the plan failed "
                              f"verification ({'; '.join(attempt_failures(attempts[-1]))}); now "
                              f"{start} start, seed {attempt_seed}")
-                result = self._plan_once(model, goal, settings, attempt_seed, terrain, modes,
-                                         start)
+                gait_modes = (fixed_gait(start, robot, goal.horizon, settings)
+                              if start in FIXED_GAITS else modes)
+                result = self._plan_once(model, goal, settings, attempt_seed, terrain,
+                                         gait_modes, start)
                 result.settings.update(wall_time=time.perf_counter() - started,
                                        attempt=attempt, start=start)
                 attempts.append(_attempt_record(attempt, start, attempt_seed, result))
@@ -285,7 +292,8 @@ class Planner:
         """One run of the continuation, verified (status "verified" or "failed_verification").
 
         ``start`` "discovery": MD → MR (the method); "periodic": MR from the periodic guess;
-        "fixed_gait": MR with the given modes, from the periodic guess.
+        "fixed_gait" or a gait's name ("trot"): MR with the given modes, from the periodic
+        guess.
         """
         robot, progress, monitor = model.robot, self.progress, self.monitor
         x0 = model.nominal_state(terrain=terrain)

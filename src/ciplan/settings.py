@@ -168,6 +168,13 @@ class RefinementSettings(BaseModel):
     max_iterations: int = Field(
         400, gt=0, description="IPOPT iteration cap of each MR solve (and solver.max_iterations "
         "if lower)")
+    # Off level ground every ε solve measured so far either converged within 160 iterations
+    # (the 15° ramp) or ran to the 400 cap a few millimetres from feasibility (steps of 0.1
+    # and 0.15 m, from MD and from the periodic guess: 75-100 s each), and the held-foothold
+    # solve after it finishes what it starts (footholds.py).
+    relaxed_max_iterations_off_level: int = Field(
+        200, gt=0, description="IPOPT iteration cap of each ε solve off level ground, where "
+        "the fixed-mode solve with held footholds takes over from a stalled one")
 
 
 class SolverSettings(BaseModel):
@@ -204,7 +211,14 @@ class SolverSettings(BaseModel):
         "mu_strategy. The gradient-based scaling only scales down, so with 'none' IPOPT's "
         "tolerance applies to the unscaled problem; constraint_tolerance is absolute either way")
     print_level: int = Field(0, ge=0, le=12, description="IPOPT print_level (0: silent, 5: per iteration)")
-    retries: int = Field(1, ge=0, le=5, description="extra attempts with another seed when the plan fails")
+    retries: int = Field(1, ge=0, le=5, description="extra attempts when the plan fails: MR "
+                         "from the periodic guess first, then MD → MR with the next seeds")
+    # Measured on a 0.15 m step (1.2 m in 3 s): MD → MR failed (294 s), MR from the periodic
+    # guess verified after 377 s more, the fixed trot alone verified in 146 s.
+    terrain_fallback_gait: Literal["trot", "none"] = Field(
+        "trot", description="off level ground, when every attempt of 'retries' failed: one "
+        "last attempt with this fixed gait (MR alone; the plan's settings.start says so), or "
+        "'none'")
 
 
 class PlannerSettings(BaseModel):

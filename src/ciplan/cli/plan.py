@@ -23,7 +23,7 @@ _SHORT_STATUS = {
 
 
 START_NAMES = {"discovery": "MD → MR", "periodic": "MR from the periodic guess",
-               "fixed_gait": "MR with the fixed gait"}
+               "fixed_gait": "MR with the fixed gait", "trot": "MR with a fixed trot"}
 """How each start of the retry policy is called on the terminal."""
 
 

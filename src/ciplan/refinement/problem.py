@@ -392,9 +392,13 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
             if progress:
                 progress(f"MR: ε = {epsilon:g}")
             relaxed.builder.set_parameter("epsilon", epsilon)
-            overrides = warm_start_options(mu_init=1e-5) if j > 0 else None
+            overrides = warm_start_options(mu_init=1e-5) if j > 0 else {}
+            if not terrain.is_level:
+                overrides["max_iter"] = min(settings.relaxed_max_iterations_off_level,
+                                            settings.max_iterations, solver.max_iterations)
             values, stats, multipliers = relaxed.builder.solve(
-                f"MR (ε={epsilon:g})", values, multipliers if j > 0 else None, overrides, monitor)
+                f"MR (ε={epsilon:g})", values, multipliers if j > 0 else None, overrides or None,
+                monitor)
             stats.build_time = relaxed.fresh_build_time if j == 0 else 0.0
             stages.append(stats)
             if not stats.success:
