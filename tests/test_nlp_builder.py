@@ -75,3 +75,51 @@ def test_warm_start_variant_solves_the_same_problem():
     assert moved_stats.success
     np.testing.assert_allclose([moved["x"][0, 0], moved["y"][0, 0]], [-0.5, 1.5], atol=1e-6)
     assert moved_stats.costs["distance"] == pytest.approx(0.5, abs=1e-6)
+
+
+def _gated_problem(row_bounds: bool) -> NLPBuilder:
+    """min (f−2)² + (y−1)² with a gate f − 3z ≤ 0.5 on a mode z fixed to 0 (a bound on f once z
+    is fixed), a row −2y ≤ 1 (a bound y ≥ −0.5 with a negative coefficient) and a nonlinear
+    row y + f² ≥ 0 (two free variables: stays a row). Optimum f = 0.5, y = 1; the gate's
+    multiplier is 2·(2 − f) = 3."""
+    builder = NLPBuilder()
+    f = builder.variable("f", 1)
+    y = builder.variable("y", 1)
+    z = builder.variable("z", 1, lb=0.0, ub=0.0)
+    builder.constraint("gate", f - 3 * z, lb=-np.inf, ub=0.5)
+    builder.constraint("scaled", -2 * y, lb=-np.inf, ub=1.0)
+    builder.constraint("link", y + f ** 2, lb=0.0, ub=np.inf)
+    builder.cost("distance", (f - 2) ** 2 + (y - 1) ** 2)
+    builder.build({"row_bounds": row_bounds})
+    return builder
+
+
+def test_rows_that_bound_one_free_variable_become_bounds_with_the_same_solution():
+    """The gate and the scaled row are handed to IPOPT as bounds; the solution, the reports
+    and the multipliers of every row are those of the problem solved with all its rows."""
+    full_values, full_stats, full_lam = _gated_problem(False).solve("rows", {})
+    builder = _gated_problem(True)
+    values, stats, lam = builder.solve("bounds", {})
+    assert full_stats.success and stats.success
+    assert (full_stats.rows_as_bounds, stats.rows_as_bounds) == (0, 2)
+    np.testing.assert_allclose([values["f"][0, 0], values["y"][0, 0]], [0.5, 1.0], atol=1e-6)
+    np.testing.assert_allclose(lam["lam_g"], full_lam["lam_g"], atol=1e-6)
+    np.testing.assert_allclose(lam["lam_g"], [3.0, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(lam["lam_x"], full_lam["lam_x"], atol=1e-6)
+    assert set(stats.violations) == {"gate", "scaled", "link", "variable_bounds"}
+    # warm start from the multipliers of all rows: the same optimum
+    warm, warm_stats, _ = builder.solve("warm", values, lam,
+                                        ipopt_overrides={"warm_start_init_point": "yes"})
+    assert warm_stats.success and warm_stats.rows_as_bounds == 2
+    np.testing.assert_allclose([warm["f"][0, 0], warm["y"][0, 0]], [0.5, 1.0], atol=1e-6)
+
+
+def test_a_row_bound_that_crosses_the_variable_bound_stays_a_row():
+    """f ≥ 1 as a bound and the gate f ≤ 0.5: infeasible, so the gate is left to IPOPT, which
+    says so, rather than handed over as crossing bounds."""
+    builder = _gated_problem(True)
+    builder.set_bounds("f", lb=1.0)
+    _, stats, _ = builder.solve("infeasible", {})
+    assert not stats.success
+    assert stats.rows_as_bounds == 1  # the scaled row only
+    assert stats.violations["gate"]["value"] > 0.1

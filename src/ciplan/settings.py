@@ -210,6 +210,12 @@ class SolverSettings(BaseModel):
         "gradient-based", description="IPOPT NLP scaling (nlp_scaling_method); see "
         "mu_strategy. The gradient-based scaling only scales down, so with 'none' IPOPT's "
         "tolerance applies to the unscaled problem; constraint_tolerance is absolute either way")
+    # Measured on the seven goals of benchmarks/speed.py, fixed trot: see
+    # benchmarks/results/speed.md and transcription/row_bounds.py.
+    row_bounds: bool = Field(
+        True, description="hand each constraint row that bounds a single free variable (MR's "
+        "contact conditions once the modes are fixed) to IPOPT as that variable's bounds; "
+        "every row is still judged in the reports")
     print_level: int = Field(0, ge=0, le=12, description="IPOPT print_level (0: silent, 5: per iteration)")
     retries: int = Field(1, ge=0, le=5, description="extra attempts when the plan fails: MR "
                          "from the periodic guess first, then MD → MR with the next seeds")

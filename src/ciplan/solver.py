@@ -15,7 +15,8 @@ MUMPS_ORDERING = {"metis": 5, "amd": 0, "auto": 7}
 
 
 def ipopt_options(solver: SolverSettings, **overrides) -> dict:
-    """The nlpsol options of a solve with ``solver``, IPOPT options replaced by ``overrides``."""
+    """The build options of a solve with ``solver`` (``NLPBuilder.build``: nlpsol options and
+    ``row_bounds``), IPOPT options replaced by ``overrides``."""
     options = {"max_iter": solver.max_iterations, "max_wall_time": solver.max_wall_time,
                "tol": solver.tolerance, "constr_viol_tol": solver.constraint_tolerance,
                "mumps_pivot_order": MUMPS_ORDERING[solver.linear_solver_ordering],
@@ -24,7 +25,7 @@ def ipopt_options(solver: SolverSettings, **overrides) -> dict:
                "mu_strategy": solver.mu_strategy, "nlp_scaling_method": solver.nlp_scaling,
                "print_level": solver.print_level, "sb": "yes"}
     options.update(overrides)
-    return {"ipopt": options}
+    return {"ipopt": options, "row_bounds": solver.row_bounds}
 
 
 def warm_start_options(mu_init: float) -> dict:

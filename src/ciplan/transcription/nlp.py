@@ -11,6 +11,7 @@ forward-Euler transcriptions both fill one.
 
 from __future__ import annotations
 
+import hashlib
 import threading
 import time
 from collections.abc import Callable
@@ -18,6 +19,11 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
+
+from ciplan.transcription.row_bounds import JacobianStructure, RowBounds, row_bounds
+
+MAX_REDUCED_VARIANTS = 8
+"""Solvers with rows made bounds kept per builder (one per pattern of fixed variables)."""
 
 
 @dataclass
@@ -73,6 +79,7 @@ class SolveStats:
     function_time: float
     costs: dict = field(default_factory=dict)
     violations: dict = field(default_factory=dict)
+    rows_as_bounds: int = 0  # constraint rows handed to IPOPT as variable bounds
 
     def to_dict(self) -> dict:
         return {
@@ -80,7 +87,7 @@ class SolveStats:
             "iterations": self.iterations, "objective": self.objective,
             "build_time": self.build_time, "solve_time": self.solve_time,
             "function_time": self.function_time, "costs": self.costs,
-            "violations": self.violations,
+            "violations": self.violations, "rows_as_bounds": self.rows_as_bounds,
             "max_violation": max((v["value"] for v in self.violations.values()), default=0.0),
         }
 
@@ -230,14 +237,21 @@ class NLPBuilder:
 
     # ---- building and solving ------------------------------------------------------------
     def build(self, options: dict | None = None, expand: bool = True) -> float:
-        """Create the IPOPT solver; returns the build time in s."""
+        """Create the IPOPT solver; returns the build time in s.
+
+        ``options`` are nlpsol options, and ``row_bounds`` (default True): hand each
+        constraint row that bounds a single free variable to IPOPT as that variable's bounds
+        (``row_bounds.py``); the reports still judge every row.
+        """
         start = time.perf_counter()
         w = ca.vertcat(*[ca.vec(s) for s in self._symbols])
         p = ca.vertcat(*[ca.vec(s) for s, _ in self._params.values()]) if self._params else ca.MX()
         objective = sum(self._costs.values()) if self._costs else ca.MX(0)
         g = ca.vertcat(*self._g) if self._g else ca.MX()
         opts = {"expand": expand, "print_time": False, "ipopt": {"print_level": 0, "sb": "yes"}}
-        for key, value in (options or {}).items():
+        options = dict(options or {})
+        self._use_row_bounds = bool(options.pop("row_bounds", True))
+        for key, value in options.items():
             if key == "ipopt":
                 opts["ipopt"].update(value)
             else:
@@ -249,30 +263,62 @@ class NLPBuilder:
         opts["iteration_callback"] = self._callback
         self._options = opts
         self._variants = {}
+        self._jacobian_structure = None
         self._solver = ca.nlpsol("nlp", "ipopt", self._nlp, opts)
         self._cost_function = ca.Function("costs", [w, p], [ca.vertcat(*self._costs.values())])
         self._g_function = ca.Function("g", [w, p], [g])
         return time.perf_counter() - start
 
-    def _variant(self, ipopt_overrides: dict):
-        """The built solver with other IPOPT options, reusing its functions and derivatives.
+    def _variant(self, ipopt_overrides: dict, rows: np.ndarray | None):
+        """The built solver with other IPOPT options and only constraint rows ``rows`` (None:
+        all), reusing its functions and derivatives; returns (solver, its iteration callback).
 
         Building the derivatives is nearly all of a build (measured 6.4 of 6.5 s for the
         relaxed MR problem on a loaded machine); a variant that takes them from the built
-        solver, with f and g as calls of its expanded functions, builds in about 20 ms and
-        evaluates at the same speed.
+        solver, with f and g as calls of its expanded functions, builds in about 20 ms (with
+        fewer rows about 0.1 s) and evaluates at the same speed.
         """
         built = self._solver
         x = ca.MX.sym("x", self._offset)
         p = ca.MX.sym("p", self._nlp["p"].numel())
-        nlp = {"x": x, "p": p, "f": built.get_function("nlp_f").call({"x": x, "p": p})["f"],
-               "g": built.get_function("nlp_g").call({"x": x, "p": p})["g"]}
-        options = {**self._options, "expand": False,
+        g = built.get_function("nlp_g").call({"x": x, "p": p})["g"]
+        jac_g, hess_lag = built.get_function("nlp_jac_g"), built.get_function("nlp_hess_l")
+        callback = self._callback
+        if rows is not None:
+            kept = rows.tolist()
+            g = g[kept]
+            g_value, jacobian = jac_g(x, p)
+            jac_g = ca.Function("nlp_jac_g", [x, p], [g_value[kept], jacobian[kept, :]],
+                                ["x", "p"], ["g", "jac_g_x"])
+            lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", rows.size)
+            lam_g_all = ca.MX(self._g_size, 1)
+            lam_g_all[kept] = lam_g
+            hess_lag = ca.Function("nlp_hess_l", [x, p, lam_f, lam_g],
+                                   [hess_lag(x, p, lam_f, lam_g_all)],
+                                   ["x", "p", "lam_f", "lam_g"], [hess_lag.name_out(0)])
+            callback = _IterationCallback(self._offset, rows.size, self._lbg[rows], self._ubg[rows])
+        nlp = {"x": x, "p": p, "f": built.get_function("nlp_f").call({"x": x, "p": p})["f"], "g": g}
+        options = {**self._options, "expand": False, "iteration_callback": callback,
                    "ipopt": {**self._options["ipopt"], **ipopt_overrides},
-                   "grad_f": built.get_function("nlp_grad_f"),
-                   "jac_g": built.get_function("nlp_jac_g"),
-                   "hess_lag": built.get_function("nlp_hess_l")}
-        return ca.nlpsol("nlp", "ipopt", nlp, options)
+                   "grad_f": built.get_function("nlp_grad_f"), "jac_g": jac_g,
+                   "hess_lag": hess_lag}
+        return ca.nlpsol("nlp", "ipopt", nlp, options), callback
+
+    def _solver_for(self, ipopt_overrides: dict | None, reduction: RowBounds | None):
+        """The solver (and its callback) of a solve with these overrides and rows; each one
+        is built once per builder (the reduced ones: the latest MAX_REDUCED_VARIANTS)."""
+        if not ipopt_overrides and reduction is None:
+            return self._solver, self._callback
+        rows = reduction.keep if reduction is not None else None
+        key = (tuple(sorted((ipopt_overrides or {}).items())),
+               None if rows is None else hashlib.sha1(rows.tobytes()).hexdigest())
+        if key not in self._variants:
+            if rows is not None:
+                reduced = [k for k in self._variants if k[1] is not None]
+                for old in reduced[:max(0, len(reduced) - MAX_REDUCED_VARIANTS + 1)]:
+                    del self._variants[old]
+            self._variants[key] = self._variant(ipopt_overrides or {}, rows)
+        return self._variants[key]
 
     @property
     def n_variables(self) -> int:
@@ -304,24 +350,27 @@ class NLPBuilder:
         """
         if self._solver is None:
             raise RuntimeError("build() first")
+        start = time.perf_counter()  # the solve time includes choosing (or building) the solver
         p = self._parameter_vector()
-        args = {"x0": self._pack(initial, "init"), "p": p,
-                "lbx": self._pack(None, "lb"), "ubx": self._pack(None, "ub"),
-                "lbg": self._lbg, "ubg": self._ubg}
-        args["x0"] = np.clip(args["x0"], args["lbx"], args["ubx"])
-        if multipliers:
-            args["lam_x0"], args["lam_g0"] = multipliers["lam_x"], multipliers["lam_g"]
-        solver = self._solver
-        if ipopt_overrides:
-            # warm-start options differ per solve: a solver with those options is built once
-            key = tuple(sorted(ipopt_overrides.items()))
-            if key not in self._variants:
-                self._variants[key] = self._variant(ipopt_overrides)
-            solver = self._variants[key]
-        self._callback.solve_name, self._callback.iteration = name, 0
-        self._callback.listener = monitor.listener if monitor else None
-        start = time.perf_counter()
-        result = solver(**args)
+        lbx, ubx = self._pack(None, "lb"), self._pack(None, "ub")
+        x0 = np.clip(self._pack(initial, "init"), lbx, ubx)
+        reduction = self._row_bounds(x0, p, lbx, ubx) if self._use_row_bounds else None
+        solver, callback = self._solver_for(ipopt_overrides, reduction)
+        if reduction is None:
+            args = {"x0": x0, "lbx": lbx, "ubx": ubx, "lbg": self._lbg, "ubg": self._ubg}
+            if multipliers:
+                args["lam_x0"], args["lam_g0"] = multipliers["lam_x"], multipliers["lam_g"]
+        else:
+            args = {"x0": np.clip(x0, reduction.lbx, reduction.ubx), "lbx": reduction.lbx,
+                    "ubx": reduction.ubx, "lbg": self._lbg[reduction.keep],
+                    "ubg": self._ubg[reduction.keep]}
+            if multipliers:
+                args["lam_x0"], args["lam_g0"] = reduction.solver_multipliers(
+                    self._jacobian_structure, self._jacobian_values(args["x0"], p),
+                    multipliers["lam_x"], multipliers["lam_g"])
+        callback.solve_name, callback.iteration = name, 0
+        callback.listener = monitor.listener if monitor else None
+        result = solver(p=p, **args)
         solve_time = time.perf_counter() - start
         stats = solver.stats()
         if monitor is not None and monitor.interrupted.is_set():
@@ -336,10 +385,25 @@ class NLPBuilder:
             success=bool(stats.get("success", False)),
             iterations=int(stats.get("iter_count", 0)), objective=float(result["f"]),
             build_time=0.0, solve_time=solve_time, function_time=float(function_time),
-            costs=costs, violations=self.violations(w, p, args["lbx"], args["ubx"]))
-        lam = {"lam_x": np.asarray(result["lam_x"]).ravel(),
-               "lam_g": np.asarray(result["lam_g"]).ravel()}
+            costs=costs, violations=self.violations(w, p, lbx, ubx),
+            rows_as_bounds=reduction.removed if reduction is not None else 0)
+        lam_x, lam_g = np.asarray(result["lam_x"]).ravel(), np.asarray(result["lam_g"]).ravel()
+        if reduction is not None:
+            lam_x, lam_g = reduction.full_multipliers(
+                self._jacobian_structure, self._jacobian_values(w, p), lam_x, lam_g)
+        lam = {"lam_x": lam_x, "lam_g": lam_g}
         return values, solve_stats, lam
+
+    def _row_bounds(self, x0, p, lbx, ubx) -> RowBounds | None:
+        """The single-variable rows of this solve as bounds (``row_bounds.py``), or None."""
+        if self._jacobian_structure is None:
+            self._jacobian_structure = JacobianStructure.of(self._solver.get_function("nlp_jac_g"))
+        return row_bounds(self._jacobian_structure, self._solver.get_function("nlp_jac_g"),
+                          x0, p, lbx, ubx, self._lbg, self._ubg)
+
+    def _jacobian_values(self, w, p) -> np.ndarray:
+        """The constraint Jacobian's nonzeros at w (in the order of JacobianStructure)."""
+        return np.asarray(ca.DM(self._solver.get_function("nlp_jac_g")(w, p)[1]).nonzeros())
 
     def _parameter_vector(self) -> np.ndarray:
         return (np.concatenate([v.ravel(order="F") for _, v in self._params.values()])
