@@ -5,18 +5,21 @@
 
 For each goal and mode ("pipeline": MD → MR, ``ciplan.plan``; "trot": the fixed-trot planner,
 MR alone, ``gait="trot"``) the plan is made twice, once with the baseline configuration
-(``BASELINE``: IPOPT + MUMPS with IPOPT's own MUMPS scaling) and once with the candidate
-(the defaults with the ``--set`` overrides; without them ``CANDIDATE``, the default MUMPS
-scaling spelt out), one right after the other, the order
+(``BASELINE``: the defaults before the speed work of issue 17, every constraint row handed
+to IPOPT as a row) and once with the candidate (the defaults with the ``--set`` overrides;
+without them ``CANDIDATE``: the defaults), one right after the other, the order
 alternating from goal to goal, so that both see the same load on a shared machine. Every
-run is cold: the cache of built problems is emptied first, so the build time is what a
-``ciplan plan`` process pays.
+run is cold: each plan has a planner of its own (no built problem reused), so the build time
+is what a ``ciplan plan`` process pays. With ``--warm`` the same planner then plans the goal
+once more, reusing its built problems (what a second goal of the same horizon costs in one
+process: ``ciplan batch``, a notebook).
 
 Per goal, mode, configuration and stage (MD prelim, MD main, MR relaxed, MR fixed): build
 time, IPOPT iterations, milliseconds per iteration and total (build + solve); per goal the
-wall time of the whole plan (failed attempts of the retry policy included), the verifier's
-verdict and where the plan came from; and the ratio baseline / candidate of the wall times.
-Wall times depend on the load of the machine; iterations and ratios much less so.
+wall time of the whole plan (failed attempts of the retry policy included) and the process
+CPU time it took, the verifier's verdict and where the plan came from; and the ratio
+baseline / candidate of the wall times. Wall times depend on the load of the machine; CPU
+times and iterations much less so.
 """
 
 from __future__ import annotations
@@ -31,20 +34,20 @@ from datetime import UTC, datetime
 import casadi
 
 import ciplan
-import ciplan.pipeline
-from ciplan._atomic import write_text_atomic
 from benchmarks.pipeline import settings_from_overrides
-from ciplan.settings import settings_from_dict
+from ciplan._atomic import write_text_atomic
+from ciplan.pipeline import Planner
+from ciplan.settings import PlannerSettings, settings_from_dict
 
 GOALS = ["1,0,0,2", "1,0.5,0,2", "0,0,1.5708,2", "1,1,1.5708,3", "2,0,0,4",
          "0.8,-0.4,0.3,2", "-0.6,0,0,2"]
 """The seven goals of the speed targets (x m, y m, yaw rad, horizon s)."""
 
-BASELINE = {"solver": {"mumps_scaling": "auto", "mumps_permuting_scaling": "auto"}}
-"""IPOPT's own MUMPS scaling (the planner's defaults before the speed work)."""
+BASELINE = {"solver": {"row_bounds": False}}
+"""The defaults before the speed work of issue 17: every constraint row stays a row."""
 
-CANDIDATE = ["solver.mumps_scaling=\"rigorous\"", "solver.mumps_permuting_scaling=\"off\""]
-"""The candidate's overrides when ``--set`` is not given: the current defaults, spelt out."""
+CANDIDATE: list[str] = []
+"""The candidate's overrides when ``--set`` is not given: none (the current defaults)."""
 
 STAGES = ("MD prelim", "MD main", "MR relaxed", "MR fixed")
 
@@ -66,16 +69,13 @@ def cpu_name() -> str:
     return platform.processor() or platform.machine()
 
 
-def run(spec: str, mode: str, settings: PlannerSettings) -> dict:
-    """One cold plan; its per-stage build/solve figures, wall time and verdict."""
+def run(spec: str, mode: str, settings: PlannerSettings, planner: Planner) -> dict:
+    """One plan by ``planner``; its per-stage build/solve figures, wall and CPU time, verdict."""
     x, y, yaw, horizon = (float(v) for v in spec.split(","))
-    cache = getattr(ciplan.pipeline, "_PROBLEM_CACHE", None)
-    if cache is not None:
-        cache.clear()
-    started = time.perf_counter()
-    plan = ciplan.plan((x, y, yaw), horizon=horizon, config=settings,
-                       gait="trot" if mode == "trot" else "discover")
-    wall = time.perf_counter() - started
+    started, cpu_started = time.perf_counter(), time.process_time()
+    plan = planner.plan((x, y, yaw), horizon=horizon, config=settings,
+                        gait="trot" if mode == "trot" else "discover")
+    wall, cpu = time.perf_counter() - started, time.process_time() - cpu_started
     stages = {}
     for stage in plan.stages:
         entry = stages.setdefault(stage_group(stage), {"build": 0.0, "solve": 0.0,
@@ -84,7 +84,7 @@ def run(spec: str, mode: str, settings: PlannerSettings) -> dict:
         entry["solve"] += stage["solve_time"]
         entry["iterations"] += stage["iterations"]
         entry["converged"] &= bool(stage["success"]) or "preliminary" in stage["name"]
-    return {"wall": wall, "stages": stages, "status": plan.status,
+    return {"wall": wall, "cpu": cpu, "stages": stages, "status": plan.status,
             "start": plan.settings.get("start", "?"), "attempt": plan.settings.get("attempt", 0)}
 
 
@@ -119,22 +119,32 @@ def table(rows: list[dict], mode: str) -> list[str]:
             if b is not None and c is not None:
                 ratio = f"{(b['build'] + b['solve']) / max(c['build'] + c['solve'], 1e-9):.1f}"
             lines.append(f"| {row['goal']} | {name} | {stage_cells(b)} | {stage_cells(c)} | {ratio} |")
-        lines.append(f"| {row['goal']} | **plan (wall)** | | | | **{base['wall']:.1f}** "
-                     f"({verdict(base, mode)}) | | | | **{candidate['wall']:.1f}** "
-                     f"({verdict(candidate, mode)}) | "
-                     f"**{base['wall'] / candidate['wall']:.1f}** |")
-    base_walls = [r["baseline"]["wall"] for r in rows]
-    candidate_walls = [r["candidate"]["wall"] for r in rows]
-    ratios = [b / c for b, c in zip(base_walls, candidate_walls)]
+        plans = [("plan (wall)", "baseline", "candidate")]
+        if "baseline_warm" in row:
+            plans.append(("plan again (warm)", "baseline_warm", "candidate_warm"))
+        for label, b_key, c_key in plans:
+            b, c = row[b_key], row[c_key]
+            lines.append(f"| {row['goal']} | **{label}** | | | | **{b['wall']:.2f}** (CPU "
+                         f"{b['cpu']:.2f}; {verdict(b, mode)}) | | | | **{c['wall']:.2f}** (CPU "
+                         f"{c['cpu']:.2f}; {verdict(c, mode)}) | **{b['wall'] / c['wall']:.1f}** |")
     strict = sum(r["candidate"]["status"] == "verified" and r["candidate"]["start"] == "discovery"
                  for r in rows) if mode == "pipeline" else sum(
                      r["candidate"]["status"] == "verified" for r in rows)
     what = "strict by MD → MR itself" if mode == "pipeline" else "strict"
-    lines += ["", f"{mode}: median wall baseline {statistics.median(base_walls):.1f} s "
-              f"(max {max(base_walls):.1f}), candidate {statistics.median(candidate_walls):.1f} s "
-              f"(max {max(candidate_walls):.1f}); median ratio {statistics.median(ratios):.1f} "
-              f"(range {min(ratios):.1f}–{max(ratios):.1f}); candidate {what}: "
-              f"{strict}/{len(rows)}", ""]
+    lines += ["", f"{mode}, candidate {what}: {strict}/{len(rows)}.", ""]
+    for key, label in (("", "cold"), ("_warm", "warm")):
+        if "baseline" + key not in rows[0]:
+            continue
+        for measure in ("wall", "cpu"):
+            base = [r["baseline" + key][measure] for r in rows]
+            candidate = [r["candidate" + key][measure] for r in rows]
+            ratios = [b / c for b, c in zip(base, candidate)]
+            lines.append(f"- {label}, {measure}: median baseline {statistics.median(base):.2f} s "
+                         f"(max {max(base):.2f}), candidate {statistics.median(candidate):.2f} s "
+                         f"(max {max(candidate):.2f}); median ratio "
+                         f"{statistics.median(ratios):.2f} (range {min(ratios):.2f}–"
+                         f"{max(ratios):.2f})")
+    lines.append("")
     return lines
 
 
@@ -148,6 +158,9 @@ def main() -> None:
     parser.add_argument("--set", nargs="*", default=[], metavar="TABLE.KEY=VALUE",
                         help="the candidate's settings overrides (JSON values); default: "
                         + " ".join(CANDIDATE))
+    parser.add_argument("--warm", action="store_true",
+                        help="also plan each goal a second time with the same planner "
+                        "(its built problems reused)")
     parser.add_argument("--out", default="benchmarks/results/speed.md")
     args = parser.parse_args()
     configurations = {"baseline": settings_from_dict(BASELINE, "BASELINE"),
@@ -160,11 +173,14 @@ def main() -> None:
             order = ("baseline", "candidate") if index % 2 == 0 else ("candidate", "baseline")
             row = {"goal": spec}
             for name in order:
-                row[name] = run(spec, mode, configurations[name])
-                print(f"{spec:>16} {mode:8} {name:8} {row[name]['wall']:7.1f} s  "
-                      f"{verdict(row[name], mode)}  " + "  ".join(
-                          f"{stage}: {entry['iterations']} it" for stage, entry in
-                          row[name]["stages"].items()), flush=True)
+                planner = Planner(progress=False)
+                runs = [name, name + "_warm"] if args.warm else [name]
+                for key in runs:
+                    row[key] = run(spec, mode, configurations[name], planner)
+                    print(f"{spec:>16} {mode:8} {key:14} {row[key]['wall']:7.2f} s  CPU "
+                          f"{row[key]['cpu']:6.2f} s  {verdict(row[key], mode)}  " + "  ".join(
+                              f"{stage}: {entry['iterations']} it" for stage, entry in
+                              row[key]["stages"].items()), flush=True)
             results[mode].append(row)
     load_after = os.getloadavg()
     try:
@@ -180,11 +196,14 @@ def main() -> None:
         f"{(time.perf_counter() - started) / 60:.0f} min in all. The machine may be shared: wall "
         "times and ms per iteration grow with its load, the iterations do not, and the ratios "
         "little (baseline and candidate run back to back on each goal, the order alternating).", "",
-        f"Baseline: the defaults with {BASELINE} (IPOPT + MUMPS with IPOPT's own MUMPS "
-        f"scaling, the defaults before the speed work). Candidate: the defaults with {' '.join(args.set or CANDIDATE)}. Every run is cold (problems built anew); build time is "
-        "the CasADi problem construction, total = build + solve; the plan's wall time also "
-        "covers initialization, verification and any failed attempt of the retry policy. "
-        "ratio = baseline / candidate.", ""]
+        f"Baseline: the defaults with {BASELINE}. Candidate: the defaults"
+        + (f" with {' '.join(args.set or CANDIDATE)}" if args.set or CANDIDATE else "")
+        + ". A cold run builds its problems anew (a planner of its own); a warm run is the "
+        "same planner's second plan of the goal. Build time is the CasADi problem "
+        "construction, total = build + solve (a solve's time includes choosing or building "
+        "its solver variant); the plan's wall time also covers initialization, verification "
+        "and any failed attempt of the retry policy; CPU is the process CPU time of the plan. "
+        "ratio = baseline / candidate (wall).", ""]
     for mode in args.modes:
         lines += table(results[mode], mode)
     text = "\n".join(lines)
