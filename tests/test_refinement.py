@@ -73,6 +73,26 @@ def test_epsilon_continuation_ends_with_nearly_binary_modes(setup):
     np.testing.assert_allclose(relaxed, 1.0, atol=2 * epsilon)
 
 
+def test_fixed_mode_rows_handed_over_as_bounds_solve_the_same_problem(setup):
+    """With the modes fixed, the gated rows that bound one variable go to IPOPT as bounds
+    (solver.row_bounds); the plan is the one solved with every row a row."""
+    modes = np.ones((10, 4))
+    modes[2:8, LF] = 0.0
+    base = PlannerSettings()
+    rows = base.model_copy(update={"solver": base.solver.model_copy(update={"row_bounds": False})})
+    model, x0, goal, _ = setup
+    results = [refine(model, FlatGround(), x0, goal, None, settings.refinement, settings.costs,
+                      settings.solver, problems={}, given_modes=modes)
+               for settings in (rows, base)]
+    assert all(result.success for result in results)
+    assert [results[0].stages[-1].rows_as_bounds, results[1].stages[-1].rows_as_bounds > 100] \
+        == [0, True]
+    assert results[1].stages[-1].objective == pytest.approx(results[0].stages[-1].objective,
+                                                            rel=1e-6)
+    np.testing.assert_allclose(results[1].states, results[0].states, atol=1e-4)
+    assert verify(as_plan(setup, results[1])).passed
+
+
 def test_fixed_mode_resolve_returns_the_rounded_modes(setup):
     base = PlannerSettings()
     settings = base.model_copy(update={"refinement": base.refinement.model_copy(
