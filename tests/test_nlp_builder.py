@@ -97,7 +97,7 @@ def _gated_problem(row_bounds: bool) -> NLPBuilder:
 def test_rows_that_bound_one_free_variable_become_bounds_with_the_same_solution():
     """The gate and the scaled row are handed to IPOPT as bounds; the solution, the reports
     and the multipliers of every row are those of the problem solved with all its rows."""
-    full_values, full_stats, full_lam = _gated_problem(False).solve("rows", {})
+    _, full_stats, full_lam = _gated_problem(False).solve("rows", {})
     builder = _gated_problem(True)
     values, stats, lam = builder.solve("bounds", {})
     assert full_stats.success and stats.success

@@ -67,7 +67,8 @@ class Samples:
 
 @dataclass
 class SolveStats:
-    """Statistics of one NLP solve (times in s)."""
+    """Statistics of one NLP solve (times in s; the solve time includes choosing, and the
+    first time building, the solver variant of the solve)."""
 
     name: str
     status: str
