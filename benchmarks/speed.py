@@ -5,7 +5,7 @@
 
 For each goal and mode ("pipeline": MD → MR, ``ciplan.plan``; "trot": the fixed-trot planner,
 MR alone, ``gait="trot"``) the plan is made twice, once with the baseline configuration
-(``BASELINE``: the defaults before the speed work of issue 17, every constraint row handed
+(``BASELINE``: the defaults before rows were handed over as bounds: every constraint row handed
 to IPOPT as a row) and once with the candidate (the defaults with the ``--set`` overrides;
 without them ``CANDIDATE``: the defaults), one right after the other, the order
 alternating from goal to goal, so that both see the same load on a shared machine. Every
@@ -44,7 +44,7 @@ GOALS = ["1,0,0,2", "1,0.5,0,2", "0,0,1.5708,2", "1,1,1.5708,3", "2,0,0,4",
 """The seven goals of the speed targets (x m, y m, yaw rad, horizon s)."""
 
 BASELINE = {"solver": {"row_bounds": False}}
-"""The defaults before the speed work of issue 17: every constraint row stays a row."""
+"""The defaults before rows were handed over as bounds: every constraint row stays a row."""
 
 CANDIDATE: list[str] = []
 """The candidate's overrides when ``--set`` is not given: none (the current defaults)."""
