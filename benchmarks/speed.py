@@ -43,7 +43,7 @@ GOALS = ["1,0,0,2", "1,0.5,0,2", "0,0,1.5708,2", "1,1,1.5708,3", "2,0,0,4",
          "0.8,-0.4,0.3,2", "-0.6,0,0,2"]
 """The seven goals of the speed targets (x m, y m, yaw rad, horizon s)."""
 
-BASELINE = {"solver": {"row_bounds": False}}
+BASELINE = {"solver": {"row_bounds": "never"}}
 """The defaults before rows were handed over as bounds: every constraint row stays a row."""
 
 CANDIDATE: list[str] = []

@@ -79,7 +79,7 @@ def test_fixed_mode_rows_handed_over_as_bounds_solve_the_same_problem(setup):
     modes = np.ones((10, 4))
     modes[2:8, LF] = 0.0
     base = PlannerSettings()
-    rows = base.model_copy(update={"solver": base.solver.model_copy(update={"row_bounds": False})})
+    rows = base.model_copy(update={"solver": base.solver.model_copy(update={"row_bounds": "never"})})
     model, x0, goal, _ = setup
     results = [refine(model, FlatGround(), x0, goal, None, settings.refinement, settings.costs,
                       settings.solver, problems={}, given_modes=modes)

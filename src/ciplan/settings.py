@@ -210,12 +210,18 @@ class SolverSettings(BaseModel):
         "gradient-based", description="IPOPT NLP scaling (nlp_scaling_method); see "
         "mu_strategy. The gradient-based scaling only scales down, so with 'none' IPOPT's "
         "tolerance applies to the unscaled problem; constraint_tolerance is absolute either way")
-    # Measured on the seven goals of benchmarks/speed.py, fixed trot: see
-    # benchmarks/results/speed.md and transcription/row_bounds.py.
-    row_bounds: bool = Field(
-        True, description="hand each constraint row that bounds a single free variable (MR's "
-        "contact conditions once the modes are fixed) to IPOPT as that variable's bounds; "
-        "every row is still judged in the reports")
+    # Fixed trot on the seven goals of benchmarks/speed.py (benchmarks/results/speed_trot.md):
+    # 7/7 strict either way, median CPU of a warm plan 1.62 -> 1.05 s. In every solve
+    # ('always') the rule also takes 12 rows of MD main and 88 of MR's relaxed solves, which
+    # moves their path: the HyQ walk of benchmarks/goals.toml then went to the fallback (MR
+    # relaxed at the 400 cap; 114 iterations with every row a row), so by default it acts
+    # on the fixed-mode problem only.
+    row_bounds: Literal["fixed_modes", "always", "never"] = Field(
+        "fixed_modes", description="hand each constraint row that bounds a single free "
+        "variable to IPOPT as that variable's bounds (MR's contact conditions once the modes "
+        "are fixed): 'fixed_modes' in MR's problem with fixed modes (a fixed gait, the "
+        "fixed-mode re-solve), 'always' in every problem, 'never'; every row is still judged "
+        "in the reports")
     print_level: int = Field(0, ge=0, le=12, description="IPOPT print_level (0: silent, 5: per iteration)")
     retries: int = Field(1, ge=0, le=5, description="extra attempts when the plan fails: MR "
                          "from the periodic guess first, then MD → MR with the next seeds")

@@ -14,9 +14,10 @@ MUMPS_ORDERING = {"metis": 5, "amd": 0, "auto": 7}
 """MUMPS ICNTL(7) code of each ``solver.linear_solver_ordering`` choice."""
 
 
-def ipopt_options(solver: SolverSettings, **overrides) -> dict:
-    """The build options of a solve with ``solver`` (``NLPBuilder.build``: nlpsol options and
-    ``row_bounds``), IPOPT options replaced by ``overrides``."""
+def ipopt_options(solver: SolverSettings, modes_fixed: bool = False, **overrides) -> dict:
+    """The build options of a problem solved with ``solver`` (``NLPBuilder.build``: nlpsol
+    options and ``row_bounds``), IPOPT options replaced by ``overrides``; ``modes_fixed``: the
+    problem's contact modes are fixed (MR's fixed-mode problem), see ``solver.row_bounds``."""
     options = {"max_iter": solver.max_iterations, "max_wall_time": solver.max_wall_time,
                "tol": solver.tolerance, "constr_viol_tol": solver.constraint_tolerance,
                "mumps_pivot_order": MUMPS_ORDERING[solver.linear_solver_ordering],
@@ -25,7 +26,9 @@ def ipopt_options(solver: SolverSettings, **overrides) -> dict:
                "mu_strategy": solver.mu_strategy, "nlp_scaling_method": solver.nlp_scaling,
                "print_level": solver.print_level, "sb": "yes"}
     options.update(overrides)
-    return {"ipopt": options, "row_bounds": solver.row_bounds}
+    row_bounds = (solver.row_bounds == "always"
+                  or (modes_fixed and solver.row_bounds == "fixed_modes"))
+    return {"ipopt": options, "row_bounds": row_bounds}
 
 
 def warm_start_options(mu_init: float) -> dict:

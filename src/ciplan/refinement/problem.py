@@ -214,8 +214,8 @@ class RefinementProblem:
         # ---- kinematics (32), costs (21)-(23)
         add_kinematics_and_costs(builder, model, contact, registry, costs, euler, self.task)
         builder.cost("mode_switches", settings.w_mode_switch * ca.sumsqr(Z[:, 1:] - Z[:, :-1]))
-        builder.build(ipopt_options(solver, max_iter=min(solver.max_iterations,
-                                                         settings.max_iterations)))
+        builder.build(ipopt_options(solver, modes_fixed=fixed_modes,
+                                    max_iter=min(solver.max_iterations, settings.max_iterations)))
         self.build_time = time.perf_counter() - start
 
     def fix_modes(self, modes: np.ndarray | None) -> None:

@@ -240,7 +240,7 @@ class NLPBuilder:
     def build(self, options: dict | None = None, expand: bool = True) -> float:
         """Create the IPOPT solver; returns the build time in s.
 
-        ``options`` are nlpsol options, and ``row_bounds`` (default True): hand each
+        ``options`` are nlpsol options, and ``row_bounds`` (default False): hand each
         constraint row that bounds a single free variable to IPOPT as that variable's bounds
         (``row_bounds.py``); the reports still judge every row.
         """
@@ -251,7 +251,7 @@ class NLPBuilder:
         g = ca.vertcat(*self._g) if self._g else ca.MX()
         opts = {"expand": expand, "print_time": False, "ipopt": {"print_level": 0, "sb": "yes"}}
         options = dict(options or {})
-        self._use_row_bounds = bool(options.pop("row_bounds", True))
+        self._use_row_bounds = bool(options.pop("row_bounds", False))
         for key, value in options.items():
             if key == "ipopt":
                 opts["ipopt"].update(value)
