@@ -7,9 +7,9 @@ velocity, and a friction-pyramid row of a foot whose f_z is fixed a bound on f_x
 IPOPT would carry each as a constraint row with a slack, a row and a multiplier of the KKT
 system; as bounds they cost nothing, and a variable bounded from both sides to one value
 leaves the problem (IPOPT's ``fixed_variable_treatment = make_parameter``). Measured on the
-fixed trot of (1, 0, 0) in 2 s (benchmarks/results/speed.md): 1230 of 4412 rows go, 454
-more variables become fixed, and the swing feet no longer carry the redundant active rows
-(f = 0 by f_z ≤ 0, the pyramid and f_z ≥ 0) whose degeneracy made IPOPT refactorize.
+fixed trot of (1, 0, 0) in 2 s (docs/speed.md): 1230 of 4412 rows go, 454 more variables
+become fixed, the swing feet no longer carry redundant active rows (f = 0 by f_z ≤ 0, the
+pyramid and f_z ≥ 0), and the CPU time per IPOPT iteration halves.
 
 A row qualifies when, with the fixed variables at their values, exactly one free variable
 has a Jacobian entry in it and that entry does not depend on any free variable (so the row
