@@ -212,10 +212,10 @@ class SolverSettings(BaseModel):
         "tolerance applies to the unscaled problem; constraint_tolerance is absolute either way")
     # Fixed trot on the seven goals of benchmarks/speed.py (benchmarks/results/speed_trot.md):
     # 7/7 strict either way, median CPU of a cold plan 2.40 -> 1.87 s, of a warm one 1.60 ->
-    # 1.04 s. In every solve ('always') the rule also takes 12 rows of MD main and 88 of MR's relaxed solves, which
-    # moves their path: the HyQ walk of benchmarks/goals.toml then went to the fallback (MR
-    # relaxed at the 400 cap; 114 iterations with every row a row), so by default it acts
-    # on the fixed-mode problem only.
+    # 1.04 s. In every solve ('always') the rule also takes 12 rows of MD main and 88 of MR's
+    # relaxed solves, which moves their path: the HyQ walk of benchmarks/goals.toml then went
+    # to the fallback (MR relaxed at the 400 cap; 114 iterations with every row a row), so by
+    # default it acts on the fixed-mode problem only.
     row_bounds: Literal["fixed_modes", "always", "never"] = Field(
         "fixed_modes", description="hand each constraint row that bounds a single free "
         "variable to IPOPT as that variable's bounds (MR's contact conditions once the modes "
