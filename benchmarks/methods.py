@@ -176,7 +176,7 @@ class ComplementarityProblem:
             complementarity(builder, force, registry[name], steps, self.epsilon, robot.weight,
                             f"complementarity_{short}")
         add_kinematics_and_costs(builder, model, contact, registry, costs, euler, self.task)
-        builder.build(ipopt_options(solver))
+        builder.build(ipopt_options(solver), expand=terrain.expandable)
         self.build_time = time.perf_counter() - start
 
     def set_task(self, x0: np.ndarray, goal: Goal) -> None:

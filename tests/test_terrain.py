@@ -10,8 +10,19 @@ import numpy as np
 import pytest
 
 from ciplan.errors import InputError
-from ciplan.terrain import (BUILTINS, Box, FlatGround, Grid, Ramp, Terrain, builtin_terrain,
-                            gap, load_terrain, terrain_from_description, terrain_from_file)
+from ciplan.terrain import (
+    BUILTINS,
+    Box,
+    FlatGround,
+    Grid,
+    Ramp,
+    Terrain,
+    builtin_terrain,
+    gap,
+    load_terrain,
+    terrain_from_description,
+    terrain_from_file,
+)
 
 
 def test_box_edges_ramp_linearly_inside_the_footprint():
@@ -269,3 +280,43 @@ def test_height_is_affine_inside_each_smooth_cell(name):
         mirrored = 0.5 * (terrain.height(x + dx, y + dy) + terrain.height(x - dx, y - dy))
         assert centre == pytest.approx(mirrored, abs=1e-12)
 
+
+
+def test_a_problem_over_a_map_has_the_derivatives_of_its_constraints():
+    """Friction and gap rows of four feet over a gentle map (a 10° rise), built as the stages
+    build them: the constraint Jacobian that IPOPT gets equals central differences of the
+    constraints. (Expanded to SX, CasADi's linear interpolant gave entries of 1e251 here.)"""
+    from ciplan.conditions import conditions, residual_on
+    from ciplan.model.srb import LAYOUT, SRBModel
+    from ciplan.robots import load_robot
+    from ciplan.transcription.nlp import NLPBuilder, Samples
+
+    xs = -1.0 + 0.02 * np.arange(150)
+    heights = np.repeat(np.clip(0.1763 * (xs - 0.5), 0.0, 0.15)[None, :], 100, axis=0)
+    terrain = Terrain((Grid(heights, resolution=0.02, origin=(-1.0, -1.0)),), "map")
+    assert not terrain.expandable
+    robot = load_robot("anymal_c")
+    model = SRBModel(robot)
+    registry = conditions(robot, terrain)
+    builder = NLPBuilder()
+    X = builder.variable("X", LAYOUT.nx, 3)
+    U = builder.variable("U", LAYOUT.nu, 3)
+    samples = Samples(X, U, "knot", ("X",), ("U",))
+    for name in ("friction_pyramid", "no_penetration"):
+        builder.constraint(name, residual_on(registry[name], samples), lb=-np.inf, ub=np.inf)
+    builder.build(expand=terrain.expandable)
+    rng = np.random.default_rng(0)
+    states = np.stack([model.nominal_state(position_xy=(0.4 + 0.2 * k, 0.0), terrain=terrain)
+                       for k in range(3)], axis=1)
+    inputs = rng.uniform(50, 150, (LAYOUT.nu, 3))
+    w = builder._pack({"X": states, "U": inputs}, "init")
+    p = builder._parameter_vector()
+    solver = builder._solver
+    jacobian = np.asarray(ca.DM(solver.get_function("nlp_jac_g")(w, p)[1]).full())
+    g = solver.get_function("nlp_g")
+    step = 1e-6
+    for column in range(len(w)):
+        e = np.zeros_like(w)
+        e[column] = step
+        central = (np.asarray(g(w + e, p)).ravel() - np.asarray(g(w - e, p)).ravel()) / (2 * step)
+        assert np.abs(jacobian[:, column] - central).max() < 1e-5 * max(1.0, np.abs(central).max())

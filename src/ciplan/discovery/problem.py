@@ -119,7 +119,7 @@ class DiscoveryProblem:
         if settings.mumps_scaling == "ipopt":
             overrides |= {"mumps_scaling": MUMPS_SCALING["auto"],
                           "mumps_permuting_scaling": MUMPS_PERMUTING_SCALING["auto"]}
-        builder.build(ipopt_options(solver, **overrides))
+        builder.build(ipopt_options(solver, **overrides), expand=terrain.expandable)
         self.build_time = time.perf_counter() - start
 
     # ---- cost terms ---------------------------------------------------------------------

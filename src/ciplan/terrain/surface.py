@@ -46,6 +46,14 @@ class Terrain:
 
     # ---- structure --------------------------------------------------------------------------
     @property
+    def expandable(self) -> bool:
+        """False for a terrain with a map: problems over it are built with MX symbols and solved
+        without expanding them to SX (CasADi's SX form of the map's linear interpolant gave
+        wrong constraint derivatives, entries up to 1e251 against finite differences on a
+        fixed trot over a gentle map, and NaN on a step; as MX they agree to 1e-10)."""
+        return not self.needs_mx
+
+    @property
     def needs_mx(self) -> bool:
         """A grid's interpolant is an MX operation: problems must then use MX symbols."""
         return any(isinstance(p, Grid) for p in self.primitives)
