@@ -1,5 +1,6 @@
-"""Plans on terrain, judged by the independent verifier: a raised floor, a 10° slope and a
-0.1 m step (fixed trot: small problems for the default suite; the method itself: slow).
+"""Plans on terrain, judged by the independent verifier: a raised floor, a 10° slope, a
+0.1 m step and an elevation map (fixed trot: small problems for the default suite; the method
+itself: slow).
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 
 import ciplan
-from ciplan.terrain import Box, FlatGround, Ramp, Terrain
+from ciplan.terrain import Box, FlatGround, Grid, Ramp, Terrain
 
 SLOPE = math.tan(math.radians(10.0))
 TERRAINS = {
@@ -40,6 +41,20 @@ def test_fixed_trot_on_terrain(name):
     again = ciplan.terrain.terrain_from_description(plan.terrain)
     x = np.linspace(-1, 3, 41)
     np.testing.assert_array_equal(again.height(x, 0 * x), terrain.height(x, 0 * x))
+
+
+def gentle_rise_map() -> Terrain:
+    """An elevation map, 2 cm cells: flat, then rising at 10° from x = 0.5 to 0.15 m."""
+    xs = -1.0 + 0.02 * np.arange(150)
+    heights = np.repeat(np.clip(SLOPE * (xs - 0.5), 0.0, 0.15)[None, :], 100, axis=0)
+    return Terrain((Grid(heights, resolution=0.02, origin=(-1.0, -1.0)),), "rise_map")
+
+
+def test_fixed_trot_on_a_map():
+    terrain = gentle_rise_map()
+    plan = ciplan.plan((1.0, 0.0, 0.0), horizon=2.0, gait="trot", terrain=terrain)
+    _check_on_terrain(plan, terrain)
+    assert plan.base_position[-1, 2] - plan.base_position[0, 2] > 0.05  # it climbed
 
 
 @pytest.mark.slow
