@@ -171,10 +171,12 @@ class RefinementSettings(BaseModel):
     # Off level ground every ε solve measured so far either converged within 160 iterations
     # (the 15° ramp) or ran to the 400 cap a few millimetres from feasibility (steps of 0.1
     # and 0.15 m, from MD and from the periodic guess: 75-100 s each), and the held-foothold
-    # solve after it finishes what it starts (footholds.py).
-    relaxed_max_iterations_off_level: int = Field(
-        200, gt=0, description="IPOPT iteration cap of each ε solve off level ground, where "
-        "the fixed-mode solve with held footholds takes over from a stalled one")
+    # solve after it finishes what it starts (footholds.py); a fixed gait's first solve, with
+    # free footholds, ran to the cap as well (the trot up a 0.15 m step: 400 iterations, 82 s).
+    unheld_max_iterations_off_level: int = Field(
+        200, gt=0, description="IPOPT iteration cap, off level ground, of the solves before "
+        "the footholds are held (the ε solves, a fixed gait's first solve): the fixed-mode "
+        "solve with held footholds takes over from a stalled one")
 
 
 class SolverSettings(BaseModel):

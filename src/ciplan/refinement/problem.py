@@ -361,6 +361,8 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
         return problems[key]
 
     stages: list[SolveStats] = []
+    unheld_cap = min(settings.unheld_max_iterations_off_level, settings.max_iterations,
+                     solver.max_iterations)
     relaxed = problem(False) if given_modes is None else None
     fixed = problem(True) if given_modes is not None else None
     times = (relaxed or fixed).times
@@ -394,8 +396,7 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
             relaxed.builder.set_parameter("epsilon", epsilon)
             overrides = warm_start_options(mu_init=1e-5) if j > 0 else {}
             if not terrain.is_level:
-                overrides["max_iter"] = min(settings.relaxed_max_iterations_off_level,
-                                            settings.max_iterations, solver.max_iterations)
+                overrides["max_iter"] = unheld_cap
             values, stats, multipliers = relaxed.builder.solve(
                 f"MR (ε={epsilon:g})", values, multipliers if j > 0 else None, overrides or None,
                 monitor)
@@ -447,6 +448,8 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
             progress("MR: fixed-mode re-solve" + (", footholds held" if hold else ""))
         # from a relaxed solution: start with a small barrier parameter
         warm = {"mu_init": 1e-4} if given_modes is None else None
+        if not hold and not terrain.is_level:
+            warm = {**(warm or {}), "max_iter": unheld_cap}
         values, stats, multipliers = fixed.builder.solve(
             "MR (modes fixed" + (", footholds held)" if hold else ")"), values,
             ipopt_overrides=warm, monitor=monitor)
