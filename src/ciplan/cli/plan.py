@@ -37,9 +37,12 @@ def _stage_table(stages: list[dict], title: str = "stages") -> Table:
     """The stages' solver figures; fits 80 columns (the violation wraps, it is not cut)."""
     table = Table(title=f"{title} (times in s)", box=None, pad_edge=False,
                   padding=(0, 1, 0, 0), header_style="bold underline")
-    for column in ("solve", "status", "it", "build", "solve", "objective"):
+    # the solve's name wraps too, so that the violation keeps a readable width beside a long
+    # name and status ("MR (modes fixed, footholds held)", "restoration failed")
+    table.add_column("solve", overflow="fold", min_width=12)
+    for column in ("status", "it", "build", "solve", "objective"):
         table.add_column(column, no_wrap=True)
-    table.add_column("worst violation [where]", overflow="fold")
+    table.add_column("worst violation [where]", overflow="fold", min_width=24)
     for stage in stages:
         worst = max(stage["violations"].items(), key=lambda item: item[1]["value"],
                     default=("-", {"value": 0.0, "where": ""}))
