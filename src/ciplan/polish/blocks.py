@@ -9,8 +9,9 @@ mapped over its instances, and scattered into the NLP's matrices; the NLP solver
 them as its ``jac_g`` and ``hess_lag`` functions.
 
 A block is ``F(v, p) -> (c, r)``: ``v`` its variables (gathered from the NLP's ``w`` by an
-index table), ``p`` numeric parameters of the instance, ``c`` constraint rows (consecutive
-in ``g``, instance after instance) and ``r`` residuals whose squares are summed in the cost.
+index table), ``p`` numeric parameters of the instance, ``c`` constraint rows (placed in ``g``
+by a second index table, so that rows of different blocks can interleave stage by stage, as
+a structure-exploiting solver needs) and ``r`` residuals whose squares are summed in the cost.
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ class Block:
     """(len(v), instances) indices into w."""
     parameters: np.ndarray
     """(len(p), instances) numbers."""
+    rows: np.ndarray
+    """(len(c), instances) indices into g."""
 
     @property
     def instances(self) -> int:
@@ -38,23 +41,24 @@ class Block:
 
 
 class StructuredNLP:
-    """The NLP of a list of blocks over variables ``w`` (``n_w`` values)."""
+    """The NLP of a list of blocks over variables ``w`` (``n_w`` values); the blocks' row
+    tables together must cover the rows of ``g`` once each."""
 
     def __init__(self, blocks: list[Block], n_w: int):
         self.blocks, self.n_w = blocks, n_w
         w = ca.MX.sym("w", n_w)
         self.w = w
-        constraints, residuals, self._row_offset = [], [], []
-        offset = 0
+        constraints, residuals = [], []
         for block in blocks:
             c, r = block.function.map(block.instances)(self._gather(w, block),
                                                        ca.DM(block.parameters))
             constraints.append(ca.vec(c))
             residuals.append(ca.vec(r))
-            self._row_offset.append(offset)
-            offset += c.numel()
-        self.n_g = offset
-        self.g = ca.vertcat(*constraints)
+        placed = np.concatenate([b.rows.T.ravel() for b in blocks])
+        self.n_g = len(placed)
+        if not np.array_equal(np.sort(placed), np.arange(self.n_g)):
+            raise ValueError("the blocks' row tables do not cover the constraint rows once each")
+        self.g = ca.vertcat(*constraints)[np.argsort(placed).tolist()]
         self.residual = ca.vertcat(*residuals)
         self.f = ca.sumsqr(self.residual)
 
@@ -63,13 +67,19 @@ class StructuredNLP:
         n_v, count = block.variables.shape
         return ca.reshape(w[block.variables.T.ravel().tolist()], n_v, count)
 
-    def derivative_functions(self) -> dict:
-        """``{"jac_g": ..., "hess_lag": ...}`` for nlpsol's options."""
+    def derivative_functions(self, solver: str = "ipopt") -> dict:
+        """The Jacobian and Hessian functions as nlpsol options for `solver`.
+
+        IPOPT takes ``jac_g`` and ``hess_lag`` (upper triangle) options; FATROP and CasADi's
+        ``sqpmethod`` have no such options, but take the same functions (the Hessian full,
+        with the outputs each expects) under their internal names through the ``cache``
+        option.
+        """
         w, p = self.w, ca.MX.sym("p", 0)
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
         jac_parts, hess_parts = [], []
         jac_sparsities, hess_sparsities = [], []
-        for block, row0 in zip(self.blocks, self._row_offset):
+        for block in self.blocks:
             f = block.function
             symbol = ca.MX if f.is_a("MXFunction") else ca.SX
             v, q = symbol.sym("v", f.size1_in(0)), symbol.sym("p", f.size1_in(1))
@@ -80,25 +90,33 @@ class StructuredNLP:
             hess = ca.hessian(sigma * ca.sumsqr(r) + ca.dot(lam, c), v)[0]
             jac_values = ca.Function("block_jacobian", [v, q], [jac.nz[:]]).map(count)(
                 self._gather(w, block), ca.DM(block.parameters))
-            instance_rows = row0 + n_c * np.arange(count)
-            lam_block = ca.reshape(lam_g[(instance_rows[None, :] + np.arange(n_c)[:, None])
-                                   .T.ravel().tolist()], n_c, count)
+            lam_block = ca.reshape(lam_g[block.rows.T.ravel().tolist()], n_c, count)
             hess_values = ca.Function("block_hessian", [v, q, sigma, lam], [hess.nz[:]]).map(
                 count)(self._gather(w, block), ca.DM(block.parameters),
                        ca.repmat(lam_f, 1, count), lam_block)
             jr, jc = jac.sparsity().get_triplet()
             jr, jc = np.asarray(jr, int), np.asarray(jc, int)
-            jac_sparsities.append((instance_rows[None, :] + jr[:, None],
-                                   block.variables[jc, :]))
+            jac_sparsities.append((block.rows[jr, :], block.variables[jc, :]))
             hr, hc = hess.sparsity().get_triplet()
             hr, hc = np.asarray(hr, int), np.asarray(hc, int)
             hess_sparsities.append((block.variables[hr, :], block.variables[hc, :]))
             jac_parts.append(ca.vec(jac_values))
             hess_parts.append(ca.vec(hess_values))
         jac = self._assemble(jac_parts, jac_sparsities, (self.n_g, self.n_w))
-        hess = self._assemble(hess_parts, hess_sparsities, (self.n_w, self.n_w), upper=True)
-        return {"jac_g": ca.Function("polish_jac_g", [w, p], [self.g, jac]),
-                "hess_lag": ca.Function("polish_hess_lag", [w, p, lam_f, lam_g], [hess])}
+        upper = solver == "ipopt"
+        hess = self._assemble(hess_parts, hess_sparsities, (self.n_w, self.n_w), upper=upper)
+        if upper:
+            return {"jac_g": ca.Function("polish_jac_g", [w, p], [self.g, jac]),
+                    "hess_lag": ca.Function("polish_hess_lag", [w, p, lam_f, lam_g], [hess])}
+        if solver == "sqpmethod":
+            return {"cache": {
+                "nlp_jac_fg": ca.Function("nlp_jac_fg", [w, p], [self.f, ca.gradient(self.f, w),
+                                                                  self.g, jac]),
+                "nlp_hess_l": ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [hess])}}
+        gradient = lam_f * ca.gradient(self.f, w) + ca.mtimes(jac.T, lam_g)
+        return {"cache": {
+            "nlp_jac_g": ca.Function("nlp_jac_g", [w, p], [self.g, jac]),
+            "nlp_hess_l": ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [gradient, hess])}}
 
     @staticmethod
     def _assemble(parts, positions, shape, upper: bool = False):

@@ -67,6 +67,8 @@ class PolishSettings:
             positive definite.
         max_iterations: IPOPT iterations.
         tolerance: IPOPT's convergence tolerance.
+        solver: "ipopt" (interior point, MUMPS on the whole KKT system) or "fatrop"
+            (interior point, Riccati recursion over the stages), see docs/polish.md.
         hessian: IPOPT's Hessian: "exact" or "limited-memory" (quasi-Newton).
         expand: evaluate the problem as one CasADi SX graph (faster evaluation, slower to
             build).
@@ -88,6 +90,7 @@ class PolishSettings:
     w_velocity: float = 1e-3
     max_iterations: int = 300
     tolerance: float = 1e-6
+    solver: str = "ipopt"
     hessian: str = "exact"
     expand: bool = False
 
@@ -160,17 +163,113 @@ FOOT_ROWS = 6
 offset from the foothold (2)."""
 FRICTION_ROWS = 5
 """Interval rows per foot: the four faces of the friction pyramid and the normal force."""
-PARAMETERS = 82
-"""Parameters of one interval: footholds (12), contact frames (36), CoM, Euler and joint
-references at its end node (18), reference forces (12), stance of its end node (4, 0/1)."""
+NODE_PARAMETERS = 70
+"""Parameters of a node: footholds (12), contact frames (36), CoM, Euler and joint
+references (18), its stance (4, 0/1)."""
+INPUT_PARAMETERS = 48
+"""Parameters of an interval's inputs: contact frames (36), reference forces (12)."""
+NODE_ROWS, INPUT_ROWS, STEP_ROWS = 4 * FOOT_ROWS, 4 * FRICTION_ROWS, 36 + 72
+
+
+@dataclass(frozen=True)
+class StageLayout:
+    """Where stage k's variables lie in ``w`` and its rows in ``g`` (stage after stage).
+
+    Stage k < N: the node state ``x_k`` (36), then its controls: the states after the first
+    m − 1 RK4 substeps of interval k, ``τ_k``, ``f_k`` and the 4 m stage accelerations; stage
+    N: ``x_N``. Rows of stage k: first the 36 rows that close the gap to ``x_{k+1}`` (the last
+    substep's RK4 defect), then its path rows: the other substeps' defects, every substep's
+    equations of motion, interval k's friction rows and node k's rows (k ≥ 1); stage N: node
+    N's rows and the goal rows. This is the layout of an optimal control problem that
+    FATROP's Riccati recursion needs; IPOPT does not care.
+    """
+
+    n: int
+    m: int
+    goal_rows: int
+
+    @property
+    def width(self) -> int:
+        """Variables of a stage k < N."""
+        return 36 * self.m + 24 + 72 * self.m
+
+    @property
+    def n_w(self) -> int:
+        return self.n * self.width + 36
+
+    @property
+    def step_path_rows(self) -> int:
+        return STEP_ROWS * self.m - 36
+
+    def stage_rows(self) -> np.ndarray:
+        """(N+1,) rows of each stage."""
+        rows = np.full(self.n + 1, 36 + self.step_path_rows + INPUT_ROWS + NODE_ROWS)
+        rows[0] -= NODE_ROWS
+        rows[-1] = NODE_ROWS + self.goal_rows
+        return rows
+
+    def _row_start(self) -> np.ndarray:
+        return np.concatenate([[0], np.cumsum(self.stage_rows())[:-1]])
+
+    def state(self, j) -> np.ndarray:
+        """(36, len(j)) indices of the states after substep j (0..N m; j = k m is node k)."""
+        k, r = np.divmod(np.asarray(j), self.m)
+        return (k * self.width + 36 * r)[None, :] + np.arange(36)[:, None]
+
+    def _control(self, k, offset: int, width: int) -> np.ndarray:
+        return (np.asarray(k) * self.width + 36 * self.m + offset)[None, :] + \
+            np.arange(width)[:, None]
+
+    def torque(self, k) -> np.ndarray:
+        return self._control(k, 0, 12)
+
+    def force(self, k) -> np.ndarray:
+        return self._control(k, 12, 12)
+
+    def acceleration(self, j) -> np.ndarray:
+        """(72, len(j)) indices of substep j's four stage accelerations."""
+        k, r = np.divmod(np.asarray(j), self.m)
+        return self._control(k, 24 + 72 * r, 72)
+
+    def step_rows(self, j) -> np.ndarray:
+        """(108, len(j)) rows of substep j: its RK4 defect (36), its equations of motion (72)."""
+        k, r = np.divmod(np.asarray(j), self.m)
+        start = self._row_start()[k]
+        inner = start + 36 + STEP_ROWS * r  # a substep inside its interval
+        last = r == self.m - 1  # the last one closes the gap to the next node
+        defect = np.where(last, start, inner)[None, :] + np.arange(36)[:, None]
+        motion = np.where(last, start + 36 + STEP_ROWS * r, inner + 36)[None, :] + \
+            np.arange(72)[:, None]
+        return np.concatenate([defect, motion])
+
+    def input_rows(self, k) -> np.ndarray:
+        start = self._row_start()[np.asarray(k)] + 36 + self.step_path_rows
+        return start[None, :] + np.arange(INPUT_ROWS)[:, None]
+
+    def node_rows(self, j) -> np.ndarray:
+        """(NODE_ROWS, len(j)) rows of node j (1..N)."""
+        j = np.asarray(j)
+        start = self._row_start()[j] + np.where(j < self.n, 36 + self.step_path_rows
+                                                + INPUT_ROWS, 0)
+        return start[None, :] + np.arange(NODE_ROWS)[:, None]
+
+    def goal_row_indices(self) -> np.ndarray:
+        return (self._row_start()[self.n] + NODE_ROWS + np.arange(self.goal_rows))[:, None]
+
+    def fatrop_structure(self) -> dict:
+        """FATROP's ``N``, ``nx``, ``nu``, ``ng`` for this layout."""
+        rows = self.stage_rows()
+        return {"N": self.n, "nx": [36] * (self.n + 1),
+                "nu": [self.width - 36] * self.n + [0],
+                "ng": [int(r) - 36 for r in rows[:-1]] + [int(rows[-1])]}
 
 
 class PolishProblem:
-    """The NLP above for one plan; ``solve()`` runs IPOPT.
+    """The NLP above for one plan; ``solve()`` runs IPOPT (or FATROP, see ``solver``).
 
-    Every interval's constraints and cost residuals are one CasADi function
-    (:func:`interval_function`) mapped over the grid; what differs between intervals (stance
-    or swing, footholds, references) enters as its numeric parameters and row bounds.
+    Every RK4 substep, node and interval's inputs is one CasADi function mapped over the
+    grid (:mod:`ciplan.polish.blocks`); what differs between instances (stance or swing,
+    footholds, references) enters as their numeric parameters and row bounds.
     """
 
     def __init__(self, symbolic: SymbolicRobot, seed: Seed, schedule: Schedule, dt: float,
@@ -181,50 +280,52 @@ class PolishProblem:
         self.n = n
         m = settings.rk4_substeps
         self.substeps = m
-        # w = (z, τ, f, a): the states at every RK4 substep (every m-th one is a node of the
-        # plan), the intervals' torques and forces, the substeps' four stage accelerations
-        sizes = [36 * (n * m + 1), 12 * n, 12 * n, 72 * n * m]
-        offsets = np.concatenate([[0], np.cumsum(sizes)])
-        self._sizes = sizes
-
-        def index(block: int, width: int, items) -> np.ndarray:  # (width, len(items))
-            return offsets[block] + width * np.asarray(items)[None, :] + np.arange(width)[:, None]
-
-        steps, intervals = np.arange(n * m), np.arange(n)
+        goal_rows, goal_lower, goal_upper = final_function(symbolic, seed, goal, settings)
+        layout = StageLayout(n, m, len(goal_lower))
+        self.layout = layout
+        steps, intervals, nodes = np.arange(n * m), np.arange(n), np.arange(1, n + 1)
         step = Block(
             _with_residual(rk4_step_function(symbolic, dt / m),
                            np.sqrt(settings.w_acceleration / (4 * m))),
-            np.concatenate([index(0, 36, steps), index(0, 36, steps + 1),
-                            index(1, 12, steps // m), index(2, 12, steps // m),
-                            index(3, 72, steps)]), np.zeros((0, n * m)))
-        interval = Block(interval_function(symbolic, settings, mu, terrain),
-                         np.concatenate([index(0, 36, m * (intervals + 1)),
-                                         index(1, 12, intervals), index(2, 12, intervals)]),
-                         self._parameters(terrain))
-        final_rows, final_lower, final_upper = final_function(symbolic, seed, goal, settings)
-        final = Block(final_rows, index(0, 36, [n * m]), np.zeros((0, 1)))
-        self.structured = StructuredNLP([step, interval, final], int(offsets[-1]))
-        lower, upper = self._interval_bounds()
-        self.lbg = np.concatenate([np.zeros(108 * n * m), lower.ravel(), final_lower])
-        self.ubg = np.concatenate([np.zeros(108 * n * m), upper.ravel(), final_upper])
+            np.concatenate([layout.state(steps), layout.state(steps + 1),
+                            layout.torque(steps // m), layout.force(steps // m),
+                            layout.acceleration(steps)]),
+            np.zeros((0, n * m)), layout.step_rows(steps))
+        node_parameters, input_parameters = self._parameters(terrain)
+        node = Block(node_function(symbolic, settings, terrain), layout.state(m * nodes),
+                     node_parameters, layout.node_rows(nodes))
+        inputs = Block(input_function(symbolic, settings, mu),
+                       np.concatenate([layout.torque(intervals), layout.force(intervals)]),
+                       input_parameters, layout.input_rows(intervals))
+        final = Block(goal_rows, layout.state([n * m]), np.zeros((0, 1)),
+                      layout.goal_row_indices())
+        self.structured = StructuredNLP([step, node, inputs, final], layout.n_w)
+        node_lower, node_upper, input_lower, input_upper = self._row_bounds()
+        self.lbg, self.ubg = np.zeros(self.structured.n_g), np.zeros(self.structured.n_g)
+        for block, lower, upper in ((node, node_lower, node_upper),
+                                    (inputs, input_lower, input_upper),
+                                    (final, goal_lower[:, None], goal_upper[:, None])):
+            self.lbg[block.rows], self.ubg[block.rows] = lower, upper
         self.w = self.structured.w
         self.nlp = {"x": self.w, "f": self.structured.f, "g": self.structured.g}
         self.lbw, self.ubw = self._bounds(robot)
 
-    def _parameters(self, terrain) -> np.ndarray:
-        """(PARAMETERS, N): each interval's numbers (see ``PARAMETERS``)."""
+    def _parameters(self, terrain) -> tuple[np.ndarray, np.ndarray]:
+        """(NODE_PARAMETERS, N) of nodes 1..N and (INPUT_PARAMETERS, N) of the intervals."""
         seed, schedule, n = self.seed, self.schedule, self.n
         holds = np.nan_to_num(schedule.footholds[1:])  # (N, 4, 3), 0 off stance
         frames = np.tile(np.eye(3), (n, 4, 1, 1))
         for k, i in zip(*np.nonzero(schedule.node_stance[1:])):
             frames[k, i] = terrain_frame(terrain, holds[k, i, 0], holds[k, i, 1])
-        return np.concatenate([
-            holds.reshape(n, 12), frames.reshape(n, 36), seed.com[1:], seed.euler[1:],
-            seed.q[1:, 6:], seed.force.reshape(n, 12), schedule.node_stance[1:]],
-            axis=1).T
+        # interval k's forces in node k+1's frame (a stance interval's end node is on its
+        # foothold; a swing interval's forces are zero)
+        node = np.concatenate([holds.reshape(n, 12), frames.reshape(n, 36), seed.com[1:],
+                               seed.euler[1:], seed.q[1:, 6:], schedule.node_stance[1:]], axis=1)
+        inputs = np.concatenate([frames.reshape(n, 36), seed.force.reshape(n, 12)], axis=1)
+        return node.T, inputs.T
 
-    def _interval_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """(N, rows) lower and upper bounds of every interval's rows (see interval_function)."""
+    def _row_bounds(self) -> tuple[np.ndarray, ...]:
+        """(rows, N) lower and upper bounds of nodes 1..N's rows and of the intervals' rows."""
         schedule, s, n = self.schedule, self.settings, self.n
         inf = np.inf
         foot, foot_hi = np.zeros((n, 4, FOOT_ROWS)), np.zeros((n, 4, FOOT_ROWS))
@@ -237,13 +338,13 @@ class PolishProblem:
         foot[swing, 4:6], foot_hi[swing, 4:6] = -inf, inf
         stance = schedule.node_stance[1:]
         foot[stance, 4:6], foot_hi[stance, 4:6] = -s.foothold_tolerance, s.foothold_tolerance
-        friction = np.zeros((n, 4 * FRICTION_ROWS))  # friction pyramid and pushing force ≥ 0
-        return (np.concatenate([foot.reshape(n, -1), friction], axis=1),
-                np.concatenate([foot_hi.reshape(n, -1), friction + inf], axis=1))
+        friction = np.zeros((INPUT_ROWS, n))  # friction pyramid and pushing force ≥ 0
+        return foot.reshape(n, -1).T, foot_hi.reshape(n, -1).T, friction, friction + inf
 
     def _bounds(self, robot):
-        n, s, seed, m = self.n, self.settings, self.seed, self.substeps
+        n, s, seed, m, layout = self.n, self.settings, self.seed, self.substeps, self.layout
         inf = np.inf
+        lo, hi = np.full(layout.n_w, -inf), np.full(layout.n_w, inf)
         z_lo = np.full((n * m + 1, 36), -inf)
         z_hi = np.full((n * m + 1, 36), inf)
         z_lo[:, 6:18], z_hi[:, 6:18] = robot.position_lower, robot.position_upper
@@ -251,52 +352,48 @@ class PolishProblem:
         z_lo[:, 24:36], z_hi[:, 24:36] = -speed, speed
         start = np.concatenate([seed.q[0], seed.qd[0]])
         z_lo[0], z_hi[0] = start, start
-        effort = s.torque_margin * robot.effort_limit
-        tau_lo, tau_hi = np.tile(-effort, (n, 1)), np.tile(effort, (n, 1))
-        f_lo = np.full((n, 4, 3), -inf)
-        f_hi = np.full((n, 4, 3), inf)
-        f_lo[~self.schedule.stance], f_hi[~self.schedule.stance] = 0.0, 0.0
-        a = np.full(n * m * 72, inf)
-        lo = np.concatenate([z_lo.ravel(), tau_lo.ravel(), f_lo.reshape(n, 12).ravel(), -a])
-        hi = np.concatenate([z_hi.ravel(), tau_hi.ravel(), f_hi.reshape(n, 12).ravel(), a])
+        states = layout.state(np.arange(n * m + 1))
+        lo[states], hi[states] = z_lo.T, z_hi.T
+        effort = s.torque_margin * robot.effort_limit[:, None]
+        torques = layout.torque(np.arange(n))
+        lo[torques], hi[torques] = -effort, effort
+        forces = layout.force(np.arange(n)).reshape(4, 3, n).transpose(2, 0, 1)  # (N, 4, 3)
+        swing = forces[~self.schedule.stance]
+        lo[swing], hi[swing] = 0.0, 0.0
         return lo, hi
 
     def initial_guess(self) -> np.ndarray:
         """The seed, its substep states interpolated linearly between the nodes."""
-        seed, n, m = self.seed, self.n, self.substeps
+        seed, n, m, layout = self.seed, self.n, self.substeps, self.layout
         x = np.concatenate([seed.q, seed.qd], axis=1)
         fraction = (np.arange(n * m + 1) % m / m)[:, None]
         node = np.minimum(np.arange(n * m + 1) // m, n)
         z = (1 - fraction) * x[node] + fraction * x[np.minimum(node + 1, n)]
-        accel = np.repeat(np.tile(seed.qdd, 4), m, axis=0)
-        return np.concatenate([z.ravel(), seed.torque.ravel(),
-                               seed.force.reshape(n, 12).ravel(), accel.ravel()])
+        w = np.zeros(layout.n_w)
+        w[layout.state(np.arange(n * m + 1))] = z.T
+        w[layout.torque(np.arange(n))] = seed.torque.T
+        w[layout.force(np.arange(n))] = seed.force.reshape(n, 12).T
+        w[layout.acceleration(np.arange(n * m))] = np.repeat(np.tile(seed.qdd, 4), m, axis=0).T
+        return w
 
     def unpack(self, w: np.ndarray) -> tuple[np.ndarray, ...]:
         """(q, q̇) at the nodes, torques and forces of the intervals from the NLP's variables."""
-        n, m = self.n, self.substeps
-        parts = np.split(np.asarray(w).ravel(), np.cumsum(self._sizes[:3]))
-        x = parts[0].reshape(n * m + 1, 36)[::m]
-        return x[:, :18], x[:, 18:], parts[1].reshape(n, 12), parts[2].reshape(n, 4, 3)
+        n, m, layout = self.n, self.substeps, self.layout
+        w = np.asarray(w).ravel()
+        x = w[layout.state(m * np.arange(n + 1))].T
+        return (x[:, :18], x[:, 18:], w[layout.torque(np.arange(n))].T,
+                w[layout.force(np.arange(n))].T.reshape(n, 4, 3))
 
     def solve(self, options: dict | None = None) -> Solution:
-        """Solve with IPOPT (see docs/polish.md for the choice); `options` are nlpsol options
-        that replace the defaults."""
+        """Solve with ``settings.solver`` (see docs/polish.md for the choice); `options` are
+        nlpsol options that replace the defaults."""
         import time
 
         s = self.settings
-        solver = "ipopt"
-        # MUMPS' pivot tolerance 1e-3 (IPOPT's default 1e-6): with the default, the substeps'
-        # KKT systems were factored with wrong inertia (Hessian regularization every
-        # iteration) and IPOPT crawled at steps of 1e-3 (docs/polish.md).
-        opts = {"expand": s.expand, "ipopt.print_level": 0, "print_time": False,
-                "ipopt.max_iter": s.max_iterations, "ipopt.tol": s.tolerance,
-                "ipopt.hessian_approximation": s.hessian, "ipopt.sb": "yes",
-                "ipopt.mumps_pivtol": 1e-3, "ipopt.mumps_pivtolmax": 0.1}
-        opts.update(options or {})
         start = time.perf_counter()
-        opts.update(self.structured.derivative_functions())
-        nlp = ca.nlpsol("polish", solver, self.nlp, opts)
+        opts = self._solver_options() | (options or {})
+        opts.update(self.structured.derivative_functions(s.solver))
+        nlp = ca.nlpsol("polish", s.solver, self.nlp, opts)
         built = time.perf_counter() - start
         result = nlp(x0=self.initial_guess(), lbx=self.lbw, ubx=self.ubw, lbg=self.lbg,
                      ubg=self.ubg)
@@ -305,11 +402,40 @@ class PolishProblem:
         g = np.asarray(result["g"]).ravel()
         violation = float(np.max(np.maximum(0, np.maximum(self.lbg - g, g - self.ubg))))
         q, qd, torque, force = self.unpack(w)
+        evaluations = {key[len("t_proc_"):]: value for key, value in stats.items()
+                       if key.startswith("t_proc_nlp_")}
         return Solution(q, qd, torque, force, {
-            "solver": solver, "return_status": stats.get("return_status"),
+            "solver": s.solver, "return_status": stats.get("return_status"),
             "success": bool(stats.get("success")), "iterations": int(stats.get("iter_count", -1)),
             "cost": float(result["f"]), "constraint_violation": violation,
-            "build_time": built, "solve_time": time.perf_counter() - start - built})
+            "build_time": built, "solve_time": time.perf_counter() - start - built,
+            "function_cpu_time": evaluations})
+
+    def _solver_options(self) -> dict:
+        s = self.settings
+        if s.solver == "ipopt":
+            # MUMPS' pivot tolerance 1e-3 (IPOPT's default 1e-6): with the default, the
+            # substeps' KKT systems were factored with wrong inertia (Hessian regularization
+            # every iteration) and IPOPT crawled at steps of 1e-3 (docs/polish.md).
+            return {"expand": s.expand, "ipopt.print_level": 0, "print_time": False,
+                    "ipopt.max_iter": s.max_iterations, "ipopt.tol": s.tolerance,
+                    "ipopt.hessian_approximation": s.hessian, "ipopt.sb": "yes",
+                    "ipopt.mumps_pivtol": 1e-3, "ipopt.mumps_pivtolmax": 0.1}
+        if s.solver == "fatrop":
+            # the stage structure is the layout's (StageLayout), given, not detected
+            return {"expand": s.expand, "print_time": False, "structure_detection": "manual",
+                    **self.layout.fatrop_structure(),
+                    "equality": (self.lbg == self.ubg).tolist(),
+                    "fatrop": {"max_iter": s.max_iterations, "tol": s.tolerance,
+                               "print_level": 0}}
+        if s.solver == "sqpmethod":
+            return {"expand": s.expand, "print_time": False, "max_iter": s.max_iterations,
+                    "tol_pr": s.tolerance, "tol_du": s.tolerance, "print_header": False,
+                    "qpsol": "qrqp", "qpsol_options": {"print_iter": False,
+                                                       "print_header": False},
+                    "convexify_strategy": "regularize"}
+        raise ValueError(f"unknown polishing solver {s.solver!r}: use 'ipopt', 'fatrop' or "
+                         "'sqpmethod'")
 
 
 def rk4_step_function(symbolic: SymbolicRobot, h: float) -> ca.Function:
@@ -369,49 +495,57 @@ def final_function(symbolic: SymbolicRobot, seed: Seed, goal: dict, settings: Po
     return function, np.concatenate([np.zeros(0), *lower]), np.concatenate([np.zeros(0), *upper])
 
 
-def interval_function(symbolic: SymbolicRobot, settings: PolishSettings, mu: float,
-                      terrain) -> ca.Function:
-    """Contact rows and cost residuals of interval k (its dynamics: :func:`rk4_step_function`).
+def node_function(symbolic: SymbolicRobot, settings: PolishSettings, terrain) -> ca.Function:
+    """Contact rows and cost residuals of node k (1..N) on its state alone.
 
-    Inputs ``v = (x_k+1 (36), τ_k (12), f_k (12, foot after foot))`` and the parameters
-    ``p`` (``PARAMETERS``). Rows: per foot at node k+1 its gap above the terrain, its velocity
-    in the contact frame (tangents, normal) and its offset from the foothold along them
-    (``FOOT_ROWS``); per foot on the interval the friction pyramid and the normal force
-    (``FRICTION_ROWS``). Which rows bind (stance, swing) is set by their bounds.
+    Inputs ``v = x_k`` (36) and the parameters ``p`` (``NODE_PARAMETERS``). Rows, per foot:
+    its gap above the terrain, its velocity in the contact frame (tangents, normal) and its
+    offset from the foothold along the tangents (``FOOT_ROWS``); which bind (stance, swing)
+    is set by their bounds.
     """
     symbol = ca.MX if terrain.needs_mx else ca.SX
-    robot = symbolic.robot
-    v, p = symbol.sym("v", 60), symbol.sym("p", PARAMETERS)
-    x1, tau, force = v[:36], v[36:48], v[48:60]
+    x, p = symbol.sym("v", 36), symbol.sym("p", NODE_PARAMETERS)
     holds, frames = ca.reshape(p[:12], 3, 4), p[12:48]
-    com_ref, euler_ref, joints_ref, force_ref = p[48:51], p[51:54], p[54:66], p[66:78]
-    node_stance = p[78:82]
-    forces = ca.reshape(force, 3, 4)
-    feet = symbolic.feet(x1[:18])
-    feet_velocity = symbolic.feet_velocity(x1[:18], x1[18:])
+    com_ref, euler_ref, joints_ref, node_stance = p[48:51], p[51:54], p[54:66], p[66:70]
+    feet = symbolic.feet(x[:18])
+    feet_velocity = symbolic.feet_velocity(x[:18], x[18:])
     rows, offsets = [], []
     for i in range(4):
         frame = ca.reshape(frames[9 * i:9 * i + 9], 3, 3).T  # rows t1, t2, n
         offset = frame[:2, :] @ (feet[:, i] - holds[:, i])
         offsets.append(node_stance[i] * offset)
         rows += [terrain.gap(feet[:, i]), frame @ feet_velocity[:, i], offset]
+    s = settings
+    residual = ca.vertcat(
+        np.sqrt(s.w_com) * (symbolic.com(x[:18]) - com_ref),
+        np.sqrt(s.w_orientation) * (x[3:6] - euler_ref),
+        np.sqrt(s.w_posture) * (x[6:18] - joints_ref),
+        np.sqrt(s.w_velocity) * x[18:],
+        np.sqrt(s.w_foothold) * ca.vertcat(*offsets))
+    return ca.Function("node_block", [x, p], [ca.vertcat(*rows), residual])
+
+
+def input_function(symbolic: SymbolicRobot, settings: PolishSettings, mu: float) -> ca.Function:
+    """Friction rows and cost residuals of interval k's inputs ``v = (τ_k, f_k)`` (24).
+
+    Parameters ``p`` (``INPUT_PARAMETERS``): the contact frames and the SRB plan's forces.
+    Rows, per foot: the four faces of the friction pyramid and the normal force
+    (``FRICTION_ROWS``).
+    """
+    robot = symbolic.robot
+    v, p = ca.SX.sym("v", 24), ca.SX.sym("p", INPUT_PARAMETERS)
+    tau, force, frames, force_ref = v[:12], v[12:], p[:36], p[36:48]
+    forces = ca.reshape(force, 3, 4)
+    rows = []
     for i in range(4):
         frame = ca.reshape(frames[9 * i:9 * i + 9], 3, 3).T
         local = frame @ forces[:, i]
         rows += [mu * local[2] - local[0], mu * local[2] + local[0], mu * local[2] - local[1],
                  mu * local[2] + local[1], local[2]]
-
     s = settings
-    weight = robot.mass * 9.81
-    residual = ca.vertcat(
-        np.sqrt(s.w_com) * (symbolic.com(x1[:18]) - com_ref),
-        np.sqrt(s.w_orientation) * (x1[3:6] - euler_ref),
-        np.sqrt(s.w_posture) * (x1[6:18] - joints_ref),
-        np.sqrt(s.w_velocity) * x1[18:],
-        np.sqrt(s.w_foothold) * ca.vertcat(*offsets),
-        np.sqrt(s.w_torque) * tau / robot.effort_limit,
-        np.sqrt(s.w_force) * (force - force_ref) / weight)
-    return ca.Function("interval_block", [v, p], [ca.vertcat(*rows), residual])
+    residual = ca.vertcat(np.sqrt(s.w_torque) * tau / robot.effort_limit,
+                          np.sqrt(s.w_force) * (force - force_ref) / (robot.mass * 9.81))
+    return ca.Function("input_block", [v, p], [ca.vertcat(*rows), residual])
 
 
 def terrain_frame(terrain, x: float, y: float) -> np.ndarray:
