@@ -84,6 +84,29 @@ def test_symbolic_model_matches_pinocchio(robot):
     np.testing.assert_allclose(mine, expected, atol=1e-6 * np.abs(expected).max())
 
 
+def test_rk4_step_derivatives_equal_casadi_ad():
+    """The step block's chain-rule Jacobian and Hessian equal CasADi's AD of the block."""
+    import casadi as ca
+
+    from ciplan.polish.problem import _with_residual, rk4_step_derivatives, rk4_step_function
+
+    symbolic = SymbolicRobot(full_robot("anymal_c"))
+    h, weight = 0.01, 0.005
+    block = _with_residual(rk4_step_function(symbolic, h), weight)
+    v, p, sigma, lam = (ca.SX.sym(name, size) for name, size in
+                        (("v", 168), ("p", 0), ("sigma", 1), ("lam", 108)))
+    c, r = block(v, p)
+    ad = ca.Function("ad", [v, sigma, lam], [
+        ca.jacobian(c, v), ca.hessian(sigma * ca.sumsqr(r) + ca.dot(lam, c), v)[0]])
+    chain = ca.Function("chain", [v, sigma, lam],
+                        list(rk4_step_derivatives(symbolic, h, weight)(v, p, sigma, lam)))
+    rng = np.random.default_rng(3)
+    point = (0.3 * rng.normal(size=168), 0.7, rng.normal(size=108))
+    for expected, mine in zip(ad(*point), chain(*point)):
+        np.testing.assert_allclose(np.array(mine), np.array(expected),
+                                   atol=1e-12 * float(ca.norm_inf(expected)))
+
+
 @pytest.fixture(scope="module")
 def polished_standing():
     return polish_plan(standing_plan("anymal_c", horizon=0.4, dt=0.04))
@@ -186,15 +209,28 @@ def test_default_plan_polished_passes_the_full_robot_verifier(default_plans):
     assert report.passed, report.summary_line()
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the polished default plan passes the verifier but is "
-                   "not tracked in MuJoCo: a shank touches the ground at 1.91 s (docs/polish.md)")
-def test_default_plan_polished_tracks_better_than_its_srb_plan(default_plans):
-    """Both plans of the default goal tracked in MuJoCo."""
+@pytest.fixture(scope="module")
+def default_tracking(default_plans):
+    """MuJoCo tracking reports of the default goal's SRB plan and of its polished plan."""
     from ciplan.sim import simulate
 
     srb, polished = default_plans
-    srb_report, polished_report = simulate(srb), simulate(polished)
+    return simulate(srb), simulate(polished)
+
+
+@pytest.mark.slow
+def test_default_plan_polished_is_tracked_better_than_its_srb_plan(default_tracking):
+    """The polished default plan tracked in MuJoCo, without torque saturation, closer than
+    its SRB plan."""
+    srb_report, polished_report = default_tracking
     assert polished_report.success, polished_report.failed_checks
     assert polished_report.saturation_time == 0.0
+    assert polished_report.max_position_error < srb_report.max_position_error
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="the issue's target: measured 0.035 m against the SRB "
+                   "plan's 0.057 m, not half (docs/polish.md)")
+def test_default_plan_polished_halves_the_srb_tracking_error(default_tracking):
+    srb_report, polished_report = default_tracking
     assert polished_report.max_position_error <= 0.5 * srb_report.max_position_error

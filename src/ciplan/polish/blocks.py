@@ -16,6 +16,7 @@ a structure-exploiting solver needs) and ``r`` residuals whose squares are summe
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
@@ -34,6 +35,9 @@ class Block:
     """(len(p), instances) numbers."""
     rows: np.ndarray
     """(len(c), instances) indices into g."""
+    derivatives: Callable | None = None
+    """``(v, p, σ, λ) -> (∂c/∂v, ∇²_v (σ Σ r² + λᵀc))`` as SX expressions, when the block
+    knows a cheaper way than differentiating ``function`` (None: CasADi's AD of it)."""
 
     @property
     def instances(self) -> int:
@@ -85,9 +89,12 @@ class StructuredNLP:
             v, q = symbol.sym("v", f.size1_in(0)), symbol.sym("p", f.size1_in(1))
             c, r = f(v, q)
             n_c, count = c.numel(), block.instances
-            jac = ca.jacobian(c, v)
             sigma, lam = symbol.sym("sigma"), symbol.sym("lam", n_c)
-            hess = ca.hessian(sigma * ca.sumsqr(r) + ca.dot(lam, c), v)[0]
+            if block.derivatives is None:
+                jac = ca.jacobian(c, v)
+                hess = ca.hessian(sigma * ca.sumsqr(r) + ca.dot(lam, c), v)[0]
+            else:
+                jac, hess = block.derivatives(v, q, sigma, lam)
             jac_values = ca.Function("block_jacobian", [v, q], [jac.nz[:]]).map(count)(
                 self._gather(w, block), ca.DM(block.parameters))
             lam_block = ca.reshape(lam_g[block.rows.T.ravel().tolist()], n_c, count)

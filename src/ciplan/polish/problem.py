@@ -284,13 +284,14 @@ class PolishProblem:
         layout = StageLayout(n, m, len(goal_lower))
         self.layout = layout
         steps, intervals, nodes = np.arange(n * m), np.arange(n), np.arange(1, n + 1)
+        accel_weight = np.sqrt(settings.w_acceleration / (4 * m))
         step = Block(
-            _with_residual(rk4_step_function(symbolic, dt / m),
-                           np.sqrt(settings.w_acceleration / (4 * m))),
+            _with_residual(rk4_step_function(symbolic, dt / m), accel_weight),
             np.concatenate([layout.state(steps), layout.state(steps + 1),
                             layout.torque(steps // m), layout.force(steps // m),
                             layout.acceleration(steps)]),
-            np.zeros((0, n * m)), layout.step_rows(steps))
+            np.zeros((0, n * m)), layout.step_rows(steps),
+            rk4_step_derivatives(symbolic, dt / m, accel_weight))
         node_parameters, input_parameters = self._parameters(terrain)
         node = Block(node_function(symbolic, settings, terrain), layout.state(m * nodes),
                      node_parameters, layout.node_rows(nodes))
@@ -467,6 +468,45 @@ def _with_residual(step: ca.Function, accel_weight: float) -> ca.Function:
     v, p = ca.SX.sym("v", 168), ca.SX.sym("p", 0)
     rows = step(v[:36], v[36:72], v[72:84], v[84:96], v[96:])
     return ca.Function("rk4_step_block", [v, p], [rows, accel_weight * v[96:]])
+
+
+def rk4_step_derivatives(symbolic: SymbolicRobot, h: float, accel_weight: float):
+    """The step block's Jacobian and Hessian by the chain rule through its four stages.
+
+    The block's rows are linear in its variables ``v`` (168) except for the four inverse
+    dynamics calls, whose arguments ``u_s = (q_s, q̇_s, a_s, f)`` (66) are linear in ``v``:
+    ``u_s = P_s v``. So ``∂c/∂v`` is the linear rows' constant matrix plus ``∂ID/∂u (u_s) P_s``,
+    and the Hessian of ``λᵀc`` is ``Σ_s P_sᵀ ∇²_u(λ_sᵀ ID)(u_s) P_s``: the inverse dynamics are
+    differentiated in their 66 arguments instead of the block's 168 variables (measured: half
+    the operations of differentiating the block as a whole, docs/polish.md).
+    """
+    u, lam_s = ca.SX.sym("u", 66), ca.SX.sym("lam", 18)
+    dynamics = symbolic.inverse_dynamics(u[:18], u[18:36], u[36:54], ca.reshape(u[54:], 3, 4))
+    id_jacobian = ca.Function("id_jacobian", [u], [ca.jacobian(dynamics, u)])
+    id_hessian = ca.Function("id_hessian", [u, lam_s],
+                             [ca.hessian(ca.dot(lam_s, dynamics), u)[0]])
+
+    def derivatives(v, p, sigma, lam):
+        q, qd, force, accel = v[:18], v[18:36], v[84:96], v[96:]
+        a = [accel[18 * s:18 * s + 18] for s in range(4)]
+        velocities = [qd, qd + 0.5 * h * a[0], qd + 0.5 * h * a[1], qd + h * a[2]]
+        positions = [q, q + 0.5 * h * velocities[0], q + 0.5 * h * velocities[1],
+                     q + h * velocities[2]]
+        next_q = q + h / 6 * sum(w * vs for w, vs in zip(RK4_WEIGHTS, velocities))
+        next_qd = qd + h / 6 * sum(w * a_s for w, a_s in zip(RK4_WEIGHTS, a))
+        defect = v[36:72] - ca.vertcat(next_q, next_qd)
+        actuated = ca.vertcat(ca.SX.zeros(6), v[72:84])
+        jac_rows = [ca.evalf(ca.jacobian(defect, v))]
+        hess = 2 * sigma * accel_weight ** 2 * ca.diag(ca.vertcat(ca.DM.zeros(96),
+                                                                  ca.DM.ones(72)))
+        for s, (qs, vs, a_s) in enumerate(zip(positions, velocities, a)):
+            u_s = ca.vertcat(qs, vs, a_s, force)
+            p_s = ca.evalf(ca.jacobian(u_s, v))  # constant: u_s is linear in v
+            jac_rows.append(id_jacobian(u_s) @ p_s - ca.evalf(ca.jacobian(actuated, v)))
+            hess += p_s.T @ id_hessian(u_s, lam[36 + 18 * s:54 + 18 * s]) @ p_s
+        return ca.vertcat(*jac_rows), hess
+
+    return derivatives
 
 
 def final_function(symbolic: SymbolicRobot, seed: Seed, goal: dict, settings: PolishSettings):

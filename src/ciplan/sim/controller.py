@@ -501,14 +501,18 @@ class PolishedPlanController(WholeBodyController):
     torque of the wrench correction: the parent's wrench QP distributes the plan's forces
     plus the CoM and orientation PD terms over the feet in contact, and the difference to
     the plan's forces enters as ``−Σ J_iᵀ (f_i − f_plan,i)``. With the CoM and orientation
-    gains at zero this is pure feed-forward plus joint PD. No swing bump is added: the
-    polished plan's swing feet already clear the terrain.
+    gains at zero this is pure feed-forward plus joint PD, with the polished plans' own joint
+    gains (``SimSettings.kp_stance_polished`` ...). No swing bump is added: the polished
+    plan's swing feet already clear the terrain.
     """
 
     def __init__(self, plan, models: RobotModels, settings: SimSettings, mu: float):
         from dataclasses import replace
 
         super().__init__(plan, models, replace(settings, swing_clearance=0.0), mu)
+        self._gains = tuple(np.tile(gains, 4) for gains in (
+            settings.kp_stance_polished, settings.kd_stance_polished,
+            settings.kp_swing_polished, settings.kd_swing_polished))
         index = {name: k for k, name in enumerate(plan.joint_names)}
         missing = [name for name in models.joint_names if name not in index]
         if missing:

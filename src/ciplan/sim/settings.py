@@ -38,6 +38,11 @@ class SimSettings:
     Joint PD (toward the inverse-kinematics references), per joint HAA, HFE, KFE
         kp_stance / kd_stance: stance legs, N m/rad and N m s/rad.
         kp_swing / kd_swing: swing legs, N m/rad and N m s/rad.
+        kp_stance_polished / kd_stance_polished / kp_swing_polished / kd_swing_polished:
+            the same for a polished (full-robot) plan, whose joint references and torques
+            are consistent with each other, so that stiffer joint feedback only corrects the
+            tracking error (docs/polish.md: at the SRB plans' gains the polished default goal
+            is not tracked; at these it is, and an SRB plan is not tracked at these).
         max_joint_speed: the joint position references move at most this fast (the URDF's
             velocity limit is 7.5), rad/s; 0 for no limit.
         stance_threshold: a foot is in planned stance when its mode z > this.
@@ -86,6 +91,10 @@ class SimSettings:
     kd_stance: tuple[float, float, float] = (2.0, 2.0, 2.0)
     kp_swing: tuple[float, float, float] = (150.0, 150.0, 150.0)
     kd_swing: tuple[float, float, float] = (4.0, 4.0, 4.0)
+    kp_stance_polished: tuple[float, float, float] = (200.0, 200.0, 200.0)
+    kd_stance_polished: tuple[float, float, float] = (6.0, 6.0, 6.0)
+    kp_swing_polished: tuple[float, float, float] = (400.0, 400.0, 400.0)
+    kd_swing_polished: tuple[float, float, float] = (10.0, 10.0, 10.0)
     max_joint_speed: float = 7.5
     stance_threshold: float = 0.5
     swing_clearance: float = 0.05
