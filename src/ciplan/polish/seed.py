@@ -20,6 +20,9 @@ from ciplan.sim.controller import Kinematics, euler_zyx_matrix
 
 SEED_LIFT = 1.2
 """Swing lift of the guess, as a multiple of the required clearance."""
+IK_TOLERANCE = 1e-10
+"""Largest foot error of the seed's inverse kinematics, m: the polish fixes its start at the
+seed's, and the verifier compares a plan's start with the standing state to 1e-6."""
 
 
 def swing_lift(node_stance: np.ndarray, height: float) -> np.ndarray:
@@ -45,6 +48,7 @@ def seed_from_plan(plan, models, symbolic, schedule: Schedule, clearance: float)
     euler = plan.base_euler_zyx.copy()
     euler[:, 0] = np.unwrap(euler[:, 0])
     feet = np.where(schedule.node_stance[:, :, None], schedule.footholds, plan.foot_position)
+    feet[0] = plan.foot_position[0]  # the start is the plan's (a foothold is a phase's mean)
     feet[:, :, 2] += swing_lift(schedule.node_stance, SEED_LIFT * clearance)
     centres = feet + np.array([0.0, 0.0, robot.foot_radius])
     q = np.zeros((n + 1, 18))
@@ -52,7 +56,8 @@ def seed_from_plan(plan, models, symbolic, schedule: Schedule, clearance: float)
     for k in range(n + 1):
         rotation = euler_zyx_matrix(euler[k])
         base = plan.base_position[k] - rotation @ robot.com_in_base
-        joints = kinematics.leg_ik(base, rotation, centres[k], joints, iterations=50)
+        joints = kinematics.leg_ik(base, rotation, centres[k], joints, iterations=100,
+                                   tol=IK_TOLERANCE)
         q[k] = np.concatenate([base, euler[k], joints])
     qd = np.gradient(q, plan.t, axis=0)
     at_rest = (np.allclose(plan.base_linear_velocity[0], 0, atol=1e-6)
