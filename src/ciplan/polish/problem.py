@@ -265,7 +265,7 @@ class StageLayout:
 
 
 class PolishProblem:
-    """The NLP above for one plan; ``solve()`` runs IPOPT (or FATROP, see ``solver``).
+    """The NLP above for one plan; ``solve()`` runs ``settings.solver`` (IPOPT by default).
 
     Every RK4 substep, node and interval's inputs is one CasADi function mapped over the
     grid (:mod:`ciplan.polish.blocks`); what differs between instances (stance or swing,
