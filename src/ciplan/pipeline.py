@@ -268,6 +268,14 @@ class Planner:
         fallback = "none" if terrain.is_level else settings.solver.terrain_fallback_gait
         schedule = (retry_schedule(seed, settings.solver.retries, fallback) if modes is None
                     else [("fixed_gait", seed)])
+        if not terrain.expandable and modes is None:
+            # MD stops at NaN in the Hessian of its contact costs over a map (docs/terrain.md):
+            # its attempts would be MR from an unsolved guess under the name of discovery
+            schedule = [entry for entry in schedule if entry[0] != "discovery"]
+            if progress:
+                progress("discovery does not run over an elevation map yet: planning by MR "
+                         "from the periodic guess" + (f", then {fallback}" if fallback != "none"
+                                                      else ""))
         attempts = []
         with self.problems.lock, self._interruptible():
             for attempt, (start, attempt_seed) in enumerate(schedule):
