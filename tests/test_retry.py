@@ -16,6 +16,7 @@ def test_retry_schedule():
     assert retry_schedule(3, 3) == [("discovery", 3), ("periodic", 3), ("discovery", 4),
                                     ("discovery", 5)]
     assert retry_schedule(3, 1, "trot") == [("discovery", 3), ("periodic", 3), ("trot", 3)]
+    assert retry_schedule(3, 0, discovery=False) == [("periodic", 3)]
 
 
 def test_off_level_ground_a_fixed_trot_is_the_last_attempt(monkeypatch):
