@@ -6,7 +6,7 @@ import pytest
 import ciplan.pipeline
 from ciplan.pipeline import Planner, retry_schedule
 from ciplan.settings import PlannerSettings
-from ciplan.terrain import Box, Grid, Terrain
+from ciplan.terrain import Box, Terrain
 from ciplan.testing import standing_plan
 
 
@@ -16,7 +16,6 @@ def test_retry_schedule():
     assert retry_schedule(3, 3) == [("discovery", 3), ("periodic", 3), ("discovery", 4),
                                     ("discovery", 5)]
     assert retry_schedule(3, 1, "trot") == [("discovery", 3), ("periodic", 3), ("trot", 3)]
-    assert retry_schedule(3, 0, discovery=False) == [("periodic", 3)]
 
 
 def test_off_level_ground_a_fixed_trot_is_the_last_attempt(monkeypatch):
@@ -37,15 +36,6 @@ def test_off_level_ground_a_fixed_trot_is_the_last_attempt(monkeypatch):
     calls.clear()
     Planner().plan((1.0, 0.0, 0.0), horizon=2.0)
     assert [start for start, _ in calls] == ["discovery", "periodic"]
-    # over an elevation map discovery does not run yet: the planner says so and skips it
-    calls.clear()
-    heights = np.zeros((20, 40))
-    heights[:, 30:] = 0.05
-    rise = Terrain((Grid(heights, resolution=0.05, origin=(-0.5, -0.5)),), "map")
-    messages = []
-    Planner(progress=messages.append).plan((1.0, 0.0, 0.0), horizon=2.0, terrain=rise)
-    assert [start for start, _ in calls] == ["periodic", "trot"]
-    assert any("elevation map" in message for message in messages)
 
 
 @pytest.mark.parametrize("passes_at, expected_attempts", [(0, 1), (1, 2), (2, 3), (None, 3)])

@@ -320,3 +320,44 @@ def test_a_problem_over_a_map_has_the_derivatives_of_its_constraints():
         e[column] = step
         central = (np.asarray(g(w + e, p)).ravel() - np.asarray(g(w - e, p)).ravel()) / (2 * step)
         assert np.abs(jacobian[:, column] - central).max() < 1e-5 * max(1.0, np.abs(central).max())
+
+
+def test_discovery_over_a_map_has_the_hessian_of_its_costs():
+    """Motion discovery's costs over a map (a 10° rise), built as the stage builds them: the
+    cost Hessian IPOPT gets is finite and equals central differences of the cost gradient
+    along random directions. (Its contact terms on SX symbols evaluated the map's
+    interpolant in SX form: NaN in 6300 entries of this Hessian at the periodic guess.)"""
+    from ciplan.discovery.initialization import periodic_initial_guess
+    from ciplan.discovery.problem import DiscoveryProblem, standing_on
+    from ciplan.goal import make_goal
+    from ciplan.model.srb import SRBModel
+    from ciplan.robots import load_robot
+    from ciplan.settings import PlannerSettings
+
+    xs = -1.0 + 0.02 * np.arange(150)
+    heights = np.repeat(np.clip(0.1763 * (xs - 0.3), 0.0, 0.15)[None, :], 100, axis=0)
+    terrain = Terrain((Grid(heights, resolution=0.02, origin=(-1.0, -1.0)),), "map")
+    settings, model = PlannerSettings(), SRBModel(load_robot("anymal_c"))
+    problem = DiscoveryProblem(model, terrain, 1.0, settings.discovery, settings.costs,
+                               settings.solver, True, 0.02)
+    start = standing_on(model.nominal_state(terrain=terrain), problem.stage_terrain)
+    goal = make_goal(0.5, 0.0, 0.0, horizon=1.0)
+    problem.set_task(start, goal)
+    guess = periodic_initial_guess(model, start, goal, problem.transcription.knot_times,
+                                   settings.discovery, 0, problem.stage_terrain)
+    builder = problem.builder
+    w, p = builder._pack(problem.initial_values(guess), "init"), builder._parameter_vector()
+    solver = builder._solver
+    hessian = solver.get_function("nlp_hess_l")(w, p, 1.0, np.zeros(builder.n_constraints))
+    upper = np.asarray(ca.DM(hessian).full())
+    full = upper + np.triu(upper, 1).T
+    assert np.isfinite(full).all()
+    gradient = solver.get_function("nlp_grad_f")
+    rng, step = np.random.default_rng(1), 1e-6
+    for _ in range(3):
+        direction = rng.standard_normal(len(w))
+        direction /= np.linalg.norm(direction)
+        central = (np.asarray(gradient(w + step * direction, p)[1]).ravel()
+                   - np.asarray(gradient(w - step * direction, p)[1]).ravel()) / (2 * step)
+        product = full @ direction
+        assert np.abs(product - central).max() < 1e-4 * max(1.0, np.abs(central).max())

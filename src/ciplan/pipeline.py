@@ -149,21 +149,17 @@ def progress_reporter(progress: Callable[[str], None] | bool | None):
     return report
 
 
-def retry_schedule(seed: int, retries: int, fallback_gait: str = "none",
-                   discovery: bool = True) -> list[tuple[str, int]]:
+def retry_schedule(seed: int, retries: int, fallback_gait: str = "none"
+                   ) -> list[tuple[str, int]]:
     """The attempts (start, seed): MD → MR first; then MR from the periodic guess; then MD → MR
     with the next seeds; then, if ``fallback_gait`` is a fixed gait, MR alone with it. The
     periodic start skips discovery: it is the fallback that measured more robust on goals
-    where MR could not repair the discovered gait (benchmarks/README.md). Without
-    ``discovery`` (a terrain it does not run on) the periodic start comes first.
+    where MR could not repair the discovered gait (benchmarks/README.md).
     """
-    if discovery:
-        schedule = [("discovery", seed)]
-        if retries >= 1:
-            schedule.append(("periodic", seed))
-        schedule += [("discovery", seed + k) for k in range(1, retries)]
-    else:
-        schedule = [("periodic", seed)]
+    schedule = [("discovery", seed)]
+    if retries >= 1:
+        schedule.append(("periodic", seed))
+    schedule += [("discovery", seed + k) for k in range(1, retries)]
     if fallback_gait != "none":
         schedule.append((fallback_gait, seed))
     return schedule
@@ -271,14 +267,8 @@ class Planner:
         model = SRBModel(robot)
         started = time.perf_counter()
         fallback = "none" if terrain.is_level else settings.solver.terrain_fallback_gait
-        # MD stops at NaN in the Hessian of its contact costs over a map (docs/terrain.md):
-        # its attempts would be MR from an unsolved guess under the name of discovery
-        discovery_runs = terrain.expandable
-        schedule = (retry_schedule(seed, settings.solver.retries, fallback, discovery_runs)
+        schedule = (retry_schedule(seed, settings.solver.retries, fallback)
                     if modes is None else [("fixed_gait", seed)])
-        if modes is None and not discovery_runs and progress:
-            progress("discovery does not run over an elevation map yet: planning by MR from "
-                     "the periodic guess" + (f", then {fallback}" if fallback != "none" else ""))
         attempts = []
         with self.problems.lock, self._interruptible():
             for attempt, (start, attempt_seed) in enumerate(schedule):

@@ -128,7 +128,10 @@ class DiscoveryProblem:
         vanish in stance (the gap and the slip, the same registry entries that MR gates by
         the modes): their squares on each foot, weighted by how loaded the foot is."""
         s, robot, registry = self.settings, self.model.robot, self.conditions
-        x, u, ud = ca.SX.sym("x", LAYOUT.nx), ca.SX.sym("u", LAYOUT.nu), ca.SX.sym("ud", LAYOUT.nu)
+        # MX over a map: SX symbols would evaluate its interpolant in SX form, whose
+        # derivatives are wrong (NaN in this cost's Hessian), see Terrain.expandable
+        symbol = ca.MX if self.stage_terrain.needs_mx else ca.SX
+        x, u, ud = symbol.sym("x", LAYOUT.nx), symbol.sym("u", LAYOUT.nu), symbol.sym("ud", LAYOUT.nu)
         gap = registry["no_penetration"].residual(x, u)
         normal_force = registry["normal_force_limit"].residual(x, u)
         closing = [(condition.residual(x, u), condition.feet) for condition in registry.values()
