@@ -80,3 +80,23 @@ def test_smooth_step_and_relaxed_barrier():
     slope_below = (float(barrier(0.05 - eps)) - float(barrier(0.05 - 3 * eps))) / (2 * eps)
     assert slope_below == pytest.approx(-1 / 0.05, rel=1e-3)
     assert np.isfinite(float(barrier(-1.0)))
+
+
+def test_main_sub_stage_solves_are_capped_off_level_ground(model):
+    """The preliminary cap everywhere; the main sub-stage's own cap off level ground only."""
+    from ciplan.discovery.problem import DiscoveryProblem
+    from ciplan.settings import PlannerSettings
+    from ciplan.terrain import FlatGround, Ramp, Terrain
+
+    settings = PlannerSettings()
+    ramp = Terrain((Ramp(x=(0.3, 1.0), along="x", height=(0.0, 0.1)),), "ramp")
+    caps = {}
+    for name, terrain in (("flat", FlatGround()), ("ramp", ramp)):
+        for preliminary in (True, False):
+            problem = DiscoveryProblem(model, terrain, 0.5, settings.discovery, settings.costs,
+                                       settings.solver, preliminary)
+            caps[name, preliminary] = problem.builder._options["ipopt"]["max_iter"]
+    discovery = settings.discovery
+    assert caps["flat", True] == caps["ramp", True] == discovery.preliminary_max_iterations
+    assert caps["flat", False] == settings.solver.max_iterations
+    assert caps["ramp", False] == discovery.main_max_iterations_off_level

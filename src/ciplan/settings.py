@@ -102,6 +102,16 @@ class DiscoverySettings(BaseModel):
     preliminary_soft_dynamics: bool = Field(
         True, description="also soften the collocation constraints in the preliminary sub-stage")
     preliminary_max_iterations: int = Field(500, gt=0, description="IPOPT iteration cap of the preliminary sub-stage")
+    # Off level ground every main sub-stage solve measured past 1000 iterations ended at the
+    # iteration or wall-time cap without converging (two maps below, the V trough at 1674 and
+    # 2083), and on the maps the next, sharper one converged from where it stopped. Over two
+    # elevation maps (1 m in 2 s; with solver.max_iterations 3000 / with this cap of 1000):
+    # a 10° rise, one solve at 3000 / 1000, the next converged to the same objective (817.8)
+    # in 219 / 62 iterations, both verified by MD → MR, CPU 214 / 151 s; a 5 cm step, one
+    # solve at the 300 s wall limit (2060 iterations) / at 1000, both verified, CPU 190 / 163 s.
+    main_max_iterations_off_level: int = Field(
+        1000, gt=0, description="IPOPT iteration cap of each main sub-stage solve off level "
+        "ground (the next, sharper solve continues from where a capped one stopped)")
     # MUMPS scaling 8 in MD changes the local optimum that MD hands to MR. 19-goal suite, same
     # machine and load, MR on scaling 8 both times: with IPOPT's scaling in MD, MD → MR itself
     # planned 18/19 (hyq_forward_1m_2s: relaxed MR in 93 iterations; go1_turn_left_90_2s from

@@ -115,7 +115,10 @@ class DiscoveryProblem:
         builder.cost("contact_physics", self.contact_weight * hs.integral(contact_cost))
         builder.cost("ground_clearance", settings.w_clearance * hs.integral(clearance_cost))
         builder.cost("terminal", terminal(model, costs, hs.X[:, -1], self.task.goal, contact.gap))
-        overrides = {"max_iter": settings.preliminary_max_iterations} if preliminary else {}
+        overrides = ({"max_iter": settings.preliminary_max_iterations} if preliminary
+                     else {} if terrain.is_level
+                     else {"max_iter": min(settings.main_max_iterations_off_level,
+                                           solver.max_iterations)})
         if settings.mumps_scaling == "ipopt":
             overrides |= {"mumps_scaling": MUMPS_SCALING["auto"],
                           "mumps_permuting_scaling": MUMPS_PERMUTING_SCALING["auto"]}
