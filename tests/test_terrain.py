@@ -361,3 +361,20 @@ def test_discovery_over_a_map_has_the_hessian_of_its_costs():
                    - np.asarray(gradient(w - step * direction, p)[1]).ravel()) / (2 * step)
         product = full @ direction
         assert np.abs(product - central).max() < 1e-4 * max(1.0, np.abs(central).max())
+
+
+def test_standing_over_a_gap_holds_the_unsupported_feet_at_the_others_height():
+    """Base at x = 0.5 m before a 0.2 m gap from x = 0.7: the front feet (x ≈ 0.86) are over
+    the 1.5 m deep gap, deeper than a leg reaches: held at the hind feet's height, the base
+    at its nominal height above them. A 0.5 m block (within a leg's reach) is stood on as is."""
+    from ciplan.model.srb import SRBModel
+    from ciplan.robots import load_robot
+
+    model = SRBModel(load_robot("anymal_c"))
+    base, euler, feet = model.standing_pose((0.5, 0.0), 0.0, Terrain((gap(x=(0.7, 0.9)),), "gap"))
+    np.testing.assert_allclose(feet[:, 2], 0.0, atol=1e-12)
+    assert base[2] == pytest.approx(model.robot.nominal_base_height)
+    np.testing.assert_allclose(euler[1:], 0.0, atol=1e-12)
+    base, _, feet = model.standing_pose((0.5, 0.0), 0.0, Terrain((Box(x=(0.7, 4.2), height=0.5),), "block"))
+    np.testing.assert_allclose(feet[:, 2], [0.0, 0.0, 0.5, 0.5], atol=1e-12)
+    assert base[2] == pytest.approx(model.robot.nominal_base_height + 0.25)

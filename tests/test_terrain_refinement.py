@@ -100,3 +100,33 @@ def test_a_round_foot_is_held_away_from_the_foot_of_a_step_but_not_from_its_top_
     states[row] = 0.7  # on the top: 1 mm from the convex edge, 3 cm from the far valley
     lb, ub = foothold_bounds(STEP, states, modes, max_slope=0.7, edge_margin=0.03)
     assert lb[row, 1] == pytest.approx(0.631)
+
+
+def test_a_stance_over_a_gap_is_held_on_the_nearest_ground_within_reach():
+    """A 0.2 m gap from x = 0.7 (1.5 m deep, 3 cm edge ramps). With the base 0.48 m up, ANYmal
+    C's feet reach down to 0.48 − 0.81 m: a stance over the gap's bottom is moved to the
+    ground beyond the nearer edge; with no depth limit it stays on the bottom."""
+    from ciplan.robots import load_robot
+    from ciplan.terrain import gap
+
+    terrain = Terrain((gap(x=(0.7, 0.9)),), "gap")
+    lowest = 0.48 - load_robot("anymal_c").foot_reach
+    assert -0.4 < lowest < -0.3
+    assert foothold_cell(terrain, 0.76, 0.1, 0.7, lowest) == ((-math.inf, 0.7), (-math.inf, math.inf))
+    assert foothold_cell(terrain, 0.86, 0.1, 0.7, lowest) == ((0.9, math.inf), (-math.inf, math.inf))
+    assert foothold_cell(terrain, 0.76, 0.1, 0.7) == ((0.73, 0.87), (-math.inf, math.inf))
+    assert foothold_cell(terrain, 0.5, 0.1, 0.7, lowest) == ((-math.inf, 0.7), (-math.inf, math.inf))
+
+
+def test_only_a_held_solve_stopped_at_its_cap_close_to_feasible_is_continued():
+    from ciplan.refinement.problem import NEARLY_FEASIBLE, _nearly_feasible
+    from ciplan.transcription.nlp import SolveStats
+
+    def stats(status, worst):
+        return SolveStats(name="MR", status=status, success=False, iterations=400, objective=1.0,
+                          build_time=0.0, solve_time=1.0, function_time=0.5, costs={},
+                          violations={"dynamics": {"value": worst, "where": "k=3"}})
+
+    assert _nearly_feasible(stats("Maximum_Iterations_Exceeded", 5e-6))
+    assert not _nearly_feasible(stats("Maximum_Iterations_Exceeded", 10 * NEARLY_FEASIBLE))
+    assert not _nearly_feasible(stats("Infeasible_Problem_Detected", 5e-6))

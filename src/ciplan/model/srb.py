@@ -142,12 +142,17 @@ class SRBModel:
 
         The feet stand on the terrain under their nominal stance; the base is the nominal
         height above their mean height, pitched and rolled like the plane fitted through them.
+        A foot over ground deeper below the highest foot than a leg reaches below the CoM
+        (the kinematic box's lowest point: over a gap) has nothing to stand on there: it is
+        held at the mean height of the feet that have, and the base follows those.
         """
         robot = self.robot
         base = np.array([position_xy[0], position_xy[1], robot.nominal_base_height])
         rotation = np.asarray(rotation_matrix([yaw, 0.0, 0.0]))
         feet = base + robot.nominal_feet @ rotation.T
         feet[:, 2] = 0.0 if terrain is None else terrain.height(feet[:, 0], feet[:, 1])
+        unsupported = feet[:, 2] < feet[:, 2].max() + robot.box_min[:, 2].min()
+        feet[unsupported, 2] = feet[~unsupported, 2].mean()
         base[2] += feet[:, 2].mean()
         pitch = roll = 0.0
         if terrain is not None and np.ptp(feet[:, 2]) > 0:

@@ -14,9 +14,10 @@ as well: the foot's x and y at the knots the stance constrains are bounded to th
 margin inside its kink lines, so the solver sees smooth conditions only (it keeps variables
 within their bounds). This is the same move as fixing the modes, one level down: the
 discrete choice (which piece of the terrain) is made from the relaxed solution, and the
-smooth problem that remains is solved. The cell is the one under the foot, unless it is
-steeper than ``max_slope`` (an edge ramp: no stance can push on it) and a flatter cell lies
-within ``reach``: the nearest such cell then.
+smooth problem that remains is solved. The cell is the one under the foot, unless no stance
+can stand on it: steeper than ``max_slope`` (an edge ramp: no stance can push on it), where a
+flatter cell within ``REACH`` is taken, or lower than the foot can reach from the base (the
+bottom of a gap), where the nearest cell within ``GAP_REACH`` that is neither is taken.
 """
 
 from __future__ import annotations
@@ -33,6 +34,10 @@ CELL_MARGIN = 1e-3
 
 REACH = 0.05
 """How far (m) a stance on a too-steep cell may be moved to a flatter neighbouring cell."""
+
+GAP_REACH = 0.3
+"""How far (m) a stance over ground out of the leg's reach may be moved to ground within it
+(beyond an edge of a gap: TOWR's gap is 0.5 m wide)."""
 
 
 def stance_phases(modes: np.ndarray) -> list[tuple[int, int, int]]:
@@ -57,23 +62,35 @@ def _inside(cell: tuple[float, float], value: float, margin: float) -> float:
 
 
 def foothold_cell(terrain: Terrain, x: float, y: float, max_slope: float,
-                  reach: float = REACH, margin: float = CELL_MARGIN):
-    """The smooth cell ((x_lo, x_hi), (y_lo, y_hi)) a stance at (x, y) m is held in."""
+                  lowest: float = -math.inf, margin: float = CELL_MARGIN):
+    """The smooth cell ((x_lo, x_hi), (y_lo, y_hi)) a stance at (x, y) m is held in: the one
+    under it if a stance can stand there (slope at most ``max_slope``, height at least
+    ``lowest`` m), else the nearest one that can (within ``REACH`` of a steep cell, within
+    ``GAP_REACH`` of a too low one), else the one under it."""
 
-    def nearest(cell):
-        """Distance (m) from (x, y) to the cell's held part, and the slope there."""
-        px, py = _inside(cell[0], x, margin), _inside(cell[1], y, margin)
-        return math.hypot(px - x, py - y), _slope(terrain, px, py)
+    def held_point(cell):
+        return _inside(cell[0], x, margin), _inside(cell[1], y, margin)
+
+    def reachable(cell) -> bool:
+        return float(terrain.height(*held_point(cell))) >= lowest
+
+    def standable(cell) -> bool:
+        return _slope(terrain, *held_point(cell)) <= max_slope and reachable(cell)
+
+    def distance(cell) -> float:
+        px, py = held_point(cell)
+        return math.hypot(px - x, py - y)
 
     max_slope = max_slope * (1 + 1e-6)  # a face exactly as steep as the limit still counts
     here = terrain.smooth_cell(x, y)
-    if nearest(here)[1] <= max_slope:
+    if standable(here):
         return here
-    neighbours = {terrain.smooth_cell(x + dx, y + dy)
-                  for dx in (-reach, 0.0, reach) for dy in (-reach, 0.0, reach)}
-    flatter = [(distance, cell) for cell in neighbours
-               for distance, slope in [nearest(cell)] if slope <= max_slope and distance <= reach]
-    return min(flatter)[1] if flatter else here
+    radius = REACH if reachable(here) else GAP_REACH
+    offsets = np.linspace(-radius, radius, 2 * math.ceil(radius / REACH - 1e-9) + 1)
+    neighbours = {terrain.smooth_cell(x + dx, y + dy) for dx in offsets for dy in offsets}
+    options = [(distance(cell), cell) for cell in neighbours
+               if standable(cell) and distance(cell) <= radius]
+    return min(options)[1] if options else here
 
 
 def is_valley(terrain: Terrain, axis: int, line: float, at: float) -> bool:
@@ -100,7 +117,8 @@ def held_interval(lo: float, hi: float, margins: tuple[float, float]) -> tuple[f
 
 
 def foothold_bounds(terrain: Terrain, states: np.ndarray, modes: np.ndarray, max_slope: float,
-                    edge_margin: float = CELL_MARGIN) -> tuple[np.ndarray, np.ndarray]:
+                    edge_margin: float = CELL_MARGIN, reach: float = math.inf
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """Bounds (lb, ub), each (nx, N+1), that hold every stance foot in its smooth cell.
 
     ``states`` (nx, N+1) is the solution the cells are read from, ``modes`` (N, 4) the fixed
@@ -109,8 +127,9 @@ def foothold_bounds(terrain: Terrain, states: np.ndarray, modes: np.ndarray, max
     here. ``edge_margin`` (m, the foot's radius) keeps a foothold that far from the cell's
     concave kink lines (``is_valley``, ``held_interval``): a round foot standing there would
     touch the rising face beside it; at a convex edge (a step's top) its contact point stays
-    on the face, so the hold is only ``CELL_MARGIN`` there. Rows other than the stance feet's
-    x and y are unbounded.
+    on the face, so the hold is only ``CELL_MARGIN`` there. ``reach`` (m): the farthest a
+    foot can be from the CoM; terrain lower than that below the stance's mean base height is
+    out of reach (``foothold_cell``). Rows other than the stance feet's x and y are unbounded.
     """
     n_knots = states.shape[1]
     lb = np.full((LAYOUT.nx, n_knots), -np.inf)
@@ -122,7 +141,8 @@ def foothold_bounds(terrain: Terrain, states: np.ndarray, modes: np.ndarray, max
         # mean over its knots (a foot at rest stands still; a solve that stalled may not)
         stands = slice(0, 1) if first == 0 else knots
         x, y = states[rows.start:rows.start + 2, stands].mean(axis=1)
-        cell = foothold_cell(terrain, float(x), float(y), max_slope)
+        base_height = states[LAYOUT.base_position.start + 2, stands].mean()
+        cell = foothold_cell(terrain, float(x), float(y), max_slope, float(base_height - reach))
         for offset, side in enumerate(cell):
             other = float(y if offset == 0 else x)
             margins = tuple(edge_margin if np.isfinite(line) and is_valley(terrain, offset, line,

@@ -315,6 +315,21 @@ MAX_CUT_ROUNDS = 3
 that still dip through an edge, and solves again from where the last solve ended."""
 
 
+NEARLY_FEASIBLE = 1e-3
+"""Largest violation (in each row's own unit: m, m/s, N, ...) at which a held-foothold solve
+that stopped at its iteration cap is continued once, warm, rather than given up. Measured off
+level ground: such solves slow down near the end (a barrier parameter stuck at 0.1 with short
+steps for hundreds of iterations); a trot up a 0.2 m step with 0.4 s swings stopped at 400
+iterations 7.7e-5 off and converged at 402 with a higher cap; MR from the periodic guess
+across a 0.2 m gap stopped 5.1e-6 off."""
+
+
+def _nearly_feasible(stats: SolveStats) -> bool:
+    """A solve that stopped at its iteration cap within ``NEARLY_FEASIBLE`` of feasibility."""
+    worst = max((v["value"] for v in stats.violations.values()), default=0.0)
+    return stats.status == "Maximum_Iterations_Exceeded" and worst <= NEARLY_FEASIBLE
+
+
 def _cut_edge_dips(fixed: RefinementProblem, terrain: Terrain, values: dict, multipliers,
                    stages: list[SolveStats], progress, monitor) -> dict:
     """Solve again with cuts until no segment dips through a kink line (or the rounds end),
@@ -444,7 +459,8 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
     for hold in holds:
         if hold:
             fixed.hold_footholds(foothold_bounds(terrain, values["X"], modes, model.robot.mu,
-                                                 edge_margin=model.robot.foot_radius))
+                                                 edge_margin=model.robot.foot_radius,
+                                                 reach=model.robot.foot_reach))
         if progress:
             progress("MR: fixed-mode re-solve" + (", footholds held" if hold else ""))
         # from a relaxed solution: start with a small barrier parameter
@@ -456,6 +472,13 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
             ipopt_overrides=warm, monitor=monitor)
         stats.build_time, build_time = build_time, 0.0
         stages.append(stats)
+        if hold and not stats.success and _nearly_feasible(stats):
+            if progress:
+                progress("MR: the held solve stopped at its cap nearly feasible; continuing it")
+            values, stats, multipliers = fixed.builder.solve(
+                "MR (footholds held, continued)", values, multipliers,
+                ipopt_overrides=warm_start_options(mu_init=1e-5), monitor=monitor)
+            stages.append(stats)
         if stats.success:
             if not terrain.is_level:
                 values = _cut_edge_dips(fixed, terrain, values, multipliers, stages, progress,

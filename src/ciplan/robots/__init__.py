@@ -114,6 +114,14 @@ class Robot(BaseModel):
         return np.array([self.feet[name].box_max for name in FOOT_NAMES])
 
     @cached_property
+    def foot_reach(self) -> float:
+        """The farthest a foot can be from the CoM (its kinematic box's farthest corner), m,
+        whatever the base's attitude."""
+        corners = np.stack([np.where(np.array([i, j, k]) > 0, self.box_max, self.box_min)
+                            for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+        return float(np.linalg.norm(corners, axis=-1).max())
+
+    @cached_property
     def foot_velocity_limits(self) -> np.ndarray:
         """Per-axis foot speed limits (x, y, z), world frame, m/s: eq. (17) as a box."""
         return np.array([self.max_foot_velocity, self.max_foot_velocity,
