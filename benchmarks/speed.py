@@ -1,12 +1,14 @@
 """Speed of the planner: a candidate configuration against the baseline, in the same run.
 
     python -m benchmarks.speed [--goals X,Y,YAW,T ...] [--modes pipeline trot]
-                               [--set TABLE.KEY=VALUE ...] [--out benchmarks/results/speed.md]
+                               [--set TABLE.KEY=VALUE ...] [--baseline-set TABLE.KEY=VALUE ...]
+                               [--out benchmarks/results/speed.md]
 
 For each goal and mode ("pipeline": MD → MR, ``ciplan.plan``; "trot": the fixed-trot planner,
 MR alone, ``gait="trot"``) the plan is made twice, once with the baseline configuration
-(``BASELINE``: the defaults before rows were handed over as bounds: every constraint row handed
-to IPOPT as a row) and once with the candidate (the defaults with the ``--set`` overrides;
+(``BASELINE``: the defaults before rows were handed over as bounds and the constraint rows
+regularized: IPOPT + MUMPS as before; or the defaults with the ``--baseline-set`` overrides)
+and once with the candidate (the defaults with the ``--set`` overrides;
 without them ``CANDIDATE``: the defaults), one right after the other, the order
 alternating from goal to goal, so that both see the same load on a shared machine. Every
 run is cold: each plan has a planner of its own (no built problem reused), so the build time
@@ -43,8 +45,9 @@ GOALS = ["1,0,0,2", "1,0.5,0,2", "0,0,1.5708,2", "1,1,1.5708,3", "2,0,0,4",
          "0.8,-0.4,0.3,2", "-0.6,0,0,2"]
 """The seven goals of the speed targets (x m, y m, yaw rad, horizon s)."""
 
-BASELINE = {"solver": {"row_bounds": "never"}}
-"""The defaults before rows were handed over as bounds: every constraint row stays a row."""
+BASELINE = {"solver": {"row_bounds": "never", "constraint_regularization": "never"}}
+"""The defaults before this work: every constraint row stays a row, IPOPT regularizes the
+constraint rows only of a KKT matrix it finds singular."""
 
 CANDIDATE: list[str] = []
 """The candidate's overrides when ``--set`` is not given: none (the current defaults)."""
@@ -158,12 +161,17 @@ def main() -> None:
     parser.add_argument("--set", nargs="*", default=[], metavar="TABLE.KEY=VALUE",
                         help="the candidate's settings overrides (JSON values); default: "
                         + " ".join(CANDIDATE))
+    parser.add_argument("--baseline-set", nargs="*", default=None, metavar="TABLE.KEY=VALUE",
+                        help="the baseline's settings overrides of the defaults (JSON values); "
+                        f"default: {BASELINE}")
     parser.add_argument("--warm", action="store_true",
                         help="also plan each goal a second time with the same planner "
                         "(its built problems reused)")
     parser.add_argument("--out", default="benchmarks/results/speed.md")
     args = parser.parse_args()
-    configurations = {"baseline": settings_from_dict(BASELINE, "BASELINE"),
+    baseline = (settings_from_dict(BASELINE, "BASELINE") if args.baseline_set is None
+                else settings_from_overrides(args.baseline_set))
+    configurations = {"baseline": baseline,
                       "candidate": settings_from_overrides(args.set or CANDIDATE)}
     load_before = os.getloadavg()
     started = time.perf_counter()
@@ -196,7 +204,9 @@ def main() -> None:
         f"{(time.perf_counter() - started) / 60:.0f} min in all. The machine may be shared: wall "
         "times and ms per iteration grow with its load, the iterations do not, and the ratios "
         "little (baseline and candidate run back to back on each goal, the order alternating).", "",
-        f"Baseline: the defaults with {BASELINE}. Candidate: the defaults"
+        "Baseline: the defaults with "
+        + (str(BASELINE) if args.baseline_set is None else " ".join(args.baseline_set) or "nothing")
+        + ". Candidate: the defaults"
         + (f" with {' '.join(args.set or CANDIDATE)}" if args.set or CANDIDATE else "")
         + ". A cold run builds its problems anew (a planner of its own); a warm run is the "
         "same planner's second plan of the goal. Build time is the CasADi problem "

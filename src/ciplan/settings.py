@@ -234,6 +234,15 @@ class SolverSettings(BaseModel):
         "are fixed): 'fixed_modes' in MR's problem with fixed modes (a fixed gait, the "
         "fixed-mode re-solve), 'always' in every problem, 'never'; every row is still judged "
         "in the reports")
+    # Fixed trot on the seven goals of benchmarks/speed.py, each MR solve from the same start
+    # (docs/speed.md): 7/7 converged either way, the same optima, 267 -> 169 IPOPT iterations
+    # in all and 1.3-2.8 -> 1.0-1.1 factorizations per iteration (the rank-deficient active set
+    # no longer sends IPOPT through its inertia correction).
+    constraint_regularization: Literal["fixed_modes", "always", "never"] = Field(
+        "fixed_modes", description="regularize the constraint rows of every KKT system IPOPT "
+        "solves (perturb_always_cd, delta_c = 1e-6 * mu^0.25) instead of only those it finds "
+        "singular; a step's perturbation, not a change of what a solution must satisfy: "
+        "'fixed_modes' in MR's problem with fixed modes, 'always' in every problem, 'never'")
     print_level: int = Field(0, ge=0, le=12, description="IPOPT print_level (0: silent, 5: per iteration)")
     retries: int = Field(1, ge=0, le=5, description="extra attempts when the plan fails: MR "
                          "from the periodic guess first, then MD → MR with the next seeds")

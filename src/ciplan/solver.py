@@ -13,11 +13,19 @@ MUMPS_PERMUTING_SCALING = {"auto": 7, "off": 0}
 MUMPS_ORDERING = {"metis": 5, "amd": 0, "auto": 7}
 """MUMPS ICNTL(7) code of each ``solver.linear_solver_ordering`` choice."""
 
+CONSTRAINT_REGULARIZATION = 1e-6
+"""IPOPT's ``jacobian_regularization_value`` where ``solver.constraint_regularization``
+applies: the constraint block of every KKT matrix gets −δ_c with δ_c = 1e-6·μ^0.25
+(IPOPT's exponent). On the fixed trots of the seven speed goals 1e-6 to 1e-4 took 167–176
+IPOPT iterations in all (docs/speed.md), 3e-7 took 244 and IPOPT's default 1e-8 282 (267
+without perturb_always_cd)."""
+
 
 def ipopt_options(solver: SolverSettings, modes_fixed: bool = False, **overrides) -> dict:
     """The build options of a problem solved with ``solver`` (``NLPBuilder.build``: nlpsol
     options and ``row_bounds``), IPOPT options replaced by ``overrides``; ``modes_fixed``: the
-    problem's contact modes are fixed (MR's fixed-mode problem), see ``solver.row_bounds``."""
+    problem's contact modes are fixed (MR's fixed-mode problem), see ``solver.row_bounds`` and
+    ``solver.constraint_regularization``."""
     options = {"max_iter": solver.max_iterations, "max_wall_time": solver.max_wall_time,
                "tol": solver.tolerance, "constr_viol_tol": solver.constraint_tolerance,
                "mumps_pivot_order": MUMPS_ORDERING[solver.linear_solver_ordering],
@@ -25,10 +33,17 @@ def ipopt_options(solver: SolverSettings, modes_fixed: bool = False, **overrides
                "mumps_permuting_scaling": MUMPS_PERMUTING_SCALING[solver.mumps_permuting_scaling],
                "mu_strategy": solver.mu_strategy, "nlp_scaling_method": solver.nlp_scaling,
                "print_level": solver.print_level, "sb": "yes"}
+    if applies(solver.constraint_regularization, modes_fixed):
+        options |= {"perturb_always_cd": "yes",
+                    "jacobian_regularization_value": CONSTRAINT_REGULARIZATION}
     options.update(overrides)
-    row_bounds = (solver.row_bounds == "always"
-                  or (modes_fixed and solver.row_bounds == "fixed_modes"))
-    return {"ipopt": options, "row_bounds": row_bounds}
+    return {"ipopt": options, "row_bounds": applies(solver.row_bounds, modes_fixed)}
+
+
+def applies(scope: str, modes_fixed: bool) -> bool:
+    """Whether a lever with scope "always", "fixed_modes" or "never" acts on a problem (whose
+    contact modes are fixed or not)."""
+    return scope == "always" or (modes_fixed and scope == "fixed_modes")
 
 
 def warm_start_options(mu_init: float) -> dict:
