@@ -109,8 +109,8 @@ def verdict(result: dict, mode: str) -> str:
 
 def table(rows: list[dict], mode: str) -> list[str]:
     lines = [f"### {mode}", "",
-             "| goal x,y,yaw,T | stage | base build s | base it | base ms/it | base total s "
-             "| cand build s | cand it | cand ms/it | cand total s | ratio |",
+             ("| goal x,y,yaw,T | stage | base build s | base it | base ms/it | base total s "
+             "| cand build s | cand it | cand ms/it | cand total s | ratio |"),
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
         base, candidate = row["baseline"], row["candidate"]
@@ -197,13 +197,13 @@ def main() -> None:
         cores = os.cpu_count()
     lines = [
         "# Speed: a candidate configuration against the baseline", "",
-        f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC · {cpu_name()} · {cores} cores · "
+        (f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC · {cpu_name()} · {cores} cores · "
         f"Python {platform.python_version()} · CasADi {casadi.__version__} · ciplan "
-        f"{ciplan.__version__} · OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}", "",
-        f"Load average (1 min) {load_before[0]:.1f} at the start, {load_after[0]:.1f} at the end, "
+        f"{ciplan.__version__} · OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}"), "",
+        (f"Load average (1 min) {load_before[0]:.1f} at the start, {load_after[0]:.1f} at the end, "
         f"{(time.perf_counter() - started) / 60:.0f} min in all. The machine may be shared: wall "
         "times and ms per iteration grow with its load, the iterations do not, and the ratios "
-        "little (baseline and candidate run back to back on each goal, the order alternating).", "",
+        "little (baseline and candidate run back to back on each goal, the order alternating)."), "",
         "Baseline: the defaults with "
         + (str(BASELINE) if args.baseline_set is None else " ".join(args.baseline_set) or "nothing")
         + ". Candidate: the defaults"
