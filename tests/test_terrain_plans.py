@@ -64,3 +64,21 @@ def test_pipeline_on_terrain(name):
     plan = ciplan.plan((1.0, 0.0, 0.0), horizon=2.0, terrain=terrain)
     _check_on_terrain(plan, terrain)
     assert plan.settings["start"] == "discovery"  # by MD → MR itself, not the fallback
+
+
+@pytest.mark.slow
+def test_pipeline_over_a_map_by_discovery():
+    terrain = gentle_rise_map()
+    plan = ciplan.plan((1.0, 0.0, 0.0), horizon=2.0, terrain=terrain)
+    _check_on_terrain(plan, terrain)
+    assert plan.settings["start"] == "discovery"
+
+
+@pytest.mark.slow
+def test_pipeline_across_a_gap():
+    """A 0.2 m gap (1.5 m deep): no foot may stand in it; planned by any attempt."""
+    terrain = Terrain((ciplan.terrain.gap(x=(0.7, 0.9)),), "gap_0.2m")
+    plan = ciplan.plan((1.5, 0.0, 0.0), horizon=2.5, terrain=terrain)
+    _check_on_terrain(plan, terrain)
+    in_gap = (plan.foot_position[..., 0] > 0.7) & (plan.foot_position[..., 0] < 0.9)
+    assert not (in_gap[1:] & (plan.contact > 0.5)).any()
