@@ -42,6 +42,8 @@ from ciplan.polish.blocks import Block, StructuredNLP
 from ciplan.polish.model import SymbolicRobot
 
 RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
+METIS_ORDERING = 5
+"""MUMPS' ICNTL(7) value of the METIS fill-reducing ordering."""
 
 
 @dataclass(frozen=True)
@@ -417,11 +419,14 @@ class PolishProblem:
         if s.solver == "ipopt":
             # MUMPS' pivot tolerance 1e-3 (IPOPT's default 1e-6): with the default, the
             # substeps' KKT systems were factored with wrong inertia (Hessian regularization
-            # every iteration) and IPOPT crawled at steps of 1e-3 (docs/polish.md).
+            # every iteration) and IPOPT crawled at steps of 1e-3 (docs/polish.md). METIS
+            # ordering (ICNTL(7) = 5) instead of MUMPS' automatic choice: a third of the
+            # KKT solve time on the default goal, the same solution (docs/polish.md).
             return {"expand": s.expand, "ipopt.print_level": 0, "print_time": False,
                     "ipopt.max_iter": s.max_iterations, "ipopt.tol": s.tolerance,
                     "ipopt.hessian_approximation": s.hessian, "ipopt.sb": "yes",
-                    "ipopt.mumps_pivtol": 1e-3, "ipopt.mumps_pivtolmax": 0.1}
+                    "ipopt.mumps_pivtol": 1e-3, "ipopt.mumps_pivtolmax": 0.1,
+                    "ipopt.mumps_pivot_order": METIS_ORDERING}
         if s.solver == "fatrop":
             # the stage structure is the layout's (StageLayout), given, not detected
             return {"expand": s.expand, "print_time": False, "structure_detection": "manual",
