@@ -1,14 +1,16 @@
 """SRB plans against their polished (full-robot) plans, same goals, same run.
 
     python -m benchmarks.polish [--goals c_forward_1m_2s b_forward_1m_2s ...] [--out FILE]
-        [--plans-dir DIR]
+        [--plans-dir DIR] [--variants default linear_solver_ordering=auto ...]
 
 For each goal of benchmarks/goals.toml: plan (MD → MR), polish, verify both, track both in
 MuJoCo. Prints a Markdown table (and writes it to FILE row by row): polish status,
 iterations, wall and CPU time (one thread; the CPU time is the one that does not depend on
 the other jobs of a shared machine), verifier verdict of
 the polished plan, and for each plan the tracking verdict, largest CoM tracking error,
-time in torque saturation and the lowest mid-swing foot height in the simulation.
+time in torque saturation and the lowest mid-swing foot height in the simulation. With
+``--variants``, each goal's SRB plan is polished once per variant (PolishSettings fields
+changed from their defaults), one row each, in the same run.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import argparse
 import os
 import platform
 import time
+from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -26,7 +29,7 @@ import numpy as np
 import ciplan
 from benchmarks.run import load_goals
 from ciplan.goal import make_goal
-from ciplan.polish import polish_plan
+from ciplan.polish import PolishSettings, polish_plan
 from ciplan.sim import simulate
 from ciplan.verify import verify
 
@@ -48,28 +51,51 @@ def mid_swing_height(report) -> float:
     return lowest
 
 
-def row(goal: dict, plans_dir: Path | None) -> dict:
+def parse_variant(text: str) -> dict:
+    """``"key=value,key=value"`` (PolishSettings fields; "default": none) as a dict."""
+    if text == "default":
+        return {}
+    defaults = PolishSettings().to_dict()
+    overrides = {}
+    for item in text.split(","):
+        key, _, value = item.partition("=")
+        if key not in defaults:
+            raise SystemExit(f"--variants: {key!r} is not a PolishSettings field")
+        kind = type(defaults[key])
+        overrides[key] = value.lower() in ("1", "true", "yes") if kind is bool else kind(value)
+    return overrides
+
+
+def track(plan) -> dict:
+    report = simulate(plan, record=True)
+    return {"tracked": report.success, "com_error": report.max_position_error,
+            "saturation_ms": 1e3 * report.saturation_time,
+            "mid_swing_m": mid_swing_height(report)}
+
+
+def rows(goal: dict, plans_dir: Path | None, variants: list[str]):
+    """One row per polishing variant of the goal's SRB plan (planned and tracked once)."""
     target = make_goal(goal["x"], goal["y"], goal.get("yaw"), goal["horizon"])
     srb = ciplan.plan(target, robot=goal.get("robot", "anymal_c"), progress=False)
-    started, started_cpu = time.perf_counter(), time.process_time()
-    polished = polish_plan(srb)
-    polish_time, polish_cpu = time.perf_counter() - started, time.process_time() - started_cpu
-    if plans_dir:
-        srb.save(plans_dir / f"{goal['name']}_srb.npz")
-        polished.save(plans_dir / f"{goal['name']}_polished.npz")
-    verdict = verify(polished)
-    out = {"goal": goal["name"], "polish_status": polished.stages[-1]["return_status"],
-           "iterations": polished.stages[-1]["iterations"], "polish_s": polish_time,
-           "polish_cpu_s": polish_cpu,
-           "polished_verified": verdict.passed,
-           "failed": ", ".join(c.name for c in verdict.failed())}
-    for label, plan in (("srb", srb), ("polished", polished)):
-        report = simulate(plan, record=True)
-        out[f"{label}_tracked"] = report.success
-        out[f"{label}_com_error"] = report.max_position_error
-        out[f"{label}_saturation_ms"] = 1e3 * report.saturation_time
-        out[f"{label}_mid_swing_m"] = mid_swing_height(report)
-    return out
+    srb_tracking = track(srb)
+    for variant in variants:
+        label = goal["name"] if variant == "default" else f"{goal['name']} ({variant})"
+        settings = replace(PolishSettings(), **parse_variant(variant))
+        started, started_cpu = time.perf_counter(), time.process_time()
+        polished = polish_plan(srb, settings)
+        polish_time, polish_cpu = time.perf_counter() - started, time.process_time() - started_cpu
+        if plans_dir:
+            stem = label.replace(" ", "_").replace("(", "").replace(")", "").replace(",", "_")
+            srb.save(plans_dir / f"{goal['name']}_srb.npz")
+            polished.save(plans_dir / f"{stem}_polished.npz")
+        verdict = verify(polished)
+        out = {"goal": label, "polish_status": polished.stages[-1]["return_status"],
+               "iterations": polished.stages[-1]["iterations"], "polish_s": polish_time,
+               "polish_cpu_s": polish_cpu, "polished_verified": verdict.passed,
+               "failed": ", ".join(c.name for c in verdict.failed())}
+        out |= {f"srb_{key}": value for key, value in srb_tracking.items()}
+        out |= {f"polished_{key}": value for key, value in track(polished).items()}
+        yield out
 
 
 def main() -> None:
@@ -77,6 +103,9 @@ def main() -> None:
     parser.add_argument("--goals", nargs="*", default=["c_forward_1m_2s"])
     parser.add_argument("--out", type=Path)
     parser.add_argument("--plans-dir", type=Path, help="save each SRB and polished plan here")
+    parser.add_argument("--variants", nargs="*", default=["default"],
+                        help="polishing settings to compare on each goal's SRB plan, each "
+                             "'key=value,...' of PolishSettings or 'default'")
     args = parser.parse_args()
     if args.plans_dir:
         args.plans_dir.mkdir(parents=True, exist_ok=True)
@@ -91,8 +120,10 @@ def main() -> None:
     lines = [stamp, "", header]
     print(stamp, flush=True)
     print(header, flush=True)
-    for name in args.goals:
-        r = row(goals[name], args.plans_dir)
+    for variant in args.variants:
+        parse_variant(variant)  # a bad variant stops the run before the first plan
+    for r in (r for name in args.goals for r in rows(goals[name], args.plans_dir,
+                                                      args.variants)):
         line = (f"| {r['goal']} | {r['polish_status']} | {r['iterations']} | "
                 f"{r['polish_s']:.0f} | {r['polish_cpu_s']:.0f} | "
                 f"{r['polished_verified']} {r['failed']} | "

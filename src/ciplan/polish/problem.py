@@ -40,10 +40,9 @@ import numpy as np
 
 from ciplan.polish.blocks import Block, StructuredNLP
 from ciplan.polish.model import SymbolicRobot
+from ciplan.solver import MUMPS_ORDERING
 
 RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
-METIS_ORDERING = 5
-"""MUMPS' ICNTL(7) value of the METIS fill-reducing ordering."""
 
 
 @dataclass(frozen=True)
@@ -72,6 +71,9 @@ class PolishSettings:
         solver: "ipopt" (interior point, MUMPS on the whole KKT system) or "fatrop"
             (interior point, Riccati recursion over the stages), see docs/polish.md.
         hessian: IPOPT's Hessian: "exact" or "limited-memory" (quasi-Newton).
+        linear_solver_ordering: MUMPS' fill-reducing ordering of IPOPT's KKT system,
+            "metis", "amd" or "auto": METIS took a third of the automatic choice's time for
+            the KKT solves of the default goal, to the same solution (docs/polish.md).
         expand: evaluate the problem as one CasADi SX graph (faster evaluation, slower to
             build).
     """
@@ -94,6 +96,7 @@ class PolishSettings:
     tolerance: float = 1e-6
     solver: str = "ipopt"
     hessian: str = "exact"
+    linear_solver_ordering: str = "metis"
     expand: bool = False
 
     def to_dict(self) -> dict:
@@ -416,17 +419,18 @@ class PolishProblem:
 
     def _solver_options(self) -> dict:
         s = self.settings
+        if s.linear_solver_ordering not in MUMPS_ORDERING:
+            raise ValueError(f"unknown linear_solver_ordering {s.linear_solver_ordering!r}: "
+                             f"use one of {sorted(MUMPS_ORDERING)}")
         if s.solver == "ipopt":
             # MUMPS' pivot tolerance 1e-3 (IPOPT's default 1e-6): with the default, the
             # substeps' KKT systems were factored with wrong inertia (Hessian regularization
-            # every iteration) and IPOPT crawled at steps of 1e-3 (docs/polish.md). METIS
-            # ordering (ICNTL(7) = 5) instead of MUMPS' automatic choice: a third of the
-            # KKT solve time on the default goal, the same solution (docs/polish.md).
+            # every iteration) and IPOPT crawled at steps of 1e-3 (docs/polish.md).
             return {"expand": s.expand, "ipopt.print_level": 0, "print_time": False,
                     "ipopt.max_iter": s.max_iterations, "ipopt.tol": s.tolerance,
                     "ipopt.hessian_approximation": s.hessian, "ipopt.sb": "yes",
                     "ipopt.mumps_pivtol": 1e-3, "ipopt.mumps_pivtolmax": 0.1,
-                    "ipopt.mumps_pivot_order": METIS_ORDERING}
+                    "ipopt.mumps_pivot_order": MUMPS_ORDERING[s.linear_solver_ordering]}
         if s.solver == "fatrop":
             # the stage structure is the layout's (StageLayout), given, not detected
             return {"expand": s.expand, "print_time": False, "structure_detection": "manual",
