@@ -209,6 +209,21 @@ def test_default_plan_polished_passes_the_full_robot_verifier(default_plans):
     assert report.passed, report.summary_line()
 
 
+@pytest.mark.slow
+def test_default_plan_polished_unloads_its_feet_before_lift_off(default_plans):
+    """The normal force on a foot's last stance interval before a lift-off is at most
+    ``liftoff_force_fraction`` of the weight (flat ground: the force's z component)."""
+    from ciplan.polish import PolishSettings
+
+    _, polished = default_plans
+    stance = polished.contact > 0.5
+    liftoff = stance[:-1] & ~stance[1:]
+    assert liftoff.any()
+    bound = PolishSettings().liftoff_force_fraction * full_robot(polished.robot).mass * 9.81
+    forces = polished.foot_force[:-1][liftoff][:, 2]
+    assert np.all(forces <= bound + 1e-6), f"{forces.max():.1f} N against {bound:.1f} N"
+
+
 @pytest.fixture(scope="module")
 def default_tracking(default_plans):
     """MuJoCo tracking reports of the default goal's SRB plan and of its polished plan."""

@@ -15,7 +15,8 @@ Transcription (multiple shooting on the plan's grid, N intervals of length dt):
   every function stays small, sparse and cheap to differentiate (:mod:`ciplan.polish.blocks`).
 
 Constraints (the paper's Sec. V-C list, plus limits): forces zero in swing; in stance the
-friction pyramid of the terrain's contact frame and a non-negative normal force; a stance
+friction pyramid of the terrain's contact frame and a non-negative normal force, on the last
+stance interval before a lift-off at most ``liftoff_force_fraction`` of the weight; a stance
 foot on the terrain (gap zero) at every node of its stance, within ``foothold_tolerance``
 of its foothold along the terrain, and at rest at the end of every stance interval (where the
 verifier checks slip). The tangential position is not also pinned at every node: with forces
@@ -55,6 +56,12 @@ class PolishSettings:
             the interval, as the full-robot verifier re-integrates it).
         foothold_tolerance: a stance foot's largest offset from its foothold along the
             terrain, m (see the module docstring for why it is not zero).
+        liftoff_force_fraction: a foot's normal force on its last stance interval before a
+            lift-off, at most this fraction of the robot's weight (``inf``: no bound). With
+            forces held over an interval, a plan can lift a foot that carried 200-460 N the
+            interval before and swing it at 2-3 m/s the interval after; in MuJoCo the foot
+            leaves the ground a little late, its leg swings while still loaded, and its
+            joint feedback saturated the drives (docs/polish.md).
         torque_margin: joint torques are bounded by this fraction of the URDF effort limits.
         velocity_margin: joint velocities by this fraction of the URDF velocity limits.
         w_com, w_orientation: tracking of the SRB plan's CoM (1/m²) and Euler angles (1/rad²).
@@ -81,6 +88,7 @@ class PolishSettings:
     swing_clearance: float = 0.05
     rk4_substeps: int = 4
     foothold_tolerance: float = 0.01
+    liftoff_force_fraction: float = 0.1
     torque_margin: float = 0.8
     velocity_margin: float = 0.9
     w_com: float = 100.0
@@ -345,7 +353,13 @@ class PolishProblem:
         stance = schedule.node_stance[1:]
         foot[stance, 4:6], foot_hi[stance, 4:6] = -s.foothold_tolerance, s.foothold_tolerance
         friction = np.zeros((INPUT_ROWS, n))  # friction pyramid and pushing force ≥ 0
-        return foot.reshape(n, -1).T, foot_hi.reshape(n, -1).T, friction, friction + inf
+        friction_hi = np.full((n, 4, FRICTION_ROWS), inf)
+        liftoff = np.zeros((n, 4), bool)  # a stance interval followed by a swing interval
+        liftoff[:-1] = schedule.stance[:-1] & ~schedule.stance[1:]
+        weight = self.sym.robot.mass * 9.81
+        friction_hi[liftoff, FRICTION_ROWS - 1] = s.liftoff_force_fraction * weight
+        return (foot.reshape(n, -1).T, foot_hi.reshape(n, -1).T, friction,
+                friction_hi.reshape(n, -1).T)
 
     def _bounds(self, robot):
         n, s, seed, m, layout = self.n, self.settings, self.seed, self.substeps, self.layout
