@@ -209,6 +209,22 @@ def test_default_plan_polished_passes_the_full_robot_verifier(default_plans):
     assert report.passed, report.summary_line()
 
 
+@pytest.mark.slow
+def test_default_plan_polished_unloads_its_feet_before_lift_off(default_plans):
+    """The normal force on a foot's last stance interval before a lift-off is at most
+    ``liftoff_force_fraction`` of the weight (flat ground: the force's z component)."""
+    from ciplan.polish import PolishSettings
+
+    _, polished = default_plans
+    stance = polished.contact > 0.5
+    liftoff = stance[:-1] & ~stance[1:]
+    assert liftoff.any()
+    bound = PolishSettings().liftoff_force_fraction * full_robot(polished.robot).mass * 9.81
+    forces = polished.foot_force[:-1][liftoff][:, 2]
+    # 1e-4 N: IPOPT's default constraint violation tolerance (measured: 1e-6 N under the bound)
+    assert np.all(forces <= bound + 1e-4), f"{forces.max():.1f} N against {bound:.1f} N"
+
+
 @pytest.fixture(scope="module")
 def default_tracking(default_plans):
     """MuJoCo tracking reports of the default goal's SRB plan and of its polished plan."""
@@ -226,9 +242,9 @@ def test_default_plan_polished_is_tracked(default_tracking):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the issue's targets, not met: measured 18 ms of torque "
-                   "saturation and a CoM error of 0.063 m against the SRB plan's 0.057 m "
-                   "(docs/polish.md)")
+@pytest.mark.xfail(strict=True, reason="the issue's targets, not all met: measured 0 ms of "
+                   "torque saturation but a CoM error of 0.031 m against half the SRB plan's "
+                   "0.057 m (docs/polish.md)")
 def test_default_plan_polished_meets_the_tracking_targets(default_tracking):
     """No torque saturation, and at most half the SRB plan's CoM tracking error."""
     srb_report, polished_report = default_tracking
