@@ -326,8 +326,7 @@ across a 0.2 m gap stopped 5.1e-6 off."""
 
 def _nearly_feasible(stats: SolveStats) -> bool:
     """A solve that stopped at its iteration cap within ``NEARLY_FEASIBLE`` of feasibility."""
-    worst = max((v["value"] for v in stats.violations.values()), default=0.0)
-    return stats.status == "Maximum_Iterations_Exceeded" and worst <= NEARLY_FEASIBLE
+    return stats.status == "Maximum_Iterations_Exceeded" and stats.max_violation <= NEARLY_FEASIBLE
 
 
 def _cut_edge_dips(fixed: RefinementProblem, terrain: Terrain, values: dict, multipliers,

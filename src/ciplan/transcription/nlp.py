@@ -82,6 +82,11 @@ class SolveStats:
     violations: dict = field(default_factory=dict)
     rows_as_bounds: int = 0  # constraint rows handed to IPOPT as variable bounds
 
+    @property
+    def max_violation(self) -> float:
+        """The worst violation over the reported constraint groups (each in its own unit)."""
+        return max((v["value"] for v in self.violations.values()), default=0.0)
+
     def to_dict(self) -> dict:
         return {
             "name": self.name, "status": self.status, "success": self.success,
@@ -89,7 +94,7 @@ class SolveStats:
             "build_time": self.build_time, "solve_time": self.solve_time,
             "function_time": self.function_time, "costs": self.costs,
             "violations": self.violations, "rows_as_bounds": self.rows_as_bounds,
-            "max_violation": max((v["value"] for v in self.violations.values()), default=0.0),
+            "max_violation": self.max_violation,
         }
 
 
