@@ -109,3 +109,45 @@ def test_three_forms_of_33_agree_on_every_schedule(robot, min_feet):
     # stance at both ends; interior swings of ≥ 3 steps apart by stances of ≥ 3 steps (by
     # hand: all stance, one swing of 3..6 steps in steps 1..6: 1 + 4 + 3 + 2 + 1 = 11)
     assert feasible == (11 if min_feet == 2 else 1)
+
+
+def climbing_motion(robot, terrain, n_steps=30, swing=(10, 15), start_x=0.45, end_x=0.64):
+    """States after each step (N, nx) and vertical forces (N, 4): three feet stand still, foot
+    LH steps from ``start_x`` to ``end_x`` swinging over ``swing`` (steps a .. b−1), its path
+    rising linearly to the terrain height at ``end_x``."""
+    from ciplan.model.srb import LAYOUT
+
+    states = np.zeros((n_steps, LAYOUT.nx))
+    feet = np.array([[-0.34, 0.25, 0.0], [-0.34, -0.25, 0.0], [0.36, 0.25, 0.0],
+                     [0.36, -0.25, 0.0]])
+    forces = np.full((n_steps, 4), robot.weight / 4)
+    a, b = swing
+    top = float(terrain.height(end_x, 0.25))
+    for k in range(n_steps):
+        position = feet.copy()
+        share = np.clip((k + 1 - a) / (b - a), 0.0, 1.0)
+        position[0] = [start_x + share * (end_x - start_x), 0.25, share * top]
+        states[k, LAYOUT.foot_position] = position.ravel()
+    forces[a:b, 0] = 0.0
+    return states, forces
+
+
+def test_a_swing_too_short_to_climb_a_step_is_found_and_lengthened(robot):
+    from ciplan.model.srb import LAYOUT
+    from ciplan.refinement.problem import motion_schedule, short_swings
+    from ciplan.terrain import load_terrain, terrain_from_dict
+
+    step = terrain_from_dict({"box": [{"x": [0.6, 10.0], "height": 0.2}]})
+    states, forces = climbing_motion(robot, step)
+    feet = states[:, LAYOUT.foot_position].reshape(-1, 4, 3)
+    modes = np.ones((30, 4))
+    modes[10:15, 0] = 0.0  # the 0.2 s shortest swing: 6 steps from lift-off to touch-down
+    # 0.2 m at 0.81 m/s is 7 steps of 0.04 s, plus the step over the edge: 8 steps
+    assert short_swings(modes, feet, step, robot, 0.04) == [(0, 10, 15, 2)]
+    # the same swing on flat ground is long enough
+    assert short_swings(modes, feet, load_terrain("flat"), robot, 0.04) == []
+    schedule = motion_schedule(states, forces, robot, step, 0.1, rows(robot, n_steps=30), 0.04)
+    swing_steps = np.flatnonzero(schedule[:, 0] < 0.5)
+    assert len(swing_steps) >= 7 and swing_steps[-1] == 14  # lifts off earlier, lands as before
+    assert failed(schedule, robot) == {}
+    assert short_swings(schedule, feet, step, robot, 0.04) == []

@@ -21,6 +21,7 @@ again, so that the returned plan is exactly complementary.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -227,14 +228,65 @@ class RefinementProblem:
             self.builder.set_bounds("Z", lb=modes.T, ub=modes.T)
 
 
+SWING_FORCING_COST = 10.0
+"""Price of a stance step where a swing must be longer (a step otherwise costs at most 1), so
+that the integer program lengthens that swing wherever a valid schedule allows it."""
+
+MAX_SWING_ROUNDS = 3
+"""Rounds of lengthening swings too short for their travel (``motion_schedule``)."""
+
+
+def short_swings(modes: np.ndarray, feet: np.ndarray, terrain: Terrain, robot,
+                 dt: float) -> list[tuple[int, int, int, int]]:
+    """Swings too short for their foot's travel: (foot, first step, end step, steps missing).
+
+    A swing over steps a .. b−1 carries its foot from where it stood after step a−1 to where it
+    stands after step b, in b − a + 1 steps of ``dt`` s (the touch-down step moves it too).
+    Within the foot speed limits (vertical v_z, horizontal v_h per axis, m/s) that takes at
+    least ceil(rise / (v_z·dt)) + ceil(descent / (v_z·dt)) + 1 steps, rise and descent being
+    to and from the highest terrain under the straight line between the two footholds (the
+    last step crosses that top), and ceil(max(|Δx|, |Δy|) / (v_h·dt)) steps. ``feet`` (N, 4, 3):
+    the foot positions after each step of the motion the schedule is read from, m.
+    """
+    n_steps = len(modes)
+    found = []
+    line = np.linspace(0.0, 1.0, 41)[:, None]
+    for i in range(4):
+        swing = np.flatnonzero(np.diff(np.r_[1.0, modes[:, i], 1.0]) < 0)
+        ends = np.flatnonzero(np.diff(np.r_[1.0, modes[:, i], 1.0]) > 0)
+        for a, b in zip(swing, ends):
+            if a == 0 or b >= n_steps:
+                continue
+            lift, land = feet[a - 1, i, :2], feet[b, i, :2]
+            path = lift + line * (land - lift)
+            heights = terrain.height(path[:, 0], path[:, 1])
+            top = heights.max()
+            vertical = (math.ceil((top - heights[0]) / (robot.max_foot_vertical_velocity * dt) - 1e-9)
+                        + math.ceil((top - heights[-1]) / (robot.max_foot_vertical_velocity * dt)
+                                    - 1e-9) + 1)
+            horizontal = math.ceil(np.abs(land - lift).max() / (robot.max_foot_velocity * dt) - 1e-9)
+            missing = max(vertical, horizontal) - (b - a + 1)
+            if missing > 0:
+                found.append((i, int(a), int(b), int(missing)))
+    return found
+
+
 def motion_schedule(states_after: np.ndarray, forces: np.ndarray, robot, terrain: Terrain,
-                    swing_height: float, constraints) -> np.ndarray:
+                    swing_height: float, constraints, dt: float) -> np.ndarray:
     """The valid schedule (33) closest to what the feet do (``closest_valid_schedule``).
 
     ``states_after`` (N, nx): the state at the end of each step, where (28) and (29) act;
     ``forces`` (N, 4): each foot's vertical force on the step, N. A step costs as stance
     what the foot is doing against it, gap/(h/2) + horizontal speed/(v_limit/2), and as swing
     the load it carries, f/(m·g/2), each capped at 1 (h = ``swing_height``, m).
+
+    Off level ground, a swing too short for its foot to climb over the terrain between its
+    footholds within the foot speed limits (``short_swings``) is lengthened: its foot lifts
+    off earlier (later touch-down where the start leaves no room), the integer program asked
+    again with those steps priced as swing. Measured on a 0.2 m step (1.2 m in 3 s): the
+    discovered schedule climbed it in 0.24 s, where 0.81 m/s needs 0.25 s plus a step over
+    the edge, and MR ended locally infeasible there. Level ground is left as it was measured
+    (its swings move a foot at most a few centimetres up).
     """
     n = len(states_after)
     feet = states_after[:, LAYOUT.foot_position].reshape(n, 4, 3)
@@ -244,7 +296,19 @@ def motion_schedule(states_after: np.ndarray, forces: np.ndarray, robot, terrain
     stance_cost = np.minimum(1.0, np.clip(gaps, 0.0, None) / (swing_height / 2)
                              + speeds / (robot.max_foot_velocity / 2))
     swing_cost = np.minimum(1.0, np.clip(forces, 0.0, None) / (robot.weight / 2))
-    return closest_valid_schedule(stance_cost, swing_cost, constraints)
+    modes = closest_valid_schedule(stance_cost, swing_cost, constraints)
+    if terrain.is_level:
+        return modes
+    for _ in range(MAX_SWING_ROUNDS):
+        short = short_swings(modes, feet, terrain, robot, dt)
+        if not short:
+            break
+        for i, a, b, missing in short:
+            earlier = min(missing, a - 1)
+            steps = slice(a - earlier, b + missing - earlier)
+            stance_cost[steps, i], swing_cost[steps, i] = SWING_FORCING_COST, 0.0
+        modes = closest_valid_schedule(stance_cost, swing_cost, constraints)
+    return modes
 
 
 def initial_modes(discovery: Trajectory, times: np.ndarray, robot, settings: RefinementSettings,
@@ -273,7 +337,7 @@ def initial_modes(discovery: Trajectory, times: np.ndarray, robot, settings: Ref
         # the foot at the end of the step, where (28) and (29) act
         dt = times[1] - times[0]
         return motion_schedule(discovery.state(times[1:]), forces, robot, terrain, swing_height,
-                               mode_constraints(n, robot, dt, settings))
+                               mode_constraints(n, robot, dt, settings), dt)
     contact = forces > settings.mode_init_threshold * robot.weight
     # A swing cut short by the stance required at either end cannot be lengthened once the
     # modes are nearly binary (ε-orthogonality keeps them near 0 or 1): drop it from the start.
@@ -433,7 +497,8 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
             # is a smooth problem worth solving.
             forces = values["U"][LAYOUT.foot_force][2::3].T
             modes = motion_schedule(values["X"][:, 1:].T, forces, model.robot, terrain,
-                                    costs.swing_height, relaxed.mode_constraints)
+                                    costs.swing_height, relaxed.mode_constraints,
+                                    times[1] - times[0])
         else:
             modes = np.round(relaxed_modes)
             nearly_binary = np.abs(relaxed_modes - modes).max() <= BINARY_TOLERANCE
