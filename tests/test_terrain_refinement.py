@@ -130,3 +130,48 @@ def test_only_a_held_solve_stopped_at_its_cap_close_to_feasible_is_continued():
     assert _nearly_feasible(stats("Maximum_Iterations_Exceeded", 5e-6))
     assert not _nearly_feasible(stats("Maximum_Iterations_Exceeded", 10 * NEARLY_FEASIBLE))
     assert not _nearly_feasible(stats("Infeasible_Problem_Detected", 5e-6))
+
+
+def _start_standing_at(feet_x, forces):
+    """A start (X, U) of len(forces) steps: feet at ``feet_x``, 2 cm above the ground, pushing
+    with ``forces`` (steps, 4, 3), N."""
+    n_steps = len(forces)
+    X = np.zeros((LAYOUT.nx, n_steps + 1))
+    U = np.zeros((LAYOUT.nu, n_steps))
+    for i in range(4):
+        position = LAYOUT.foot(i, LAYOUT.foot_position)
+        X[position.start], X[position.start + 2] = feet_x[i], 0.02
+        U[LAYOUT.foot(i, LAYOUT.foot_force)] = forces[:, i].T
+    return X, U
+
+
+def test_a_start_carries_its_forces_on_the_stance_feet_of_its_schedule_within_their_pyramids():
+    from ciplan.refinement.problem import _carry_forces_by_stance_feet
+    from ciplan.robots import load_robot
+
+    robot = load_robot("anymal_c")
+    step = Terrain((Box(x=(0.6, 10.0), height=0.15),), "step")
+    modes = np.ones((6, 4))
+    modes[2:4, [0, 3]] = 0.0  # LH and RF swing on steps 2 and 3
+    rng = np.random.default_rng(0)
+    forces = rng.normal(0.0, 40.0, (6, 4, 3)) + [0.0, 0.0, 120.0]
+    # LF on the step's steep edge ramp (x 0.6-0.63): its force must turn into that pyramid
+    X, U = _start_standing_at([-0.3, -0.3, 0.61, 0.4], forces)
+    _carry_forces_by_stance_feet(X, U, modes, robot, step)
+    for k in range(6):
+        for i in range(4):
+            force = U[LAYOUT.foot(i, LAYOUT.foot_force), k]
+            foot = X[LAYOUT.foot(i, LAYOUT.foot_position), k + 1]
+            if modes[k, i] < 0.5:
+                np.testing.assert_array_equal(force, 0.0)
+                continue
+            assert foot[2] == pytest.approx(float(step.height(foot[0], foot[1])))
+            t1, t2, n = step.frame(foot[0], foot[1])
+            assert -1e-9 <= n @ force <= robot.max_normal_force + 1e-9
+            assert max(abs(t1 @ force), abs(t2 @ force)) <= robot.mu * (n @ force) + 1e-9
+    # on level ground, with forces well inside the pyramids, each step's total force is kept
+    gentle = np.tile([5.0, -3.0, 120.0], (6, 4, 1))
+    X, U = _start_standing_at([-0.3, -0.3, 0.4, 0.4], gentle)
+    _carry_forces_by_stance_feet(X, U, modes, robot, step)
+    totals = sum(U[LAYOUT.foot(i, LAYOUT.foot_force)] for i in range(4))
+    np.testing.assert_allclose(totals, np.tile([[20.0], [-12.0], [480.0]], (1, 6)), atol=1e-9)

@@ -235,6 +235,12 @@ that the integer program lengthens that swing wherever a valid schedule allows i
 MAX_SWING_ROUNDS = 3
 """Rounds of lengthening swings too short for their travel (``motion_schedule``)."""
 
+SWING_SPEED_SHARE = 0.9
+"""Share of the foot speed limits a swing is planned to need at most (``short_swings``): a
+swing that needs the limits exactly leaves MR a degenerate problem. Measured on a 0.15 m step:
+a swing of exactly the length the limits need (6 steps) ended with its held solve locally
+infeasible, the foot lifting off a step early."""
+
 
 def short_swings(modes: np.ndarray, feet: np.ndarray, terrain: Terrain, robot,
                  dt: float) -> list[tuple[int, int, int, int]]:
@@ -242,8 +248,9 @@ def short_swings(modes: np.ndarray, feet: np.ndarray, terrain: Terrain, robot,
 
     A swing over steps a .. b−1 carries its foot from where it stood after step a−1 to where it
     stands after step b, in b − a + 1 steps of ``dt`` s (the touch-down step moves it too).
-    Within the foot speed limits (vertical v_z, horizontal v_h per axis, m/s) that takes at
-    least ceil(rise / (v_z·dt)) + ceil(descent / (v_z·dt)) + 1 steps, rise and descent being
+    Within ``SWING_SPEED_SHARE`` of the foot speed limits (vertical v_z, horizontal v_h per
+    axis, m/s) that takes at least ceil(rise / (v_z·dt)) + ceil(descent / (v_z·dt)) + 1 steps,
+    rise and descent being
     to and from the highest terrain under the straight line between the two footholds (the
     last step crosses that top), and ceil(max(|Δx|, |Δy|) / (v_h·dt)) steps. ``feet`` (N, 4, 3):
     the foot positions after each step of the motion the schedule is read from, m.
@@ -261,10 +268,11 @@ def short_swings(modes: np.ndarray, feet: np.ndarray, terrain: Terrain, robot,
             path = lift + line * (land - lift)
             heights = terrain.height(path[:, 0], path[:, 1])
             top = heights.max()
-            vertical = (math.ceil((top - heights[0]) / (robot.max_foot_vertical_velocity * dt) - 1e-9)
-                        + math.ceil((top - heights[-1]) / (robot.max_foot_vertical_velocity * dt)
-                                    - 1e-9) + 1)
-            horizontal = math.ceil(np.abs(land - lift).max() / (robot.max_foot_velocity * dt) - 1e-9)
+            rise_per_step = SWING_SPEED_SHARE * robot.max_foot_vertical_velocity * dt
+            vertical = (math.ceil((top - heights[0]) / rise_per_step - 1e-9)
+                        + math.ceil((top - heights[-1]) / rise_per_step - 1e-9) + 1)
+            horizontal = math.ceil(np.abs(land - lift).max()
+                                   / (SWING_SPEED_SHARE * robot.max_foot_velocity * dt) - 1e-9)
             missing = max(vertical, horizontal) - (b - a + 1)
             if missing > 0:
                 found.append((i, int(a), int(b), int(missing)))
@@ -353,6 +361,42 @@ def initial_modes(discovery: Trajectory, times: np.ndarray, robot, settings: Ref
             if last_stance - 1 < n_swing:
                 contact[n - last_stance:, i] = True
     return contact.astype(float)
+
+
+def _carry_forces_by_stance_feet(X: np.ndarray, U: np.ndarray, modes: np.ndarray, robot,
+                                 terrain: Terrain) -> None:
+    """Make a start (X (nx, N+1), U (nu, N), in place) agree with its modes (N, 4), keeping
+    the forces it has: each step's total foot force is carried by the feet in stance, shared
+    as they carry it already (equally where they carry nothing), each force clipped into its
+    friction pyramid and normal-force limit on the terrain as written under the foot at the
+    end of the step, where that foot then stands; swing feet carry nothing.
+
+    Measured on a 0.15 m step (1.2 m in 3 s), MR from MD's solution as it is: the first MR
+    solve started 313 N off (force on feet its schedule swings) and 234 N (MD's forces out
+    of the pyramid where the terrain, no longer smoothed, tilts), and stopped at its cap 21 N off.
+    """
+    n_steps = modes.shape[0]
+    rows = np.array([np.arange(3) + LAYOUT.foot(i, LAYOUT.foot_force).start for i in range(4)])
+    forces = U[rows].transpose(2, 0, 1)  # (N, 4, 3)
+    feet_after = X[LAYOUT.foot_position, 1:].T.reshape(n_steps, 4, 3)
+    frames = terrain.frame(feet_after[..., 0], feet_after[..., 1])  # (N, 4, 3, 3): t1, t2, n
+    stance = modes > 0.5
+    normal = np.einsum("kij,kij->ki", forces, frames[..., 2, :])
+    carried = np.where(stance, np.clip(normal, 0.0, None), 0.0)
+    count = stance.sum(axis=1, keepdims=True)
+    share = np.where(carried.sum(axis=1, keepdims=True) > 0,
+                     carried / np.maximum(carried.sum(axis=1, keepdims=True), 1e-12),
+                     stance / np.maximum(count, 1))
+    shared = share[..., None] * forces.sum(axis=1, keepdims=True)
+    local = np.einsum("kiab,kib->kia", frames, shared)  # (t1, t2, n) components
+    local[..., 2] = np.clip(local[..., 2], 0.0, robot.max_normal_force)
+    limit = robot.mu * local[..., 2]
+    local[..., :2] = np.clip(local[..., :2], -limit[..., None], limit[..., None])
+    U[rows] = np.einsum("kiab,kia->kib", frames, local).transpose(1, 2, 0)
+    ground = terrain.height(feet_after[..., 0], feet_after[..., 1])
+    for i in range(4):
+        foot_z = LAYOUT.foot(i, LAYOUT.foot_position).start + 2
+        X[foot_z, 1:] = np.where(stance[:, i], ground[:, i], X[foot_z, 1:])
 
 
 def _match_guess_to_modes(X: np.ndarray, U: np.ndarray, modes: np.ndarray, weight: float,
@@ -465,6 +509,10 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
         modes = (initial_modes(discovery, times, model.robot, settings, terrain,
                                costs.swing_height) if discovery is not None
                  else np.full((len(times) - 1, 4), 0.5))
+        if discovery is not None and not terrain.is_level:
+            # the start agrees with its schedule (level ground: left as measured, where MR
+            # from MD as it is converges)
+            _carry_forces_by_stance_feet(X_init, U_init, modes, model.robot, terrain)
         values["Z"] = modes.T
         relaxed.set_task(x0, goal)
         relaxed.fix_modes(None)
@@ -499,6 +547,7 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
             modes = motion_schedule(values["X"][:, 1:].T, forces, model.robot, terrain,
                                     costs.swing_height, relaxed.mode_constraints,
                                     times[1] - times[0])
+            _carry_forces_by_stance_feet(values["X"], values["U"], modes, model.robot, terrain)
         else:
             modes = np.round(relaxed_modes)
             nearly_binary = np.abs(relaxed_modes - modes).max() <= BINARY_TOLERANCE
