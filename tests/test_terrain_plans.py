@@ -82,3 +82,14 @@ def test_pipeline_across_a_gap():
     _check_on_terrain(plan, terrain)
     in_gap = (plan.foot_position[..., 0] > 0.7) & (plan.foot_position[..., 0] < 0.9)
     assert not (in_gap[1:] & (plan.contact > 0.5)).any()
+
+
+@pytest.mark.slow
+def test_pipeline_climbs_a_step_taller_than_a_shortest_swing_rises():
+    """A 0.2 m step: a 0.2 s swing rises at most 0.16 m (0.81 m/s), so the discovered
+    schedule must climb it in longer swings; planned by MD → MR itself."""
+    terrain = Terrain((Box(x=(0.6, 10.0), height=0.2),), "step_0.2m")
+    plan = ciplan.plan((1.2, 0.0, 0.0), horizon=3.0, terrain=terrain)
+    _check_on_terrain(plan, terrain)
+    assert plan.settings["start"] == "discovery"
+    assert (plan.foot_position[-1, :, 2] > 0.19).all()  # every foot ends on top of the step
