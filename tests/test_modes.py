@@ -142,12 +142,12 @@ def test_a_swing_too_short_to_climb_a_step_is_found_and_lengthened(robot):
     feet = states[:, LAYOUT.foot_position].reshape(-1, 4, 3)
     modes = np.ones((30, 4))
     modes[10:15, 0] = 0.0  # the 0.2 s shortest swing: 6 steps from lift-off to touch-down
-    # 0.2 m at 0.81 m/s is 7 steps of 0.04 s, plus the step over the edge: 8 steps
-    assert short_swings(modes, feet, step, robot, 0.04) == [(0, 10, 15, 2)]
+    # 0.2 m at 0.75 × 0.81 m/s is 9 steps of 0.04 s, plus the step over the edge: 10 steps
+    assert short_swings(modes, feet, step, robot, 0.04) == [(0, 10, 15, 4)]
     # the same swing on flat ground is long enough
     assert short_swings(modes, feet, load_terrain("flat"), robot, 0.04) == []
     schedule = motion_schedule(states, forces, robot, step, 0.1, rows(robot, n_steps=30), 0.04)
     swing_steps = np.flatnonzero(schedule[:, 0] < 0.5)
-    assert len(swing_steps) >= 7 and swing_steps[-1] == 14  # lifts off earlier, lands as before
+    assert len(swing_steps) >= 9 and swing_steps[-1] == 14  # lifts off earlier, lands as before
     assert failed(schedule, robot) == {}
     assert short_swings(schedule, feet, step, robot, 0.04) == []

@@ -235,11 +235,12 @@ that the integer program lengthens that swing wherever a valid schedule allows i
 MAX_SWING_ROUNDS = 3
 """Rounds of lengthening swings too short for their travel (``motion_schedule``)."""
 
-SWING_SPEED_SHARE = 0.9
+SWING_SPEED_SHARE = 0.75
 """Share of the foot speed limits a swing is planned to need at most (``short_swings``): a
-swing that needs the limits exactly leaves MR a degenerate problem. Measured on a 0.15 m step:
-a swing of exactly the length the limits need (6 steps) ended with its held solve locally
-infeasible, the foot lifting off a step early."""
+swing that needs the limits exactly leaves MR a degenerate problem. Measured on a 0.15 m
+step (1.2 m in 3 s, MR from the same MD solution): with swings of the length the limits need
+at 0.9 of them, the held solve ended locally infeasible, the foot lifting off a step early;
+at 0.75 MD → MR verified (and the 0.2 m step as at 0.9)."""
 
 
 def short_swings(modes: np.ndarray, feet: np.ndarray, terrain: Terrain, robot,
