@@ -18,6 +18,7 @@ import tomllib
 from pathlib import Path
 
 import ciplan
+from benchmarks.run import machine_stamp
 from ciplan.errors import CiplanError
 from ciplan.goal import make_goal
 from ciplan.settings import PlannerSettings
@@ -54,6 +55,7 @@ def main() -> None:
     settings = PlannerSettings.model_validate(
         {"solver": {"max_wall_time": args.solve_limit}})
     rows, per_task = [], []
+    stamp = machine_stamp()
     terrains = args.terrains or list(dict.fromkeys(t["terrain"] for t in tasks))
     for terrain in terrains:
         chosen = [t for t in tasks if t["terrain"] == terrain][:args.tasks]
@@ -66,22 +68,41 @@ def main() -> None:
                 print(f"{task['name']:<20} {method:<9} {result['outcome']:<8} "
                       f"{result.get('by', ''):<9} {result['time']:6.1f} s  {result['note']}",
                       flush=True)
-            passes = [r for r in results if r["outcome"] == "pass"]
-            rows.append((terrain, method, len(chosen), len(passes),
-                         sum(r.get("by") == "MD → MR" for r in passes),
-                         sum(r.get("by") == "fallback" for r in passes),
-                         sum(r["outcome"] == "refused" for r in results),
-                         statistics.median(r["time"] for r in results)))
-    lines = ["| terrain | method | tasks | strict | by MD → MR | by fallback | refused | "
-             "median time (s) |", "|---|---|---|---|---|---|---|---|"]
-    lines += [f"| {t} | {m} | {n} | {p} | {md} | {fb} | {rf} | {tm:.1f} |"
-              for t, m, n, p, md, fb, rf, tm in rows]
+            rows.append(summary_row(terrain, method, results))
+            write(Path(args.out), rows, per_task, stamp, args)
+    print("\n".join(table(rows)))
+
+
+def summary_row(terrain: str, method: str, results: list[dict]) -> tuple:
+    passes = [r for r in results if r["outcome"] == "pass"]
+    return (terrain, method, len(results), len(passes),
+            sum(r.get("by") == "MD → MR" for r in passes),
+            sum(r.get("by") == "fallback" for r in passes),
+            sum(r["outcome"] == "refused" for r in results),
+            statistics.median(r["time"] for r in results))
+
+
+def table(rows: list[tuple]) -> list[str]:
+    header = ("| terrain | method | tasks | strict | by MD → MR | by fallback | refused | "
+              "median time (s) |")
+    return ([header, "|---|---|---|---|---|---|---|---|"]
+            + [f"| {t} | {m} | {n} | {p} | {md} | {fb} | {rf} | {tm:.1f} |"
+               for t, m, n, p, md, fb, rf, tm in rows])
+
+
+def write(out: Path, rows: list[tuple], per_task: list, stamp: dict, args) -> None:
+    """The tables so far (rewritten after each terrain and method: an interrupted run keeps
+    what it finished)."""
+    title = (f"{stamp['date_utc']} UTC · {stamp['cpu']} · {stamp['cores']} cores · Python "
+             f"{stamp['python']} · CasADi {stamp['casadi']} · ciplan {stamp['ciplan']} "
+             f"({stamp['commit']}) · solve limit {args.solve_limit:g} s")
+    lines = [title, ""]
+    lines += table(rows)
     lines += ["", "| task | method | outcome | by | time (s) | note |", "|---|---|---|---|---|---|"]
     lines += [f"| {name} | {m} | {r['outcome']} | {r.get('by', '')} | {r['time']:.1f} | "
               f"{r['note']} |" for name, m, r in per_task]
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text("\n".join(lines) + "\n")
-    print("\n".join(lines[:len(rows) + 2]))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":
