@@ -54,10 +54,12 @@ class StructuredNLP:
         self.w = w
         constraints, residuals = [], []
         for block in blocks:
-            c, r = block.function.map(block.instances)(self._gather(w, block),
-                                                       ca.DM(block.parameters))
-            constraints.append(ca.vec(c))
-            residuals.append(ca.vec(r))
+            # rows and residuals as two functions: the cost then evaluates only what its
+            # residuals need (not, say, an RK4 step's inverse dynamics)
+            rows, residual = _split(block.function)
+            v, p = self._gather(w, block), ca.DM(block.parameters)
+            constraints.append(ca.vec(rows.map(block.instances)(v, p)))
+            residuals.append(ca.vec(residual.map(block.instances)(v, p)))
         placed = np.concatenate([b.rows.T.ravel() for b in blocks])
         self.n_g = len(placed)
         if not np.array_equal(np.sort(placed), np.arange(self.n_g)):
@@ -81,8 +83,8 @@ class StructuredNLP:
         """
         w, p = self.w, ca.MX.sym("p", 0)
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
-        jac_parts, hess_parts = [], []
-        jac_sparsities, hess_sparsities = [], []
+        jac_parts, hess_parts, grad_parts = [], [], []
+        jac_sparsities, hess_sparsities, grad_sparsities = [], [], []
         for block in self.blocks:
             f = block.function
             symbol = ca.MX if f.is_a("MXFunction") else ca.SX
@@ -107,13 +109,22 @@ class StructuredNLP:
             hr, hc = hess.sparsity().get_triplet()
             hr, hc = np.asarray(hr, int), np.asarray(hc, int)
             hess_sparsities.append((block.variables[hr, :], block.variables[hc, :]))
+            gradient = ca.jacobian(ca.sumsqr(r), v).T  # sparse: the residuals' variables
+            grad_values = ca.Function("block_gradient", [v, q], [gradient.nz[:]]).map(count)(
+                self._gather(w, block), ca.DM(block.parameters))
+            gr, _ = gradient.sparsity().get_triplet()
+            gr = np.asarray(gr, int)
+            grad_sparsities.append((block.variables[gr, :], np.zeros((len(gr), count), int)))
             jac_parts.append(ca.vec(jac_values))
             hess_parts.append(ca.vec(hess_values))
+            grad_parts.append(ca.vec(grad_values))
         jac = self._assemble(jac_parts, jac_sparsities, (self.n_g, self.n_w))
         upper = solver == "ipopt"
         hess = self._assemble(hess_parts, hess_sparsities, (self.n_w, self.n_w), upper=upper)
         if upper:
+            grad = self._assemble(grad_parts, grad_sparsities, (self.n_w, 1))
             return {"jac_g": ca.Function("polish_jac_g", [w, p], [self.g, jac]),
+                    "grad_f": ca.Function("polish_grad_f", [w, p], [self.f, ca.densify(grad)]),
                     "hess_lag": ca.Function("polish_hess_lag", [w, p, lam_f, lam_g], [hess])}
         if solver == "sqpmethod":
             return {"cache": {
@@ -141,3 +152,12 @@ class StructuredNLP:
         assembly = ca.DM(ca.Sparsity.triplet(pattern.nnz(), values.numel(), mapping.tolist(),
                                              source.tolist()), 1.0)
         return ca.MX(pattern, ca.mtimes(assembly, values))
+
+
+def _split(function: ca.Function) -> tuple[ca.Function, ca.Function]:
+    """A block function ``(v, p) -> (c, r)`` as ``(v, p) -> c`` and ``(v, p) -> r``."""
+    symbol = ca.MX if function.is_a("MXFunction") else ca.SX
+    v, p = symbol.sym("v", function.size1_in(0)), symbol.sym("p", function.size1_in(1))
+    c, r = function(v, p)
+    return (ca.Function(f"{function.name()}_rows", [v, p], [c]),
+            ca.Function(f"{function.name()}_residuals", [v, p], [r]))

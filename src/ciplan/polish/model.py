@@ -23,6 +23,7 @@ pitch ±π/2, far from any walking motion. The tests compare every function with
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -59,6 +60,13 @@ def _axis_rotation(axis: np.ndarray, angle):
     """Rodrigues' rotation about a unit axis (constant) by a symbolic angle."""
     k = ca.DM([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
     return ca.DM.eye(3) + ca.sin(angle) * k + (1 - ca.cos(angle)) * (k @ k)
+
+
+def _robot_name(robot) -> str:
+    """The name of `robot` as :func:`full_robot` takes it (a plan's entry: its "name")."""
+    if isinstance(robot, dict):
+        return str(robot.get("name", "robot"))
+    return Path(str(robot)).stem
 
 
 @dataclass
@@ -131,7 +139,7 @@ def full_robot(robot) -> FullRobot:
         feet_offset.append(np.array(frame.placement.rotation) @ centre
                            + np.array(frame.placement.translation))
     return FullRobot(
-        name=robot, joint_names=list(models.joint_names), parent=parent,
+        name=_robot_name(robot), joint_names=list(models.joint_names), parent=parent,
         placement_rotation=rot, placement_translation=trans, axis=axis,
         body_mass=[float(model.inertias[b].mass) for b in bodies],
         body_com=[np.array(model.inertias[b].lever) for b in bodies],

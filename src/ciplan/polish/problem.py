@@ -83,6 +83,12 @@ class PolishSettings:
             the KKT solves of the default goal, to the same solution (docs/polish.md).
         expand: evaluate the problem as one CasADi SX graph (faster evaluation, slower to
             build).
+        compiler: C compiler command for the inverse dynamics' Jacobian and Hessian,
+            compiled once per robot (about a minute) and cached on disk; "" evaluates them
+            with CasADi's interpreter (as does a missing compiler, with a warning). Compiled,
+            they evaluate 8-10 × faster (docs/polish.md).
+        compiled_cache: directory of the compiled libraries ("": the user's cache,
+            ``$XDG_CACHE_HOME/ciplan/compiled`` or ``~/.cache/ciplan/compiled``).
     """
 
     swing_clearance: float = 0.05
@@ -106,6 +112,8 @@ class PolishSettings:
     hessian: str = "exact"
     linear_solver_ordering: str = "metis"
     expand: bool = False
+    compiler: str = "cc"
+    compiled_cache: str = ""
 
     def to_dict(self) -> dict:
         from dataclasses import asdict
@@ -304,7 +312,8 @@ class PolishProblem:
                             layout.torque(steps // m), layout.force(steps // m),
                             layout.acceleration(steps)]),
             np.zeros((0, n * m)), layout.step_rows(steps),
-            rk4_step_derivatives(symbolic, dt / m, accel_weight))
+            rk4_step_derivatives(symbolic, dt / m, accel_weight, inverse_dynamics_derivatives(
+                symbolic, settings.compiler, settings.compiled_cache or None)))
         node_parameters, input_parameters = self._parameters(terrain)
         node = Block(node_function(symbolic, settings, terrain), layout.state(m * nodes),
                      node_parameters, layout.node_rows(nodes))
@@ -493,7 +502,26 @@ def _with_residual(step: ca.Function, accel_weight: float) -> ca.Function:
     return ca.Function("rk4_step_block", [v, p], [rows, accel_weight * v[96:]])
 
 
-def rk4_step_derivatives(symbolic: SymbolicRobot, h: float, accel_weight: float):
+def inverse_dynamics_derivatives(symbolic: SymbolicRobot, compiler: str = "",
+                                 cache_directory=None) -> tuple[ca.Function, ca.Function]:
+    """``id_jacobian(u) -> ∂ID/∂u`` and ``id_hessian(u, λ) -> ∇²_u(λᵀ ID)`` of the inverse
+    dynamics in their arguments ``u = (q, q̇, q̈, f)`` (66); compiled by `compiler` and cached
+    (:mod:`ciplan.polish.compiled`) unless it is "" or compiling fails."""
+    u, lam_s = ca.SX.sym("u", 66), ca.SX.sym("lam", 18)
+    dynamics = symbolic.inverse_dynamics(u[:18], u[18:36], u[36:54], ca.reshape(u[54:], 3, 4))
+    functions = [ca.Function("id_jacobian", [u], [ca.jacobian(dynamics, u)]),
+                 ca.Function("id_hessian", [u, lam_s],
+                             [ca.hessian(ca.dot(lam_s, dynamics), u)[0]])]
+    if compiler:
+        from ciplan.polish.compiled import compiled_functions
+
+        name = f"polish_inverse_dynamics_{symbolic.robot.name}"
+        functions = compiled_functions(functions, name, compiler, cache_directory) or functions
+    return functions[0], functions[1]
+
+
+def rk4_step_derivatives(symbolic: SymbolicRobot, h: float, accel_weight: float,
+                         inverse_dynamics: tuple[ca.Function, ca.Function] | None = None):
     """The step block's Jacobian and Hessian by the chain rule through its four stages.
 
     The block's rows are linear in its variables ``v`` (168) except for the four inverse
@@ -503,11 +531,7 @@ def rk4_step_derivatives(symbolic: SymbolicRobot, h: float, accel_weight: float)
     differentiated in their 66 arguments instead of the block's 168 variables (measured: half
     the operations of differentiating the block as a whole, docs/polish.md).
     """
-    u, lam_s = ca.SX.sym("u", 66), ca.SX.sym("lam", 18)
-    dynamics = symbolic.inverse_dynamics(u[:18], u[18:36], u[36:54], ca.reshape(u[54:], 3, 4))
-    id_jacobian = ca.Function("id_jacobian", [u], [ca.jacobian(dynamics, u)])
-    id_hessian = ca.Function("id_hessian", [u, lam_s],
-                             [ca.hessian(ca.dot(lam_s, dynamics), u)[0]])
+    id_jacobian, id_hessian = inverse_dynamics or inverse_dynamics_derivatives(symbolic)
 
     def derivatives(v, p, sigma, lam):
         q, qd, force, accel = v[:18], v[18:36], v[84:96], v[96:]
