@@ -6,7 +6,8 @@
 For each goal of benchmarks/goals.toml: plan (MD → MR), polish, verify both, track both in
 MuJoCo. Prints a Markdown table (and writes it to FILE row by row): polish status,
 iterations, wall and CPU time (one thread; the CPU time is the one that does not depend on
-the other jobs of a shared machine), verifier verdict of
+the other jobs of a shared machine), the C compiler's CPU time when the polish compiled the
+robot's derivatives (once per robot, then cached: 0), verifier verdict of
 the polished plan, and for each plan the tracking verdict, largest CoM tracking error,
 time in torque saturation and the lowest mid-swing foot height in the simulation. With
 ``--variants``, each goal's SRB plan is polished once per variant (PolishSettings fields
@@ -82,8 +83,10 @@ def rows(goal: dict, plans_dir: Path | None, variants: list[str]):
         label = goal["name"] if variant == "default" else f"{goal['name']} ({variant})"
         settings = replace(PolishSettings(), **parse_variant(variant))
         started, started_cpu = time.perf_counter(), time.process_time()
+        started_children = os.times().children_user + os.times().children_system
         polished = polish_plan(srb, settings)
         polish_time, polish_cpu = time.perf_counter() - started, time.process_time() - started_cpu
+        compile_cpu = os.times().children_user + os.times().children_system - started_children
         if plans_dir:
             stem = label.replace(" ", "_").replace("(", "").replace(")", "").replace(",", "_")
             srb.save(plans_dir / f"{goal['name']}_srb.npz")
@@ -91,7 +94,8 @@ def rows(goal: dict, plans_dir: Path | None, variants: list[str]):
         verdict = verify(polished)
         out = {"goal": label, "polish_status": polished.stages[-1]["return_status"],
                "iterations": polished.stages[-1]["iterations"], "polish_s": polish_time,
-               "polish_cpu_s": polish_cpu, "polished_verified": verdict.passed,
+               "polish_cpu_s": polish_cpu, "compile_cpu_s": compile_cpu,
+               "polished_verified": verdict.passed,
                "failed": ", ".join(c.name for c in verdict.failed())}
         out |= {f"srb_{key}": value for key, value in srb_tracking.items()}
         out |= {f"polished_{key}": value for key, value in track(polished).items()}
@@ -110,9 +114,9 @@ def main() -> None:
     if args.plans_dir:
         args.plans_dir.mkdir(parents=True, exist_ok=True)
     goals = {g["name"]: g for g in load_goals(GOALS)[0]}
-    header = ("| goal | polish | iter | polish s | polish CPU s | verified | SRB tracked | "
-              "SRB CoM err m | SRB sat ms | SRB mid-swing m | pol. tracked | pol. CoM err m | "
-              "pol. sat ms | pol. mid-swing m |\n|" + "---|" * 14)
+    header = ("| goal | polish | iter | polish s | polish CPU s | compile CPU s | verified | "
+              "SRB tracked | SRB CoM err m | SRB sat ms | SRB mid-swing m | pol. tracked | "
+              "pol. CoM err m | pol. sat ms | pol. mid-swing m |\n|" + "---|" * 15)
     stamp = (f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC · {platform.node()} · "
              f"{os.cpu_count()} cores · load average {os.getloadavg()[0]:.1f} at the start · "
              f"Python {platform.python_version()} · CasADi {casadi.__version__} · "
@@ -125,7 +129,7 @@ def main() -> None:
     for r in (r for name in args.goals for r in rows(goals[name], args.plans_dir,
                                                       args.variants)):
         line = (f"| {r['goal']} | {r['polish_status']} | {r['iterations']} | "
-                f"{r['polish_s']:.0f} | {r['polish_cpu_s']:.0f} | "
+                f"{r['polish_s']:.0f} | {r['polish_cpu_s']:.0f} | {r['compile_cpu_s']:.0f} | "
                 f"{r['polished_verified']} {r['failed']} | "
                 f"{r['srb_tracked']} | {r['srb_com_error']:.3f} | {r['srb_saturation_ms']:.0f} | "
                 f"{r['srb_mid_swing_m']:.3f} | {r['polished_tracked']} | "

@@ -107,6 +107,34 @@ def test_rk4_step_derivatives_equal_casadi_ad():
                                    atol=1e-12 * float(ca.norm_inf(expected)))
 
 
+@pytest.mark.slow
+def test_compiled_rk4_step_derivatives_equal_the_interpreted_ones():
+    """The step block's derivatives with the compiled inverse dynamics (compiling takes about
+    a minute the first time) equal those with CasADi's interpreter."""
+    import shutil
+
+    import casadi as ca
+
+    from ciplan.polish.problem import inverse_dynamics_derivatives, rk4_step_derivatives
+
+    if shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    symbolic = SymbolicRobot(full_robot("anymal_c"))
+    compiled = inverse_dynamics_derivatives(symbolic, "cc")
+    assert all(f.is_a("External") for f in compiled)
+    v, p, sigma, lam = (ca.SX.sym(name, size) for name, size in
+                        (("v", 168), ("p", 0), ("sigma", 1), ("lam", 108)))
+    outputs = []
+    for functions in (None, compiled):
+        outputs.append(ca.Function("d", [v, sigma, lam], list(rk4_step_derivatives(
+            symbolic, 0.01, 0.005, functions)(v, p, sigma, lam))))
+    rng = np.random.default_rng(4)
+    point = (0.3 * rng.normal(size=168), 0.7, rng.normal(size=108))
+    for expected, mine in zip(outputs[0](*point), outputs[1](*point)):
+        np.testing.assert_allclose(np.array(mine), np.array(expected),
+                                   atol=1e-12 * float(ca.norm_inf(expected)))
+
+
 @pytest.fixture(scope="module")
 def polished_standing():
     return polish_plan(standing_plan("anymal_c", horizon=0.4, dt=0.04))
@@ -223,6 +251,19 @@ def test_default_plan_polished_unloads_its_feet_before_lift_off(default_plans):
     forces = polished.foot_force[:-1][liftoff][:, 2]
     # 1e-4 N: IPOPT's default constraint violation tolerance (measured: 1e-6 N under the bound)
     assert np.all(forces <= bound + 1e-4), f"{forces.max():.1f} N against {bound:.1f} N"
+
+
+@pytest.mark.slow
+def test_default_plan_polished_forces_lie_in_the_friction_cone(default_plans):
+    """Every stance force within ``friction_margin`` of the (round) friction cone: the
+    four-faced pyramid the polish had before put 28 % of them outside it."""
+    from ciplan.polish import PolishSettings
+
+    _, polished = default_plans
+    forces = polished.foot_force  # flat ground: the contact frame is the world's
+    tangential = np.hypot(forces[..., 0], forces[..., 1])
+    bound = PolishSettings().friction_margin * polished.robot["mu"] * forces[..., 2]
+    assert np.all(tangential <= bound + 1e-4), f"{(tangential - bound).max():.2e} N over"
 
 
 @pytest.fixture(scope="module")

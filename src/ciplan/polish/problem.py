@@ -15,7 +15,8 @@ Transcription (multiple shooting on the plan's grid, N intervals of length dt):
   every function stays small, sparse and cheap to differentiate (:mod:`ciplan.polish.blocks`).
 
 Constraints (the paper's Sec. V-C list, plus limits): forces zero in swing; in stance the
-friction pyramid of the terrain's contact frame and a non-negative normal force, on the last
+friction cone of the terrain's contact frame (an inscribed octagon of ``friction_margin``
+times it) and a non-negative normal force, on the last
 stance interval before a lift-off at most ``liftoff_force_fraction`` of the weight; a stance
 foot on the terrain (gap zero) at every node of its stance, within ``foothold_tolerance``
 of its foothold along the terrain, and at rest at the end of every stance interval (where the
@@ -62,6 +63,12 @@ class PolishSettings:
             interval before and swing it at 2-3 m/s the interval after; in MuJoCo the foot
             leaves the ground a little late, its leg swings while still loaded, and its
             joint feedback saturated the drives (docs/polish.md).
+        friction_faces, friction_margin: stance forces lie in the regular polygon of
+            ``friction_faces`` faces inscribed in the friction cone of ``friction_margin``
+            times the robot's friction coefficient μ. The four-faced pyramid
+            ``|f_t1|, |f_t2| ≤ μ f_N`` the polish had before (``friction_faces = 4``,
+            ``friction_margin = √2``) reaches √2 μ at its corners, and polished plans used
+            them (29 % of the default goal's stance forces outside the cone, docs/polish.md).
         torque_margin: joint torques are bounded by this fraction of the URDF effort limits.
         velocity_margin: joint velocities by this fraction of the URDF velocity limits.
         w_com, w_orientation: tracking of the SRB plan's CoM (1/m²) and Euler angles (1/rad²).
@@ -74,6 +81,9 @@ class PolishSettings:
             (generalized velocities, s²/m², s²/rad²) it keeps the Gauss-Newton Hessian
             positive definite.
         max_iterations: IPOPT iterations.
+        barrier_strategy: IPOPT's update of the barrier parameter (``mu_strategy``):
+            "adaptive" or "monotone" (IPOPT's default). Measured on the default goal:
+            adaptive 46 iterations, 29 s CPU; monotone 62, 45 s (docs/polish.md).
         tolerance: IPOPT's convergence tolerance.
         solver: "ipopt" (interior point, MUMPS on the whole KKT system) or "fatrop"
             (interior point, Riccati recursion over the stages), see docs/polish.md.
@@ -95,6 +105,8 @@ class PolishSettings:
     rk4_substeps: int = 4
     foothold_tolerance: float = 0.01
     liftoff_force_fraction: float = 0.1
+    friction_faces: int = 8
+    friction_margin: float = 0.8
     torque_margin: float = 0.8
     velocity_margin: float = 0.9
     w_com: float = 100.0
@@ -107,6 +119,7 @@ class PolishSettings:
     w_posture: float = 1e-2
     w_velocity: float = 1e-3
     max_iterations: int = 300
+    barrier_strategy: str = "adaptive"
     tolerance: float = 1e-6
     solver: str = "ipopt"
     hessian: str = "exact"
@@ -114,6 +127,12 @@ class PolishSettings:
     expand: bool = False
     compiler: str = "cc"
     compiled_cache: str = ""
+
+    def __post_init__(self):
+        if self.friction_faces < 3 or not self.friction_margin > 0:
+            raise ValueError("polish settings: friction_faces must be at least 3 and "
+                             f"friction_margin positive, got {self.friction_faces} and "
+                             f"{self.friction_margin}")
 
     def to_dict(self) -> dict:
         from dataclasses import asdict
@@ -182,14 +201,12 @@ class Solution:
 FOOT_ROWS = 6
 """Node rows per foot: gap, velocity along the contact frame (tangents, normal), tangential
 offset from the foothold (2)."""
-FRICTION_ROWS = 5
-"""Interval rows per foot: the four faces of the friction pyramid and the normal force."""
 NODE_PARAMETERS = 70
 """Parameters of a node: footholds (12), contact frames (36), CoM, Euler and joint
 references (18), its stance (4, 0/1)."""
 INPUT_PARAMETERS = 48
 """Parameters of an interval's inputs: contact frames (36), reference forces (12)."""
-NODE_ROWS, INPUT_ROWS, STEP_ROWS = 4 * FOOT_ROWS, 4 * FRICTION_ROWS, 36 + 72
+NODE_ROWS, STEP_ROWS = 4 * FOOT_ROWS, 36 + 72
 
 
 @dataclass(frozen=True)
@@ -208,6 +225,13 @@ class StageLayout:
     n: int
     m: int
     goal_rows: int
+    friction_rows: int
+    """Interval rows per foot: the friction polygon's faces and the normal force."""
+
+    @property
+    def input_row_count(self) -> int:
+        """Rows of an interval's inputs (four feet)."""
+        return 4 * self.friction_rows
 
     @property
     def width(self) -> int:
@@ -224,7 +248,7 @@ class StageLayout:
 
     def stage_rows(self) -> np.ndarray:
         """(N+1,) rows of each stage."""
-        rows = np.full(self.n + 1, 36 + self.step_path_rows + INPUT_ROWS + NODE_ROWS)
+        rows = np.full(self.n + 1, 36 + self.step_path_rows + self.input_row_count + NODE_ROWS)
         rows[0] -= NODE_ROWS
         rows[-1] = NODE_ROWS + self.goal_rows
         return rows
@@ -265,13 +289,13 @@ class StageLayout:
 
     def input_rows(self, k) -> np.ndarray:
         start = self._row_start()[np.asarray(k)] + 36 + self.step_path_rows
-        return start[None, :] + np.arange(INPUT_ROWS)[:, None]
+        return start[None, :] + np.arange(self.input_row_count)[:, None]
 
     def node_rows(self, j) -> np.ndarray:
         """(NODE_ROWS, len(j)) rows of node j (1..N)."""
         j = np.asarray(j)
         start = self._row_start()[j] + np.where(j < self.n, 36 + self.step_path_rows
-                                                + INPUT_ROWS, 0)
+                                                + self.input_row_count, 0)
         return start[None, :] + np.arange(NODE_ROWS)[:, None]
 
     def goal_row_indices(self) -> np.ndarray:
@@ -302,7 +326,7 @@ class PolishProblem:
         m = settings.rk4_substeps
         self.substeps = m
         goal_rows, goal_lower, goal_upper = final_function(symbolic, seed, goal, settings)
-        layout = StageLayout(n, m, len(goal_lower))
+        layout = StageLayout(n, m, len(goal_lower), settings.friction_faces + 1)
         self.layout = layout
         steps, intervals, nodes = np.arange(n * m), np.arange(n), np.arange(1, n + 1)
         accel_weight = np.sqrt(settings.w_acceleration / (4 * m))
@@ -361,12 +385,13 @@ class PolishProblem:
         foot[swing, 4:6], foot_hi[swing, 4:6] = -inf, inf
         stance = schedule.node_stance[1:]
         foot[stance, 4:6], foot_hi[stance, 4:6] = -s.foothold_tolerance, s.foothold_tolerance
-        friction = np.zeros((INPUT_ROWS, n))  # friction pyramid and pushing force ≥ 0
-        friction_hi = np.full((n, 4, FRICTION_ROWS), inf)
+        rows = s.friction_faces + 1
+        friction = np.zeros((4 * rows, n))  # friction polygon and pushing force ≥ 0
+        friction_hi = np.full((n, 4, rows), inf)
         liftoff = np.zeros((n, 4), bool)  # a stance interval followed by a swing interval
         liftoff[:-1] = schedule.stance[:-1] & ~schedule.stance[1:]
         weight = self.sym.robot.mass * 9.81
-        friction_hi[liftoff, FRICTION_ROWS - 1] = s.liftoff_force_fraction * weight
+        friction_hi[liftoff, rows - 1] = s.liftoff_force_fraction * weight
         return (foot.reshape(n, -1).T, foot_hi.reshape(n, -1).T, friction,
                 friction_hi.reshape(n, -1).T)
 
@@ -445,6 +470,9 @@ class PolishProblem:
         if s.linear_solver_ordering not in MUMPS_ORDERING:
             raise ValueError(f"unknown linear_solver_ordering {s.linear_solver_ordering!r}: "
                              f"use one of {sorted(MUMPS_ORDERING)}")
+        if s.barrier_strategy not in ("adaptive", "monotone"):
+            raise ValueError(f"unknown barrier_strategy {s.barrier_strategy!r}: use "
+                             "'adaptive' or 'monotone'")
         if s.solver == "ipopt":
             # MUMPS' pivot tolerance 1e-3 (IPOPT's default 1e-6): with the default, the
             # substeps' KKT systems were factored with wrong inertia (Hessian regularization
@@ -452,6 +480,7 @@ class PolishProblem:
             return {"expand": s.expand, "ipopt.print_level": 0, "print_time": False,
                     "ipopt.max_iter": s.max_iterations, "ipopt.tol": s.tolerance,
                     "ipopt.hessian_approximation": s.hessian, "ipopt.sb": "yes",
+                    "ipopt.mu_strategy": s.barrier_strategy,
                     "ipopt.mumps_pivtol": 1e-3, "ipopt.mumps_pivtolmax": 0.1,
                     "ipopt.mumps_pivot_order": MUMPS_ORDERING[s.linear_solver_ordering]}
         if s.solver == "fatrop":
@@ -616,19 +645,23 @@ def input_function(symbolic: SymbolicRobot, settings: PolishSettings, mu: float)
     """Friction rows and cost residuals of interval k's inputs ``v = (τ_k, f_k)`` (24).
 
     Parameters ``p`` (``INPUT_PARAMETERS``): the contact frames and the SRB plan's forces.
-    Rows, per foot: the four faces of the friction pyramid and the normal force
-    (``FRICTION_ROWS``).
+    Rows, per foot (``friction_rows``): the ``friction_faces`` faces of the regular polygon
+    inscribed in the friction cone of ``friction_margin · mu``, each ``≥ 0``, and the normal
+    force.
     """
     robot = symbolic.robot
     v, p = ca.SX.sym("v", 24), ca.SX.sym("p", INPUT_PARAMETERS)
     tau, force, frames, force_ref = v[:12], v[12:], p[:36], p[36:48]
     forces = ca.reshape(force, 3, 4)
     rows = []
+    faces = settings.friction_faces
+    radius = settings.friction_margin * mu * np.cos(np.pi / faces)  # per f_N
+    angles = 2 * np.pi * np.arange(faces) / faces
     for i in range(4):
         frame = ca.reshape(frames[9 * i:9 * i + 9], 3, 3).T
         local = frame @ forces[:, i]
-        rows += [mu * local[2] - local[0], mu * local[2] + local[0], mu * local[2] - local[1],
-                 mu * local[2] + local[1], local[2]]
+        rows += [radius * local[2] - np.cos(a) * local[0] - np.sin(a) * local[1]
+                 for a in angles] + [local[2]]
     s = settings
     residual = ca.vertcat(np.sqrt(s.w_torque) * tau / robot.effort_limit,
                           np.sqrt(s.w_force) * (force - force_ref) / (robot.mass * 9.81))
