@@ -253,19 +253,6 @@ def test_default_plan_polished_unloads_its_feet_before_lift_off(default_plans):
     assert np.all(forces <= bound + 1e-4), f"{forces.max():.1f} N against {bound:.1f} N"
 
 
-@pytest.mark.slow
-def test_default_plan_polished_forces_lie_in_the_friction_cone(default_plans):
-    """Every stance force within ``friction_margin`` of the (round) friction cone: the
-    four-faced pyramid the polish had before put 28 % of them outside it."""
-    from ciplan.polish import PolishSettings
-
-    _, polished = default_plans
-    forces = polished.foot_force  # flat ground: the contact frame is the world's
-    tangential = np.hypot(forces[..., 0], forces[..., 1])
-    bound = PolishSettings().friction_margin * polished.robot["mu"] * forces[..., 2]
-    assert np.all(tangential <= bound + 1e-4), f"{(tangential - bound).max():.2e} N over"
-
-
 @pytest.fixture(scope="module")
 def default_tracking(default_plans):
     """MuJoCo tracking reports of the default goal's SRB plan and of its polished plan."""

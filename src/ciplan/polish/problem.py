@@ -15,8 +15,8 @@ Transcription (multiple shooting on the plan's grid, N intervals of length dt):
   every function stays small, sparse and cheap to differentiate (:mod:`ciplan.polish.blocks`).
 
 Constraints (the paper's Sec. V-C list, plus limits): forces zero in swing; in stance the
-friction cone of the terrain's contact frame (an inscribed octagon of ``friction_margin``
-times it) and a non-negative normal force, on the last
+friction polygon of the terrain's contact frame (``friction_faces``, ``friction_margin``:
+by default the SRB planner's pyramid) and a non-negative normal force, on the last
 stance interval before a lift-off at most ``liftoff_force_fraction`` of the weight; a stance
 foot on the terrain (gap zero) at every node of its stance, within ``foothold_tolerance``
 of its foothold along the terrain, and at rest at the end of every stance interval (where the
@@ -65,10 +65,12 @@ class PolishSettings:
             joint feedback saturated the drives (docs/polish.md).
         friction_faces, friction_margin: stance forces lie in the regular polygon of
             ``friction_faces`` faces inscribed in the friction cone of ``friction_margin``
-            times the robot's friction coefficient μ. The four-faced pyramid
-            ``|f_t1|, |f_t2| ≤ μ f_N`` the polish had before (``friction_faces = 4``,
-            ``friction_margin = √2``) reaches √2 μ at its corners, and polished plans used
-            them (29 % of the default goal's stance forces outside the cone, docs/polish.md).
+            times the robot's friction coefficient μ. The default (4 faces, √2) is the
+            pyramid ``|f_t1|, |f_t2| ≤ μ f_N`` of the SRB planner and its verifier, which
+            reaches √2 μ at its corners: polished plans use them (29 % of the default goal's
+            stance forces are outside the round cone). The octagon inside 0.8 μ (8, 0.8) was
+            measured: 10 s faster in the median on nine 2 s ANYmal goals, no better tracked
+            in MuJoCo, and HyQ's forward goal did not converge with it (docs/polish.md).
         torque_margin: joint torques are bounded by this fraction of the URDF effort limits.
         velocity_margin: joint velocities by this fraction of the URDF velocity limits.
         w_com, w_orientation: tracking of the SRB plan's CoM (1/m²) and Euler angles (1/rad²).
@@ -105,8 +107,8 @@ class PolishSettings:
     rk4_substeps: int = 4
     foothold_tolerance: float = 0.01
     liftoff_force_fraction: float = 0.1
-    friction_faces: int = 8
-    friction_margin: float = 0.8
+    friction_faces: int = 4
+    friction_margin: float = 2 ** 0.5
     torque_margin: float = 0.8
     velocity_margin: float = 0.9
     w_com: float = 100.0
