@@ -107,10 +107,10 @@ def test_rk4_step_derivatives_equal_casadi_ad():
                                    atol=1e-12 * float(ca.norm_inf(expected)))
 
 
-@pytest.mark.slow
 def test_compiled_rk4_step_derivatives_equal_the_interpreted_ones():
-    """The step block's derivatives with the compiled inverse dynamics (compiling takes about
-    a minute the first time) equal those with CasADi's interpreter."""
+    """The step block's derivatives with the compiled inverse dynamics equal those with
+    CasADi's interpreter (compiling takes about a minute on a machine without the library in
+    its cache; the polishes of this module then reuse it)."""
     import shutil
 
     import casadi as ca
@@ -222,14 +222,14 @@ def test_version_1_plan_files_still_load(tmp_path):
 
 @pytest.fixture(scope="module")
 def default_plans():
-    """The default goal (1 m forward, 2 s): its SRB plan and that plan polished."""
+    """The default goal (1 m forward, 2 s): its SRB plan and that plan polished (in the
+    default suite: about a minute of CPU for both)."""
     import ciplan
 
     srb = ciplan.plan((1.0, 0.0, 0.0), progress=False)
     return srb, polish_plan(srb)
 
 
-@pytest.mark.slow
 def test_default_plan_polished_passes_the_full_robot_verifier(default_plans):
     _, polished = default_plans
     assert polished.stages[-1]["success"], polished.stages[-1]
@@ -237,7 +237,6 @@ def test_default_plan_polished_passes_the_full_robot_verifier(default_plans):
     assert report.passed, report.summary_line()
 
 
-@pytest.mark.slow
 def test_default_plan_polished_unloads_its_feet_before_lift_off(default_plans):
     """The normal force on a foot's last stance interval before a lift-off is at most
     ``liftoff_force_fraction`` of the weight (flat ground: the force's z component)."""
@@ -262,19 +261,35 @@ def default_tracking(default_plans):
     return simulate(srb), simulate(polished)
 
 
-@pytest.mark.slow
 def test_default_plan_polished_is_tracked(default_tracking):
     """The polished default plan tracked in MuJoCo (every check of the simulation)."""
     _, polished_report = default_tracking
     assert polished_report.success, polished_report.failed_checks
 
 
-@pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="the issue's targets, not all met: measured 0 ms of "
-                   "torque saturation but a CoM error of 0.031 m against half the SRB plan's "
+                   "torque saturation but a CoM error of 0.044 m against half the SRB plan's "
                    "0.057 m (docs/polish.md)")
 def test_default_plan_polished_meets_the_tracking_targets(default_tracking):
     """No torque saturation, and at most half the SRB plan's CoM tracking error."""
     srb_report, polished_report = default_tracking
     assert polished_report.saturation_time == 0.0
     assert polished_report.max_position_error <= 0.5 * srb_report.max_position_error
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot, goal", [
+    ("anymal_b", (1.0, 0.0, 0.0)), ("go1", (0.0, 0.0, 1.5708)), ("go1", (0.5, 0.0, 0.0)),
+    pytest.param("hyq", (1.0, 0.0, 0.0), marks=pytest.mark.xfail(
+        strict=True, reason="polished and verified, but not tracked in MuJoCo (measured; "
+                            "docs/polish.md)"))])
+def test_other_robots_polished_plans_are_verified_and_tracked(robot, goal):
+    """The other robots' 2 s goals of the benchmark suite, polished, verified and tracked."""
+    import ciplan
+    from ciplan.sim import simulate
+
+    polished = polish_plan(ciplan.plan(goal, robot=robot, progress=False))
+    report = verify(polished)
+    assert report.passed, report.summary_line()
+    tracking = simulate(polished)
+    assert tracking.success, tracking.failed_checks
