@@ -22,16 +22,25 @@ wall time of the whole plan (failed attempts of the retry policy included) and t
 CPU time it took, the verifier's verdict and where the plan came from; and the ratio
 baseline / candidate of the wall times. Wall times depend on the load of the machine; CPU
 times and iterations much less so.
+
+A change of code rather than of settings is measured with ``--baseline-tree DIR``: the
+baseline plans with the ciplan of ``DIR/src`` (e.g. an export of the main branch,
+``git archive main | tar -x -C DIR``), the candidate with this tree's, each plan (and its
+warm repeat) in a fresh process, so that a cold plan is a process's first plan for both.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import statistics
+import subprocess
+import sys
 import time
 from datetime import UTC, datetime
+from pathlib import Path
 
 import casadi
 
@@ -53,6 +62,9 @@ CANDIDATE: list[str] = []
 """The candidate's overrides when ``--set`` is not given: none (the current defaults)."""
 
 STAGES = ("MD prelim", "MD main", "MR relaxed", "MR fixed")
+
+ROOT = Path(__file__).resolve().parent.parent
+"""This tree (its ``src`` holds the candidate's ciplan with ``--baseline-tree``)."""
 
 
 def stage_group(stage: dict) -> str:
@@ -89,6 +101,27 @@ def run(spec: str, mode: str, settings: PlannerSettings, planner: Planner) -> di
         entry["converged"] &= bool(stage["success"]) or "preliminary" in stage["name"]
     return {"wall": wall, "cpu": cpu, "stages": stages, "status": plan.status,
             "start": plan.settings.get("start", "?"), "attempt": plan.settings.get("attempt", 0)}
+
+
+def run_in_process(tree: Path, spec: str, mode: str, overrides: list[str],
+                   warm: bool) -> list[dict]:
+    """``run`` in a fresh process with the ciplan of ``tree``/src and the settings overrides
+    (the plan, and its warm repeat with the same planner when ``warm``)."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tree / "src"), str(ROOT)]),
+           "PYTHONDONTWRITEBYTECODE": "1"}
+    command = [sys.executable, "-m", "benchmarks.speed", "--worker", spec, mode,
+               *(["--warm"] if warm else []), "--set", *overrides]
+    done = subprocess.run(command, env=env, cwd=ROOT, capture_output=True, text=True)
+    if done.returncode:
+        raise RuntimeError(f"the plan of {spec} ({mode}) with {tree} failed:\n{done.stderr}")
+    return json.loads(done.stdout.splitlines()[-1])
+
+
+def worker(spec: str, mode: str, overrides: list[str], warm: bool) -> None:
+    """Print the ``run`` results of a plan (and its warm repeat) as one JSON line."""
+    planner = Planner(progress=False)
+    settings = settings_from_overrides(overrides)
+    print(json.dumps([run(spec, mode, settings, planner) for _ in range(2 if warm else 1)]))
 
 
 def stage_cells(entry: dict | None) -> str:
@@ -167,8 +200,18 @@ def main() -> None:
     parser.add_argument("--warm", action="store_true",
                         help="also plan each goal a second time with the same planner "
                         "(its built problems reused)")
+    parser.add_argument("--baseline-tree", type=Path, metavar="DIR",
+                        help="the baseline plans with the ciplan of DIR/src, the candidate with "
+                        "this tree's, each plan in a fresh process (a change of code)")
+    parser.add_argument("--worker", nargs=2, metavar=("X,Y,YAW,T", "MODE"),
+                        help=argparse.SUPPRESS)
     parser.add_argument("--out", default="benchmarks/results/speed.md")
     args = parser.parse_args()
+    if args.worker:
+        worker(*args.worker, args.set, args.warm)
+        return
+    if args.baseline_tree is not None and not (args.baseline_tree / "src" / "ciplan").is_dir():
+        parser.error(f"--baseline-tree {args.baseline_tree}: no src/ciplan there")
     baseline = (settings_from_dict(BASELINE, "BASELINE") if args.baseline_set is None
                 else settings_from_overrides(args.baseline_set))
     configurations = {"baseline": baseline,
@@ -181,10 +224,17 @@ def main() -> None:
             order = ("baseline", "candidate") if index % 2 == 0 else ("candidate", "baseline")
             row = {"goal": spec}
             for name in order:
-                planner = Planner(progress=False)
                 runs = [name, name + "_warm"] if args.warm else [name]
+                if args.baseline_tree is not None:
+                    tree = args.baseline_tree if name == "baseline" else ROOT
+                    overrides = (args.baseline_set or []) if name == "baseline" else args.set
+                    row.update(zip(runs, run_in_process(tree.resolve(), spec, mode, overrides,
+                                                        args.warm)))
+                else:
+                    planner = Planner(progress=False)
+                    for key in runs:
+                        row[key] = run(spec, mode, configurations[name], planner)
                 for key in runs:
-                    row[key] = run(spec, mode, configurations[name], planner)
                     print(f"{spec:>16} {mode:8} {key:14} {row[key]['wall']:7.2f} s  CPU "
                           f"{row[key]['cpu']:6.2f} s  {verdict(row[key], mode)}  " + "  ".join(
                               f"{stage}: {entry['iterations']} it" for stage, entry in
@@ -204,8 +254,12 @@ def main() -> None:
         f"{(time.perf_counter() - started) / 60:.0f} min in all. The machine may be shared: wall "
         "times and ms per iteration grow with its load, the iterations do not, and the ratios "
         "little (baseline and candidate run back to back on each goal, the order alternating)."), "",
-        "Baseline: the defaults with "
-        + (str(BASELINE) if args.baseline_set is None else " ".join(args.baseline_set) or "nothing")
+        ("Baseline: the defaults with "
+         + (str(BASELINE) if args.baseline_set is None else " ".join(args.baseline_set) or "nothing")
+         if args.baseline_tree is None else
+         f"Baseline: the ciplan of {args.baseline_tree}"
+         + (f" with {' '.join(args.baseline_set)}" if args.baseline_set else "")
+         + ", candidate: this tree's, each plan (and its warm repeat) in a fresh process")
         + ". Candidate: the defaults"
         + (f" with {' '.join(args.set or CANDIDATE)}" if args.set or CANDIDATE else "")
         + ". A cold run builds its problems anew (a planner of its own); a warm run is the "

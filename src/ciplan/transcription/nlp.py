@@ -270,10 +270,38 @@ class NLPBuilder:
         self._options = opts
         self._variants = {}
         self._jacobian_structure = None
-        self._solver = ca.nlpsol("nlp", "ipopt", self._nlp, opts)
+        self._solver = (self._expanded_solver(opts) if expand
+                        else ca.nlpsol("nlp", "ipopt", self._nlp, opts))
         self._cost_function = ca.Function("costs", [w, p], [ca.vertcat(*self._costs.values())])
         self._g_function = ca.Function("g", [w, p], [g])
         return time.perf_counter() - start
+
+    def _expanded_solver(self, options: dict):
+        """The IPOPT solver of the NLP as SX graphs, with the derivatives IPOPT needs built
+        here (∇f, the constraint Jacobian, the upper triangle of the Lagrangian's Hessian),
+        the same graphs ``nlpsol`` with ``expand`` builds (241k instructions in the Hessian
+        of the fixed trot of 2 s either way) in about 0.9 of its time: ``nlpsol`` also builds
+        the functions it does not use here (benchmarks/results/speed_build.md)."""
+        nlp = ca.Function("nlp", [self._nlp["x"], self._nlp["p"]],
+                          [self._nlp["f"], self._nlp["g"]]).expand()
+        x, p = ca.SX.sym("x", self._offset), ca.SX.sym("p", nlp.size1_in(1))
+        f, g = nlp(x, p)
+        g = ca.reshape(g, self._g_size, 1)  # a column, also without constraints
+        lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", self._g_size)
+        hessian = ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), x)[0])
+        f_function = ca.Function("nlp_f", [x, p], [f], ["x", "p"], ["f"])
+        g_function = ca.Function("nlp_g", [x, p], [g], ["x", "p"], ["g"],
+                                 {"ad_weight": 1.0, "ad_weight_sp": 1.0})
+        derivatives = {
+            "grad_f": ca.Function("nlp_grad_f", [x, p], [f, ca.gradient(f, x)], ["x", "p"],
+                                  ["f", "grad_f_x"]),
+            "jac_g": g_function.factory("nlp_jac_g", ["x", "p"], ["g", "jac:g:x"]),
+            "hess_lag": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [hessian],
+                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])}
+        x_mx, p_mx = ca.MX.sym("x", self._offset), ca.MX.sym("p", nlp.size1_in(1))
+        problem = {"x": x_mx, "p": p_mx, "f": ca.densify(f_function(x_mx, p_mx)),
+                   "g": g_function(x_mx, p_mx)}  # f dense, also without costs
+        return ca.nlpsol("nlp", "ipopt", problem, {**options, "expand": False, **derivatives})
 
     def _variant(self, ipopt_overrides: dict, rows: np.ndarray | None):
         """The built solver with other IPOPT options and only constraint rows ``rows`` (None:
