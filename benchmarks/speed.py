@@ -109,7 +109,7 @@ def run_in_process(tree: Path, spec: str, mode: str, overrides: list[str],
     (the plan, and its warm repeat with the same planner when ``warm``)."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tree / "src"), str(ROOT)]),
            "PYTHONDONTWRITEBYTECODE": "1"}
-    command = [sys.executable, "-m", "benchmarks.speed", "--worker", spec, mode,
+    command = [sys.executable, "-m", "benchmarks.speed", f"--worker={spec}", "--modes", mode,
                *(["--warm"] if warm else []), "--set", *overrides]
     done = subprocess.run(command, env=env, cwd=ROOT, capture_output=True, text=True)
     if done.returncode:
@@ -203,12 +203,11 @@ def main() -> None:
     parser.add_argument("--baseline-tree", type=Path, metavar="DIR",
                         help="the baseline plans with the ciplan of DIR/src, the candidate with "
                         "this tree's, each plan in a fresh process (a change of code)")
-    parser.add_argument("--worker", nargs=2, metavar=("X,Y,YAW,T", "MODE"),
-                        help=argparse.SUPPRESS)
+    parser.add_argument("--worker", metavar="X,Y,YAW,T", help=argparse.SUPPRESS)
     parser.add_argument("--out", default="benchmarks/results/speed.md")
     args = parser.parse_args()
     if args.worker:
-        worker(*args.worker, args.set, args.warm)
+        worker(args.worker, args.modes[0], args.set, args.warm)
         return
     if args.baseline_tree is not None and not (args.baseline_tree / "src" / "ciplan").is_dir():
         parser.error(f"--baseline-tree {args.baseline_tree}: no src/ciplan there")
