@@ -59,6 +59,11 @@ OPTION_SETS: dict[str, dict] = {
         "jacobian_regularization_exponent": 0.5},
     "defaults, mu_init 1e-2": {"mu_init": 1e-2},
     "defaults, alpha_for_y min-dual-infeas": {"alpha_for_y": "min-dual-infeas"},
+    "defaults, fast_step_computation": {"fast_step_computation": "yes"},
+    "defaults, min_refinement_steps 0": {"min_refinement_steps": 0},
+    "defaults, barrier_tol_factor 100": {"barrier_tol_factor": 100.0},
+    "defaults, mu_linear_decrease_factor 0.1": {"mu_linear_decrease_factor": 0.1},
+    "defaults, mu_superlinear_decrease_power 1.8": {"mu_superlinear_decrease_power": 1.8},
 }
 """IPOPT overrides of each option set (on top of the defaults' options, which regularize
 the constraint rows with jacobian_regularization_value 1e-6 and perturb_always_cd)."""

@@ -123,3 +123,27 @@ def test_a_row_bound_that_crosses_the_variable_bound_stays_a_row():
     assert not stats.success
     assert stats.rows_as_bounds == 1  # the scaled row only
     assert stats.violations["gate"]["value"] > 0.1
+
+
+def test_built_derivatives_equal_casadis_own():
+    """The derivatives the builder hands IPOPT (∇f, the Jacobian in reverse mode, the upper
+    triangle of the Lagrangian's Hessian) have the values of those CasADi's nlpsol builds
+    itself, at random points, parameters and multipliers."""
+    builder = NLPBuilder()
+    x = builder.variable("x", 3, 2)
+    a = builder.parameter("a", 2, 1, [[0.5], [-1.0]])
+    builder.constraint("curve", ca.sin(x[0, :]) * x[1, :] + a[0] * x[2, :] ** 2, lb=-1.0, ub=1.0)
+    builder.constraint("link", x[:, 1] - ca.exp(x[:, 0] * a[1]), lb=0.0, ub=0.0)
+    builder.cost("effort", ca.sumsqr(x) + a[1] * ca.sum1(ca.cos(x[:, 1])))
+    builder.build()
+    reference = ca.nlpsol("reference", "ipopt", builder._nlp,
+                          {"expand": True, "print_time": False, "ipopt": {"print_level": 0}})
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        point = [rng.normal(size=6), rng.normal(size=2), rng.normal(size=1), rng.normal(size=5)]
+        for name in ("nlp_grad_f", "nlp_jac_g", "nlp_hess_l"):
+            ours, theirs = builder._solver.get_function(name), reference.get_function(name)
+            arguments = point[:ours.n_in()]
+            for mine, casadis in zip(ours.call(arguments), theirs.call(arguments)):
+                np.testing.assert_allclose(ca.densify(mine).full(), ca.densify(casadis).full(),
+                                           rtol=1e-12, atol=1e-12)

@@ -278,10 +278,9 @@ class NLPBuilder:
 
     def _expanded_solver(self, options: dict):
         """The IPOPT solver of the NLP as SX graphs, with the derivatives IPOPT needs built
-        here (∇f, the constraint Jacobian, the upper triangle of the Lagrangian's Hessian),
-        the same graphs ``nlpsol`` with ``expand`` builds (241k instructions in the Hessian
-        of the fixed trot of 2 s either way) in about 0.9 of its time: ``nlpsol`` also builds
-        the functions it does not use here (benchmarks/results/speed_build.md)."""
+        here: ∇f, the constraint Jacobian in reverse mode (the fixed trot of 2 s: 111k
+        instructions against 158k in forward mode, ``nlpsol``'s choice) and the upper
+        triangle of the Lagrangian's Hessian (docs/speed.md)."""
         nlp = ca.Function("nlp", [self._nlp["x"], self._nlp["p"]],
                           [self._nlp["f"], self._nlp["g"]]).expand()
         x, p = ca.SX.sym("x", self._offset), ca.SX.sym("p", nlp.size1_in(1))
