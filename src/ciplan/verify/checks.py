@@ -19,6 +19,7 @@ import math
 from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
+import casadi as ca
 import numpy as np
 
 from ciplan.errors import InputError, PlanFileError
@@ -396,33 +397,30 @@ def _min_feet_setting(plan) -> int:
     return int(refinement.get("min_feet_in_contact", RefinementSettings().min_feet_in_contact))
 
 
-def _rk4_step(f_map, x: np.ndarray, u: np.ndarray, dt: np.ndarray, substeps: int) -> np.ndarray:
-    """RK4 with the input held constant over each interval; x (36, M), u (24, M), dt (M,)."""
-    h = dt / substeps
-
-    def f(state):
-        return np.asarray(f_map(state, u))
-
+def _rk4_interval(f_ct, substeps: int):
+    """RK4 over one interval, ``substeps`` steps with the input held: (x (36), u (24), dt) →
+    x at the end, as one CasADi Function (so the rollout over all intervals is one call)."""
+    x, u, dt = ca.SX.sym("x", f_ct.size1_in(0)), ca.SX.sym("u", f_ct.size1_in(1)), ca.SX.sym("dt")
+    h, end = dt / substeps, x
     for _ in range(substeps):
-        k1 = f(x)
-        k2 = f(x + h / 2 * k1)
-        k3 = f(x + h / 2 * k2)
-        k4 = f(x + h * k3)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return x
+        k1 = f_ct(end, u)
+        k2 = f_ct(end + h / 2 * k1, u)
+        k3 = f_ct(end + h / 2 * k2, u)
+        k4 = f_ct(end + h * k3, u)
+        end = end + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("rk4_interval", [x, u, dt], [end])
 
 
 def _rk4_figures(checks: _Checks, model, states, inputs, dt, tol: Tolerances, info: dict):
     """Informative: RK4 re-integration, the forward-Euler discretization error (not judged)."""
     n, substeps = len(dt), int(tol.rk4_substeps)
-    rk4_next = _rk4_step(model.f_ct.map(n), states[:-1].T, inputs.T, dt, substeps).T
+    interval = _rk4_interval(model.f_ct, substeps)
+    rk4_next = np.asarray(interval.map(n)(states[:-1].T, inputs.T, dt[None, :])).T
     value, (k, entry) = _worst(np.abs(states[1:] - rk4_next))
     info["rk4_defect_max"] = value
     info["rk4_defect_where"] = checks.at_state_entry(k, entry)
-    x = states[0][:, None]
-    for k in range(n):
-        x = _rk4_step(model.f_ct, x, inputs[k][:, None], dt[k:k + 1], substeps)
-    info["rk4_rollout_final_base_position_drift_m"] = float(np.linalg.norm(x[:3, 0] - states[-1, :3]))
+    final = np.asarray(interval.mapaccum(n)(states[0], inputs.T, dt[None, :]))[:, -1]
+    info["rk4_rollout_final_base_position_drift_m"] = float(np.linalg.norm(final[:3] - states[-1, :3]))
     info["rk4_note"] = ("RK4 figures measure the forward-Euler discretization error of the "
                         f"plan ({substeps} substeps per interval, input held); "
                         "not a pass/fail check")
