@@ -1,9 +1,12 @@
 """NLPBuilder bookkeeping: offsets, sizes, values by name, and violations by name and time."""
 
+import os
+
 import casadi as ca
 import numpy as np
 import pytest
 
+from ciplan.transcription.derivative_cache import DerivativeCache
 from ciplan.transcription.nlp import NLPBuilder
 
 
@@ -147,3 +150,88 @@ def test_built_derivatives_equal_casadis_own():
             for mine, casadis in zip(ours.call(arguments), theirs.call(arguments)):
                 np.testing.assert_allclose(ca.densify(mine).full(), ca.densify(casadis).full(),
                                            rtol=1e-12, atol=1e-12)
+
+
+def _distance_problem(target: float, cache) -> NLPBuilder:
+    """min (x − target)² + (y − 2)² subject to x + y³/10 + 0.9·y ≤ 1 (a nonlinear row, so
+    that the Hessian carries its multiplier), built with its derivatives kept in the folder
+    ``cache`` ("": none)."""
+    builder = NLPBuilder()
+    x = builder.variable("x", 1)
+    y = builder.variable("y", 1)
+    builder.constraint("sum", x + y ** 3 / 10 + y * 0.9, lb=-np.inf, ub=1.0)
+    builder.cost("distance", (x - target) ** 2 + (y - 2) ** 2)
+    builder.build({"derivative_cache": str(cache)})
+    return builder
+
+
+def _solution(builder: NLPBuilder) -> list[float]:
+    values, stats, _ = builder.solve("s", {})
+    assert stats.success
+    return [values["x"][0, 0], values["y"][0, 0]]
+
+
+def test_a_later_build_reads_the_stored_derivatives(tmp_path, monkeypatch):
+    first = _distance_problem(3.0, tmp_path)
+    files = list(tmp_path.glob("*.casadi"))
+    assert len(files) == 1
+    expected = _solution(first)
+
+    def not_derived(*args):
+        raise AssertionError("derived again although stored")
+
+    monkeypatch.setattr(ca, "hessian", not_derived)
+    later = _distance_problem(3.0, tmp_path)
+    np.testing.assert_allclose(_solution(later), expected, atol=1e-8)
+    assert list(tmp_path.glob("*.casadi")) == files
+
+
+def test_another_problem_gets_its_own_file(tmp_path):
+    _distance_problem(3.0, tmp_path)
+    other = _distance_problem(-1.0, tmp_path)
+    assert len(list(tmp_path.glob("*.casadi"))) == 2
+    np.testing.assert_allclose(_solution(other), _solution(_distance_problem(-1.0, "")),
+                               atol=1e-8)
+
+
+@pytest.mark.parametrize("damage", ["garbage", "another problem's"])
+def test_an_unusable_stored_file_is_derived_again(tmp_path, damage):
+    """A torn or foreign file under the problem's name: the build derives the derivatives
+    again, solves right and stores a good file in its place."""
+    _distance_problem(3.0, tmp_path)
+    (path,) = tmp_path.glob("*.casadi")
+    if damage == "garbage":
+        path.write_bytes(b"not a CasADi file" * 100)
+    else:
+        foreign = NLPBuilder()
+        z = foreign.variable("z", 3)
+        foreign.constraint("c", ca.sum1(z ** 2), lb=0.0, ub=4.0)
+        foreign.cost("f", ca.sumsqr(z - 1))
+        foreign.build({"derivative_cache": str(tmp_path / "foreign")})
+        (foreign_file,) = (tmp_path / "foreign").glob("*.casadi")
+        path.write_bytes(foreign_file.read_bytes())
+    rebuilt = _distance_problem(3.0, tmp_path)
+    np.testing.assert_allclose(_solution(rebuilt), _solution(_distance_problem(3.0, "")),
+                               atol=1e-8)
+    assert DerivativeCache(tmp_path).load(path.stem, 2, 0, 1) is not None
+
+
+def test_an_unwritable_cache_folder_does_not_stop_the_build(tmp_path, caplog):
+    blocker = tmp_path / "a file"
+    blocker.write_text("")
+    builder = _distance_problem(3.0, blocker / "cache")
+    np.testing.assert_allclose(_solution(builder), _solution(_distance_problem(3.0, "")),
+                               atol=1e-8)
+    assert "cannot write" in caplog.text
+
+
+def test_the_least_recently_used_files_go_beyond_the_size_limit(tmp_path, monkeypatch):
+    import ciplan.transcription.derivative_cache as derivative_cache
+
+    _distance_problem(3.0, tmp_path)
+    (first,) = tmp_path.glob("*.casadi")
+    monkeypatch.setattr(derivative_cache, "MAX_BYTES", first.stat().st_size + 1)
+    os.utime(first, (1.0, 1.0))
+    _distance_problem(-1.0, tmp_path)
+    remaining = list(tmp_path.glob("*.casadi"))
+    assert len(remaining) == 1 and remaining[0] != first

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from ciplan.transcription.derivative_cache import DerivativeCache, problem_key
 from ciplan.transcription.row_bounds import JacobianStructure, RowBounds, row_bounds
 
 MAX_REDUCED_VARIANTS = 8
@@ -247,7 +248,9 @@ class NLPBuilder:
 
         ``options`` are nlpsol options, and ``row_bounds`` (default False): hand each
         constraint row that bounds a single free variable to IPOPT as that variable's bounds
-        (``row_bounds.py``); the reports still judge every row.
+        (``row_bounds.py``); the reports still judge every row; ``derivative_cache``: a
+        folder where the derivatives of an expanded problem are kept across processes
+        (``derivative_cache.py``; "" or absent: none).
         """
         start = time.perf_counter()
         w = ca.vertcat(*[ca.vec(s) for s in self._symbols])
@@ -257,6 +260,7 @@ class NLPBuilder:
         opts = {"expand": expand, "print_time": False, "ipopt": {"print_level": 0, "sb": "yes"}}
         options = dict(options or {})
         self._use_row_bounds = bool(options.pop("row_bounds", False))
+        cache_folder = options.pop("derivative_cache", "")
         for key, value in options.items():
             if key == "ipopt":
                 opts["ipopt"].update(value)
@@ -270,33 +274,41 @@ class NLPBuilder:
         self._options = opts
         self._variants = {}
         self._jacobian_structure = None
-        self._solver = (self._expanded_solver(opts) if expand
-                        else ca.nlpsol("nlp", "ipopt", self._nlp, opts))
+        self._solver = (self._expanded_solver(
+            opts, DerivativeCache(cache_folder) if cache_folder else None) if expand
+            else ca.nlpsol("nlp", "ipopt", self._nlp, opts))
         self._cost_function = ca.Function("costs", [w, p], [ca.vertcat(*self._costs.values())])
         self._g_function = ca.Function("g", [w, p], [g])
         return time.perf_counter() - start
 
-    def _expanded_solver(self, options: dict):
+    def _expanded_solver(self, options: dict, cache: DerivativeCache | None):
         """The IPOPT solver of the NLP as SX graphs, with the derivatives IPOPT needs built
         here: ∇f, the constraint Jacobian in reverse mode (the fixed trot of 2 s: 111k
         instructions against 158k in forward mode, ``nlpsol``'s choice) and the upper
-        triangle of the Lagrangian's Hessian (docs/speed.md)."""
+        triangle of the Lagrangian's Hessian (docs/speed.md); read from ``cache`` when it
+        holds them, else derived (and stored there)."""
         nlp = ca.Function("nlp", [self._nlp["x"], self._nlp["p"]],
                           [self._nlp["f"], self._nlp["g"]]).expand()
         x, p = ca.SX.sym("x", self._offset), ca.SX.sym("p", nlp.size1_in(1))
         f, g = nlp(x, p)
         g = ca.reshape(g, self._g_size, 1)  # a column, also without constraints
-        lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", self._g_size)
-        hessian = ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), x)[0])
         f_function = ca.Function("nlp_f", [x, p], [f], ["x", "p"], ["f"])
         g_function = ca.Function("nlp_g", [x, p], [g], ["x", "p"], ["g"],
                                  {"ad_weight": 1.0, "ad_weight_sp": 1.0})
-        derivatives = {
-            "grad_f": ca.Function("nlp_grad_f", [x, p], [f, ca.gradient(f, x)], ["x", "p"],
-                                  ["f", "grad_f_x"]),
-            "jac_g": g_function.factory("nlp_jac_g", ["x", "p"], ["g", "jac:g:x"]),
-            "hess_lag": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [hessian],
-                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])}
+        key = problem_key(**self._nlp) if cache is not None else ""
+        derivatives = (cache.load(key, self._offset, nlp.size1_in(1), self._g_size)
+                       if cache is not None else None)
+        if derivatives is None:
+            lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", self._g_size)
+            hessian = ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), x)[0])
+            derivatives = {
+                "grad_f": ca.Function("nlp_grad_f", [x, p], [f, ca.gradient(f, x)], ["x", "p"],
+                                      ["f", "grad_f_x"]),
+                "jac_g": g_function.factory("nlp_jac_g", ["x", "p"], ["g", "jac:g:x"]),
+                "hess_lag": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [hessian],
+                                        ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])}
+            if cache is not None:
+                cache.save(key, derivatives)
         x_mx, p_mx = ca.MX.sym("x", self._offset), ca.MX.sym("p", nlp.size1_in(1))
         problem = {"x": x_mx, "p": p_mx, "f": ca.densify(f_function(x_mx, p_mx)),
                    "g": g_function(x_mx, p_mx)}  # f dense, also without costs
