@@ -122,7 +122,7 @@ class SRBModel:
         foot_acceleration = u[L.foot_acceleration]
 
         rotation = rotation_matrix(theta)
-        inertia = ca.DM(robot.inertia_matrix)
+        inertia_world = rotation @ ca.DM(robot.inertia_matrix) @ rotation.T
         total_force = ca.SX.zeros(3)
         total_moment = ca.SX.zeros(3)
         for i in range(N_FEET):
@@ -132,13 +132,7 @@ class SRBModel:
             total_moment += ca.cross(r_i - c, f_i)
         gravity = ca.DM([0.0, 0.0, -robot.gravity])
         c_ddot = total_force / robot.mass + gravity
-        # I_W⁻¹ = R I_B⁻¹ Rᵀ (R is orthogonal): products with the constant I_B⁻¹ instead of a
-        # symbolic solve with I_W, the same ω̇ to rounding in about 40 % fewer instructions in
-        # the Hessian of the dynamics (2470 against 4080 per knot), which is most of the
-        # problems' derivatives (docs/speed.md)
-        body_omega = rotation.T @ omega  # ω × (R I_B Rᵀ ω) = R (ω_B × I_B ω_B), ω_B = Rᵀ ω
-        body_moment = rotation.T @ total_moment - ca.cross(body_omega, inertia @ body_omega)
-        omega_dot = rotation @ (ca.DM(np.linalg.inv(robot.inertia_matrix)) @ body_moment)
+        omega_dot = ca.solve(inertia_world, total_moment - ca.cross(omega, inertia_world @ omega))
         theta_dot = euler_rate_matrix(theta) @ omega
         return ca.vertcat(c_dot, theta_dot, c_ddot, omega_dot, foot_velocity, foot_acceleration)
 
