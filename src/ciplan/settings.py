@@ -243,9 +243,9 @@ class SolverSettings(BaseModel):
         "solves (perturb_always_cd, delta_c = 1e-6 * mu^0.25) instead of only those it finds "
         "singular; a step's perturbation, not a change of what a solution must satisfy: "
         "'fixed_modes' in MR's problem with fixed modes, 'always' in every problem, 'never'")
-    # Measured on the fixed trot (docs/speed.md): reading the derivatives 0.22-0.25 s of CPU
-    # against 0.53-0.65 s to derive them (2 s horizon, 23 MB), 0.58-0.65 against 1.1 s (4 s,
-    # 47 MB). Off by default: it writes tens of MB per problem into a folder of the user's.
+    # Measured on the fixed trot of 2 s (docs/speed.md): reading the derivatives 0.32-0.36 s
+    # of CPU against 0.64-0.87 s to derive them (34 MB). Off by default: it writes tens of MB
+    # per problem into a folder of the user's.
     derivative_cache: str = Field(
         "", description="folder where the derivatives IPOPT needs of each built problem are "
         "kept for later processes (named by a hash of the problem; a stale or unreadable "

@@ -1,9 +1,8 @@
 """IPOPT's derivatives of a built problem kept on disk, for later processes (opt-in).
 
 Deriving ∇f, the constraint Jacobian and the Lagrangian's Hessian as SX graphs is most of a
-build: measured 0.53–0.65 s of CPU for the fixed trot of 2 s and 1.1 s for 4 s; reading them
-back with CasADi's serialization 0.22–0.25 s and 0.58–0.65 s (files of 23 and 47 MB), see
-docs/speed.md. The file's name is a hash of the problem itself (the serialized MX graph of
+build: measured 0.64–0.87 s of CPU for the fixed trot of 2 s; reading them back with
+CasADi's serialization 0.32–0.36 s (a file of 34 MB), see docs/speed.md. The file's name is a hash of the problem itself (the serialized MX graph of
 f and g over the variables and parameters, and the CasADi version), so a changed problem,
 robot, grid or setting never reads another's derivatives; a file that cannot be read or
 does not fit the problem is removed and the derivatives are derived again. Writing a new

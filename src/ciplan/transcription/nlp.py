@@ -283,8 +283,8 @@ class NLPBuilder:
 
     def _expanded_solver(self, options: dict, cache: DerivativeCache | None):
         """The IPOPT solver of the NLP as SX graphs, with the derivatives IPOPT needs built
-        here: ∇f, the constraint Jacobian in reverse mode (the fixed trot of 2 s: 111k
-        instructions against 158k in forward mode, ``nlpsol``'s choice) and the upper
+        here: ∇f, the constraint Jacobian in reverse mode (the fixed trot of 2 s: 138k
+        instructions against 144k in forward mode, ``nlpsol``'s choice) and the upper
         triangle of the Lagrangian's Hessian (docs/speed.md); read from ``cache`` when it
         holds them, else derived (and stored there)."""
         nlp = ca.Function("nlp", [self._nlp["x"], self._nlp["p"]],
