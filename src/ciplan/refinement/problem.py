@@ -251,29 +251,28 @@ def short_swings(modes: np.ndarray, feet: np.ndarray, terrain: Terrain, robot,
     stands after step b, in b − a + 1 steps of ``dt`` s (the touch-down step moves it too).
     Within ``SWING_SPEED_SHARE`` of the foot speed limits (vertical v_z, horizontal v_h per
     axis, m/s) that takes at least ceil(rise / (v_z·dt)) + ceil(descent / (v_z·dt)) + 1 steps,
-    rise and descent being
-    to and from the highest terrain under the straight line between the two footholds (the
-    last step crosses that top), and ceil(max(|Δx|, |Δy|) / (v_h·dt)) steps. ``feet`` (N, 4, 3):
-    the foot positions after each step of the motion the schedule is read from, m.
+    rise and descent being to and from the highest terrain under the straight line between
+    the two footholds (the last step crosses that top), and ceil(max(|Δx|, |Δy|) / (v_h·dt))
+    steps. ``feet`` (N, 4, 3): the foot positions after each step of the motion the schedule
+    is read from, m.
     """
     n_steps = len(modes)
     found = []
     line = np.linspace(0.0, 1.0, 41)[:, None]
+    rise_per_step = SWING_SPEED_SHARE * robot.max_foot_vertical_velocity * dt
+    travel_per_step = SWING_SPEED_SHARE * robot.max_foot_velocity * dt
     for i in range(4):
-        swing = np.flatnonzero(np.diff(np.r_[1.0, modes[:, i], 1.0]) < 0)
-        ends = np.flatnonzero(np.diff(np.r_[1.0, modes[:, i], 1.0]) > 0)
-        for a, b in zip(swing, ends):
+        switches = np.diff(np.r_[1.0, modes[:, i], 1.0])
+        for a, b in zip(np.flatnonzero(switches < 0), np.flatnonzero(switches > 0)):
             if a == 0 or b >= n_steps:
                 continue
             lift, land = feet[a - 1, i, :2], feet[b, i, :2]
             path = lift + line * (land - lift)
             heights = terrain.height(path[:, 0], path[:, 1])
             top = heights.max()
-            rise_per_step = SWING_SPEED_SHARE * robot.max_foot_vertical_velocity * dt
             vertical = (math.ceil((top - heights[0]) / rise_per_step - 1e-9)
                         + math.ceil((top - heights[-1]) / rise_per_step - 1e-9) + 1)
-            horizontal = math.ceil(np.abs(land - lift).max()
-                                   / (SWING_SPEED_SHARE * robot.max_foot_velocity * dt) - 1e-9)
+            horizontal = math.ceil(np.abs(land - lift).max() / travel_per_step - 1e-9)
             missing = max(vertical, horizontal) - (b - a + 1)
             if missing > 0:
                 found.append((i, int(a), int(b), int(missing)))
@@ -384,20 +383,25 @@ def _carry_forces_by_stance_feet(X: np.ndarray, U: np.ndarray, modes: np.ndarray
     stance = modes > 0.5
     normal = np.einsum("kij,kij->ki", forces, frames[..., 2, :])
     carried = np.where(stance, np.clip(normal, 0.0, None), 0.0)
-    count = stance.sum(axis=1, keepdims=True)
-    share = np.where(carried.sum(axis=1, keepdims=True) > 0,
-                     carried / np.maximum(carried.sum(axis=1, keepdims=True), 1e-12),
-                     stance / np.maximum(count, 1))
+    carried_total = carried.sum(axis=1, keepdims=True)
+    share = np.where(carried_total > 0, carried / np.maximum(carried_total, 1e-12),
+                     stance / np.maximum(stance.sum(axis=1, keepdims=True), 1))
     shared = share[..., None] * forces.sum(axis=1, keepdims=True)
     local = np.einsum("kiab,kib->kia", frames, shared)  # (t1, t2, n) components
     local[..., 2] = np.clip(local[..., 2], 0.0, robot.max_normal_force)
     limit = robot.mu * local[..., 2]
     local[..., :2] = np.clip(local[..., :2], -limit[..., None], limit[..., None])
     U[rows] = np.einsum("kiab,kia->kib", frames, local).transpose(1, 2, 0)
-    ground = terrain.height(feet_after[..., 0], feet_after[..., 1])
+    _stand_stance_feet(X, modes, terrain)
+
+
+def _stand_stance_feet(X: np.ndarray, modes: np.ndarray, terrain: Terrain) -> None:
+    """Put each foot in stance on step k (modes (N, 4)) on the terrain at the end of the
+    step, X[:, k+1] (in place), where the gap condition (28) acts."""
     for i in range(4):
-        foot_z = LAYOUT.foot(i, LAYOUT.foot_position).start + 2
-        X[foot_z, 1:] = np.where(stance[:, i], ground[:, i], X[foot_z, 1:])
+        foot = LAYOUT.foot(i, LAYOUT.foot_position)
+        ground = terrain.height(X[foot.start, 1:], X[foot.start + 1, 1:])
+        X[foot.start + 2, 1:] = np.where(modes[:, i] > 0.5, ground, X[foot.start + 2, 1:])
 
 
 def _match_guess_to_modes(X: np.ndarray, U: np.ndarray, modes: np.ndarray, weight: float,
@@ -411,12 +415,8 @@ def _match_guess_to_modes(X: np.ndarray, U: np.ndarray, modes: np.ndarray, weigh
     """
     share = modes / np.maximum(modes.sum(axis=1, keepdims=True), 1.0)
     for i in range(4):
-        force_z = LAYOUT.foot(i, LAYOUT.foot_force).start + 2
-        U[force_z] = share[:, i] * weight
-        foot_z = LAYOUT.foot(i, LAYOUT.foot_position).start + 2
-        foot = LAYOUT.foot(i, LAYOUT.foot_position)
-        ground = terrain.height(X[foot.start, 1:], X[foot.start + 1, 1:])
-        X[foot_z, 1:] = np.where(modes[:, i] > 0.5, ground, X[foot_z, 1:])
+        U[LAYOUT.foot(i, LAYOUT.foot_force).start + 2] = share[:, i] * weight
+    _stand_stance_feet(X, modes, terrain)
 
 
 MAX_CUT_ROUNDS = 3
