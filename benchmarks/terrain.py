@@ -1,12 +1,18 @@
-"""Terrain suite: strict passes per terrain and method, who made the plan, median time.
+"""Terrain suite: strict passes per terrain and method, who made the plan, median time, and
+how many of the strict plans track in MuJoCo.
 
-    python -m benchmarks.terrain [--terrains block gap ...] [--methods pipeline trot]
-                                 [--tasks 3] [--out benchmarks/results/terrain.md]
+    python -m benchmarks.terrain [--suite benchmarks/terrain.toml] [--terrains block gap ...]
+                                 [--methods pipeline trot] [--tasks 3] [--simulate]
+                                 [--plans DIR] [--out benchmarks/results/terrain.md]
 
 Methods: ``pipeline`` (MD → MR, then the retry policy's fallback, MR from the periodic guess)
 and ``trot`` (MR with a fixed trot). A refused task (the planner's pre-check says no plan
 exists) counts as a refusal, never as a pass; every plan is judged by the verifier alone.
-Each solve is capped at ``--solve-limit`` s of wall time (IPOPT's max_wall_time).
+Each solve is capped at ``--solve-limit`` s of wall time (IPOPT's max_wall_time). A task's
+``terrain`` is a built-in name or a terrain TOML file relative to the suite file
+(``terrain_moderate.toml``: features a walking gait can cross, ``terrains/``). With
+``--simulate`` each strict plan is tracked on the full robot in MuJoCo on its terrain (the
+``sim`` extra), default simulation settings; ``--plans`` keeps every plan file.
 """
 
 from __future__ import annotations
@@ -26,11 +32,18 @@ from ciplan.settings import PlannerSettings
 SUITE = Path(__file__).with_name("terrain.toml")
 
 
-def run_task(task: dict, method: str, settings: PlannerSettings) -> dict:
+def task_terrain(task: dict, suite: Path) -> str:
+    """A task's terrain: a built-in name, or its TOML file resolved against the suite file."""
+    name = task["terrain"]
+    return str(suite.parent / name) if name.endswith(".toml") else name
+
+
+def run_task(task: dict, method: str, settings: PlannerSettings, suite: Path,
+             simulate: bool = False, plans: Path | None = None) -> dict:
     goal = make_goal(task["x"], task["y"], task.get("yaw"), horizon=task["horizon"])
     started = time.perf_counter()
     try:
-        plan = ciplan.plan(goal, terrain=task["terrain"], config=settings,
+        plan = ciplan.plan(goal, terrain=task_terrain(task, suite), config=settings,
                            gait="trot" if method == "trot" else "discover", progress=False)
     except CiplanError as error:
         return {"outcome": "refused", "time": time.perf_counter() - started,
@@ -38,20 +51,40 @@ def run_task(task: dict, method: str, settings: PlannerSettings) -> dict:
     verdict = ciplan.verify(plan)
     by = ("trot" if method == "trot" else
           "MD → MR" if plan.settings.get("start") == "discovery" else "fallback")
-    return {"outcome": "pass" if verdict.passed else "fail", "by": by,
-            "time": time.perf_counter() - started,
-            "note": "" if verdict.passed else verdict.summary_line()[:90]}
+    result = {"outcome": "pass" if verdict.passed else "fail", "by": by,
+              "time": time.perf_counter() - started,
+              "note": "" if verdict.passed else verdict.summary_line()[:90]}
+    if plans is not None:
+        plans.mkdir(parents=True, exist_ok=True)
+        plan.save(plans / f"{task['name']}_{method}.npz")
+    if simulate and verdict.passed:
+        result.update(track(plan))
+    return result
+
+
+def track(plan) -> dict:
+    """MuJoCo tracking of a strict plan: tracked or not, and why not (failed checks, the
+    first bodies other than the feet that touched the terrain)."""
+    from ciplan.sim import simulate
+
+    report = simulate(plan)
+    why = ", ".join(report.failed_checks + report.non_foot_contacts[:2])
+    return {"tracked": report.success, "track_note": "" if report.success else why[:90]}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--suite", type=Path, default=SUITE, help="task file (TOML)")
     parser.add_argument("--terrains", nargs="*")
     parser.add_argument("--methods", nargs="*", default=["pipeline", "trot"])
     parser.add_argument("--tasks", type=int, default=10, help="first N tasks of each terrain")
     parser.add_argument("--solve-limit", type=float, default=120.0)
+    parser.add_argument("--simulate", action="store_true",
+                        help="track every strict plan in MuJoCo (needs the sim extra)")
+    parser.add_argument("--plans", type=Path, help="folder to keep every plan file in")
     parser.add_argument("--out", default="benchmarks/results/terrain.md")
     args = parser.parse_args()
-    tasks = tomllib.loads(SUITE.read_text())["task"]
+    tasks = tomllib.loads(args.suite.read_text())["task"]
     settings = PlannerSettings.model_validate(
         {"solver": {"max_wall_time": args.solve_limit}})
     rows, per_task = [], []
@@ -62,12 +95,13 @@ def main() -> None:
         for method in args.methods:
             results = []
             for task in chosen:
-                result = run_task(task, method, settings)
+                result = run_task(task, method, settings, args.suite, args.simulate,
+                                  args.plans)
                 results.append(result)
                 per_task.append((task["name"], method, result))
                 print(f"{task['name']:<20} {method:<9} {result['outcome']:<8} "
-                      f"{result.get('by', ''):<9} {result['time']:6.1f} s  {result['note']}",
-                      flush=True)
+                      f"{result.get('by', ''):<9} {result['time']:6.1f} s  {result['note']}"
+                      f"{tracking_cell(result)}", flush=True)
             rows.append(summary_row(terrain, method, results))
             write(Path(args.out), rows, per_task, stamp, args)
     print("\n".join(table(rows)))
@@ -79,15 +113,24 @@ def summary_row(terrain: str, method: str, results: list[dict]) -> tuple:
             sum(r.get("by") == "MD → MR" for r in passes),
             sum(r.get("by") == "fallback" for r in passes),
             sum(r["outcome"] == "refused" for r in results),
-            statistics.median(r["time"] for r in results))
+            statistics.median(r["time"] for r in results),
+            (f"{sum(r['tracked'] for r in passes)}/{len(passes)}"
+             if any("tracked" in r for r in passes) else "—"))
+
+
+def tracking_cell(result: dict) -> str:
+    """The per-task MuJoCo verdict: '' when not simulated."""
+    if "tracked" not in result:
+        return ""
+    return "  tracked" if result["tracked"] else f"  not tracked: {result['track_note']}"
 
 
 def table(rows: list[tuple]) -> list[str]:
     header = ("| terrain | method | tasks | strict | by MD → MR | by fallback | refused | "
-              "median time (s) |")
-    return ([header, "|---|---|---|---|---|---|---|---|"]
-            + [f"| {t} | {m} | {n} | {p} | {md} | {fb} | {rf} | {tm:.1f} |"
-               for t, m, n, p, md, fb, rf, tm in rows])
+              "median time (s) | MuJoCo tracks |")
+    return ([header, "|---|---|---|---|---|---|---|---|---|"]
+            + [f"| {t} | {m} | {n} | {p} | {md} | {fb} | {rf} | {tm:.1f} | {tr} |"
+               for t, m, n, p, md, fb, rf, tm, tr in rows])
 
 
 def write(out: Path, rows: list[tuple], per_task: list, stamp: dict, args) -> None:
@@ -95,12 +138,13 @@ def write(out: Path, rows: list[tuple], per_task: list, stamp: dict, args) -> No
     what it finished)."""
     title = (f"{stamp['date_utc']} UTC · {stamp['cpu']} · {stamp['cores']} cores · Python "
              f"{stamp['python']} · CasADi {stamp['casadi']} · ciplan {stamp['ciplan']} "
-             f"({stamp['commit']}) · solve limit {args.solve_limit:g} s")
+             f"({stamp['commit']}) · solve limit {args.solve_limit:g} s · suite {args.suite.name}")
     lines = [title, ""]
     lines += table(rows)
-    lines += ["", "| task | method | outcome | by | time (s) | note |", "|---|---|---|---|---|---|"]
+    lines += ["", "| task | method | outcome | by | time (s) | note | MuJoCo |",
+              "|---|---|---|---|---|---|---|"]
     lines += [f"| {name} | {m} | {r['outcome']} | {r.get('by', '')} | {r['time']:.1f} | "
-              f"{r['note']} |" for name, m, r in per_task]
+              f"{r['note']} | {tracking_cell(r).strip()} |" for name, m, r in per_task]
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines) + "\n")
 
