@@ -49,8 +49,9 @@ def run_task(task: dict, method: str, settings: PlannerSettings, suite: Path,
         return {"outcome": "refused", "time": time.perf_counter() - started,
                 "note": str(error)[:90]}
     verdict = ciplan.verify(plan)
-    by = ("trot" if method == "trot" else
-          "MD → MR" if plan.settings.get("start") == "discovery" else "fallback")
+    start = plan.settings.get("start")
+    by = ("trot" if method == "trot" else "MD → MR" if start == "discovery"
+          else f"fallback ({start})")
     result = {"outcome": "pass" if verdict.passed else "fail", "by": by,
               "time": time.perf_counter() - started,
               "note": "" if verdict.passed else verdict.summary_line()[:90]}
@@ -111,7 +112,7 @@ def summary_row(terrain: str, method: str, results: list[dict]) -> tuple:
     passes = [r for r in results if r["outcome"] == "pass"]
     return (terrain, method, len(results), len(passes),
             sum(r.get("by") == "MD → MR" for r in passes),
-            sum(r.get("by") == "fallback" for r in passes),
+            sum(r.get("by", "").startswith("fallback") for r in passes),
             sum(r["outcome"] == "refused" for r in results),
             statistics.median(r["time"] for r in results),
             (f"{sum(r['tracked'] for r in passes)}/{len(passes)}"
