@@ -2,11 +2,12 @@
 how many of the strict plans track in MuJoCo.
 
     python -m benchmarks.terrain [--suite benchmarks/terrain.toml] [--terrains block gap ...]
-                                 [--methods pipeline trot] [--tasks 3] [--simulate]
-                                 [--plans DIR] [--out benchmarks/results/terrain.md]
+                                 [--names step_0.2m ...] [--methods pipeline trot]
+                                 [--tasks 3] [--config FILE] [--simulate] [--plans DIR]
+                                 [--out benchmarks/results/terrain.md]
 
-Methods: ``pipeline`` (MD → MR, then the retry policy's fallback, MR from the periodic guess)
-and ``trot`` (MR with a fixed trot). A refused task (the planner's pre-check says no plan
+Methods: ``pipeline`` (MD → MR, then the retry policy's fallbacks: MR from the periodic guess,
+off level ground the fixed trot) and ``trot`` (MR with a fixed trot). A refused task (the planner's pre-check says no plan
 exists) counts as a refusal, never as a pass; every plan is judged by the verifier alone.
 Each solve is capped at ``--solve-limit`` s of wall time (IPOPT's max_wall_time). A task's
 ``terrain`` is a built-in name or a terrain TOML file relative to the suite file
@@ -27,7 +28,7 @@ import ciplan
 from benchmarks.run import machine_stamp
 from ciplan.errors import CiplanError
 from ciplan.goal import make_goal
-from ciplan.settings import PlannerSettings
+from ciplan.settings import PlannerSettings, load_settings
 
 SUITE = Path(__file__).with_name("terrain.toml")
 
@@ -79,20 +80,25 @@ def main() -> None:
     parser.add_argument("--terrains", nargs="*")
     parser.add_argument("--methods", nargs="*", default=["pipeline", "trot"])
     parser.add_argument("--tasks", type=int, default=10, help="first N tasks of each terrain")
+    parser.add_argument("--names", nargs="*", help="only these tasks (by name)")
     parser.add_argument("--solve-limit", type=float, default=120.0)
     parser.add_argument("--simulate", action="store_true",
                         help="track every strict plan in MuJoCo (needs the sim extra)")
     parser.add_argument("--plans", type=Path, help="folder to keep every plan file in")
+    parser.add_argument("--config", help="planner settings TOML file (default: the defaults)")
     parser.add_argument("--out", default="benchmarks/results/terrain.md")
     args = parser.parse_args()
     tasks = tomllib.loads(args.suite.read_text())["task"]
-    settings = PlannerSettings.model_validate(
-        {"solver": {"max_wall_time": args.solve_limit}})
+    base = load_settings(args.config)
+    settings = base.model_copy(update={"solver": base.solver.model_copy(
+        update={"max_wall_time": args.solve_limit})})
     rows, per_task = [], []
     stamp = machine_stamp()
-    terrains = args.terrains or list(dict.fromkeys(t["terrain"] for t in tasks))
+    terrains = args.terrains or list(dict.fromkeys(
+        t["terrain"] for t in tasks if not args.names or t["name"] in args.names))
     for terrain in terrains:
-        chosen = [t for t in tasks if t["terrain"] == terrain][:args.tasks]
+        chosen = [t for t in tasks if t["terrain"] == terrain
+                  and (not args.names or t["name"] in args.names)][:args.tasks]
         for method in args.methods:
             results = []
             for task in chosen:
@@ -139,7 +145,8 @@ def write(out: Path, rows: list[tuple], per_task: list, stamp: dict, args) -> No
     what it finished)."""
     title = (f"{stamp['date_utc']} UTC · {stamp['cpu']} · {stamp['cores']} cores · Python "
              f"{stamp['python']} · CasADi {stamp['casadi']} · ciplan {stamp['ciplan']} "
-             f"({stamp['commit']}) · solve limit {args.solve_limit:g} s · suite {args.suite.name}")
+             f"({stamp['commit']}) · solve limit {args.solve_limit:g} s · suite {args.suite.name}"
+             + (f" · settings {args.config}" if args.config else ""))
     lines = [title, ""]
     lines += table(rows)
     lines += ["", "| task | method | outcome | by | time (s) | note | MuJoCo |",
