@@ -34,10 +34,17 @@ import numpy as np
 
 from ciplan.sim.model import RobotModels
 from ciplan.sim.settings import SimSettings
+from ciplan.sim.terrain import FootGround
+from ciplan.terrain import terrain_from_description
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 KNEE_MIN_BEND = 0.1
 """Least knee flexion (rad) the leg inverse kinematics may ask for."""
+PATH_SAMPLES = 24
+"""Points at which a foot's straight way to its target is checked against the terrain."""
+PATH_TOLERANCE = 0.003
+"""How far the terrain may come through a foot's way before it counts as in the way, m (a
+loaded foot sinks about 1 mm into MuJoCo's soft ground; the foot map is sampled every 5 mm)."""
 
 
 def euler_zyx_matrix(euler: np.ndarray) -> np.ndarray:
@@ -104,10 +111,15 @@ class PlanReference:
     Swing feet get ``swing_clearance · sin²(π s)`` added to their planned height, s the
     phase (0 → 1) of their swing in the plan's contact schedule: the planner's swing feet
     may skim the ground (its contact model only asks for z ≥ 0), which on the real robot
-    would drag the foot along the ground and leave it short of its foothold.
+    would drag the foot along the ground and leave it short of its foothold. With a
+    `ground` (:class:`~ciplan.sim.terrain.FootGround`), the bump is added over the higher of
+    the planned height and the height at which the foot *sphere* clears the terrain there:
+    the plan's foot is a point, which may pass 1 cm from a step edge that the 3 cm sphere
+    would hit. On level ground the two are the same.
     """
 
-    def __init__(self, plan, stance_threshold: float, swing_clearance: float = 0.0):
+    def __init__(self, plan, stance_threshold: float, swing_clearance: float = 0.0,
+                 ground=None):
         self.plan = plan
         self.t = plan.t - plan.t[0]
         self.end = float(self.t[-1])
@@ -115,6 +127,7 @@ class PlanReference:
         self.euler[:, 0] = np.unwrap(self.euler[:, 0])
         self.stance = plan.contact > stance_threshold
         self.clearance = float(swing_clearance)
+        self.ground = ground
         n = len(self.stance)
         self.swing_start = np.full((n, 4), np.nan)
         self.swing_end = np.full((n, 4), np.nan)
@@ -169,6 +182,9 @@ class PlanReference:
             duration = self.swing_end[k, swing] - self.swing_start[k, swing]
             phase = np.clip((t - self.swing_start[k, swing]) / duration, 0.0, 1.0)
             h = self.clearance
+            if self.ground is not None:
+                sphere_floor = self.ground.rest_height(feet[swing, :2]) - self.ground.radius
+                feet[swing, 2] = np.maximum(feet[swing, 2], sphere_floor)
             feet[swing, 2] += h * np.sin(np.pi * phase) ** 2
             feet_velocity[swing, 2] += h * np.pi / duration * np.sin(2 * np.pi * phase)
             feet_acceleration[swing, 2] += (2 * h * np.pi ** 2 / duration ** 2
@@ -286,14 +302,17 @@ class WholeBodyController:
     def __init__(self, plan, models: RobotModels, settings: SimSettings, mu: float):
         self.models = models
         self.settings = settings
+        self.ground = FootGround(terrain_from_description(plan.terrain), models.foot_radius,
+                                 plan.foot_position[..., :2])
         self.reference = PlanReference(plan, settings.stance_threshold,
-                                       settings.swing_clearance)
+                                       settings.swing_clearance, self.ground)
         self.kin = Kinematics(models)
         self.mu = mu * settings.friction_margin
         self.max_normal_force = float(plan.robot.get("max_normal_force", 1e4)) * 1.5
         self.foot_lift = np.array([0.0, 0.0, models.foot_radius])
         self.joint_ref = models.standing_q.copy()
         self.last_forces = np.zeros((4, 3))
+        self.lifting = np.zeros(4, bool)
         kp_st, kd_st = np.tile(settings.kp_stance, 4), np.tile(settings.kd_stance, 4)
         kp_sw, kd_sw = np.tile(settings.kp_swing, 4), np.tile(settings.kd_swing, 4)
         self._gains = (kp_st, kd_st, kp_sw, kd_sw)
@@ -340,19 +359,32 @@ class WholeBodyController:
         base = q[:3]
         base_velocity = rot @ v[:3]
 
-        # --- support feet: planned stance and touching (or about to)
+        # --- support feet: planned stance, touching (or about to), and not held off their
+        # foothold by the terrain (a foot caught on a step edge is not down where planned)
         planned = ref.stance
         touching = np.ones(4, bool) if in_contact is None else np.asarray(in_contact, bool)
-        near = feet[:, 2] - self.models.foot_radius < s.touchdown_height
-        stance = planned & (touching | near)
-        late = planned & ~stance
+        # the sphere's lowest point over the terrain right under it (not over where it would
+        # rest: next to a step edge that would count a foot still in the air beside the edge)
+        near = (feet[:, 2] - self.models.foot_radius - self.ground.height(feet[:, :2])
+                < s.touchdown_height)
+        targets = ref.feet + self.foot_lift
+        far = np.linalg.norm(targets[:, :2] - feet[:, :2], axis=1) > self.models.foot_radius
+        lifted = self._lift_over_terrain(feet, targets, far)
+        blocked = ~np.isnan(lifted[:, 0])
+        stance = planned & (touching | near) & ~blocked
+        late = planned & ~stance & ~blocked
 
         # --- inverse kinematics: stance legs on the reference base, swing on the measured
         base_ref, base_ref_velocity = self.base_reference(ref)
-        targets = ref.feet + self.foot_lift
-        targets[late, 2] -= s.touchdown_depth
-        ref.feet_velocity[late] = np.array([0.0, 0.0, -s.touchdown_speed])
+        # a late foot over its foothold descends below it; one still short of it goes on at
+        # the foothold's height first (descending on the way could catch a step edge)
+        descending = late & ~far
+        targets[descending, 2] -= s.touchdown_depth
+        ref.feet_velocity[descending] = np.array([0.0, 0.0, -s.touchdown_speed])
         ref.feet_acceleration[late] = 0.0
+        targets[blocked] = lifted[blocked]
+        ref.feet_velocity[blocked] = 0.0
+        ref.feet_acceleration[blocked] = 0.0
         joints = kin.leg_ik(base_ref, ref.rotation, targets, self.joint_ref, iterations=3,
                             legs=np.flatnonzero(stance))
         joints = kin.leg_ik(base, rot, targets, joints, iterations=3,
@@ -398,7 +430,11 @@ class WholeBodyController:
             leg_jacobians = [jac[leg][:, kin.leg_v[leg]] for leg in legs]
             leg_bias = [bias[3 * leg:3 * leg + 3] for leg in legs]
             leg_limits = [self.models.effort_limit[3 * leg:3 * leg + 3] for leg in legs]
-            forces[stance] = self._distribute(feet[stance] - com, force, moment, share,
+            # each foot's friction cone where the plan puts it: a foot that lands a little
+            # short of a foothold beyond a step edge rests on the edge, whose tilted normal
+            # would leave no vertical force in the cone, and slides onto the top anyway
+            frames = self.ground.contact_frames(ref.feet[stance, :2])
+            forces[stance] = self._distribute(feet[stance] - com, frames, force, moment, share,
                                               leg_jacobians, leg_bias, leg_limits)
         self.last_forces = forces
 
@@ -414,12 +450,49 @@ class WholeBodyController:
             "forces": forces, "feet_target": targets, "stance": stance, "planned_stance": planned, "reference": ref,
         }
 
-    def _distribute(self, arms, force, moment, plan_forces, jacobians, bias,
+    def _lift_over_terrain(self, feet: np.ndarray, targets: np.ndarray,
+                           far: np.ndarray) -> np.ndarray:
+        """Targets (4, 3) that take feet over terrain in their way; NaN rows: the way is clear.
+
+        A foot's way is the straight segment from its sphere centre (``feet``) to its target,
+        the target raised to where the sphere rests on the terrain there. When the terrain
+        comes through that segment by more than ``PATH_TOLERANCE`` (a foot lagging behind its
+        swing, or landing short, against a step edge), the foot is sent up to
+        ``obstacle_clearance`` above the highest resting height along the segment, moving
+        toward its target only as far as the terrain stays below the foot's height, until it
+        is half that clearance above that height. Only feet ``far`` from their target are
+        lifted (within a foot radius the sphere is over its foothold already, e.g. on the
+        edge of a foothold just beyond a step edge). On level ground nothing is in the way.
+        """
+        lifted = np.full((4, 3), np.nan)
+        ground = self.ground
+        if ground.level is not None:
+            return lifted
+        ends = targets.copy()
+        ends[:, 2] = np.maximum(targets[:, 2], ground.rest_height(targets[:, :2]))
+        fractions = np.linspace(0.0, 1.0, PATH_SAMPLES)
+        way = feet[:, None, :] + fractions[None, :, None] * (ends - feet)[:, None, :]
+        rest = ground.rest_height(way[..., :2])
+        top = rest.max(axis=1)
+        in_the_way = np.any(rest - way[..., 2] > PATH_TOLERANCE, axis=1)
+        still_below = feet[:, 2] < top + 0.5 * self.settings.obstacle_clearance
+        self.lifting = far & (in_the_way | (self.lifting & still_below))
+        for foot in np.flatnonzero(self.lifting):
+            free = rest[foot] <= feet[foot, 2] + PATH_TOLERANCE
+            first_obstacle = int(np.argmin(free)) if not free.all() else PATH_SAMPLES
+            advance = fractions[max(first_obstacle - 1, 0)]
+            lifted[foot, :2] = feet[foot, :2] + advance * (ends[foot, :2] - feet[foot, :2])
+            lifted[foot, 2] = top[foot] + self.settings.obstacle_clearance
+        return lifted
+
+    def _distribute(self, arms, frames, force, moment, plan_forces, jacobians, bias,
                     limits) -> np.ndarray:
         """min ‖A f − w‖²_W + λ‖f − f_plan‖² s.t. friction, normal and joint torque bounds.
 
         Friction: a polygon with ``friction_sides`` sides inscribed in the cone of
-        ``mu · friction_margin`` (MuJoCo's cone is round). Torques: each support leg's
+        ``mu · friction_margin`` (MuJoCo's cone is round) around each foot's contact normal,
+        and the normal force within its bounds, in the foot's contact frame ``frames[i]``
+        (rows t1, t2, n; on a slope or an edge the normal is not vertical). Torques: each support leg's
         feed-forward torque ``bias_i − J_iᵀ f_i`` within ``torque_margin`` times the effort
         limit, so that the QP moves force to other feet or gives up wrench instead of
         saturating the drives.
@@ -443,11 +516,11 @@ class WholeBodyController:
         facet[:, 0], facet[:, 1] = np.cos(angles), np.sin(angles)
         facet[:, 2] = -self.mu * np.cos(np.pi / sides)
         rows, bounds = [], []
-        for i in range(n):
+        for i in range(n):  # rows on the force in the contact frame, frames[i] @ f
             block = np.zeros((sides + 2, 3 * n))
-            block[:sides, 3 * i:3 * i + 3] = facet
-            block[sides, 3 * i + 2] = -1.0
-            block[sides + 1, 3 * i + 2] = 1.0
+            block[:sides, 3 * i:3 * i + 3] = facet @ frames[i]
+            block[sides, 3 * i:3 * i + 3] = -frames[i][2]
+            block[sides + 1, 3 * i:3 * i + 3] = frames[i][2]
             rows.append(block)
             bounds.append(np.concatenate([np.zeros(sides), [-s.min_normal_force,
                                                             self.max_normal_force]]))

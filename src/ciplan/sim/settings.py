@@ -53,6 +53,9 @@ class SimSettings:
         touchdown_depth: a late foot (planned stance, not yet down) aims this far below
             its planned foothold, m.
         touchdown_speed: downward speed reference of a late foot, m/s.
+        obstacle_clearance: a foot whose straight way to its target runs into the terrain
+            (a step edge) is lifted this far above the highest point along that way at
+            which its sphere would rest on the terrain, before it goes on, m.
 
     Success bounds
         min_height_fraction: the CoM must stay above this fraction of the robot's nominal
@@ -101,6 +104,7 @@ class SimSettings:
     touchdown_height: float = 0.005
     touchdown_depth: float = 0.02
     touchdown_speed: float = 0.2
+    obstacle_clearance: float = 0.02
 
     min_height_fraction: float = 0.6
     max_tilt: float = 0.6
