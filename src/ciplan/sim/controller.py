@@ -344,8 +344,10 @@ class WholeBodyController:
         """Controller outputs at time t for the pinocchio state (q, v).
 
         `in_contact` (4 bools) tells which feet touch the ground. A foot in planned stance
-        carries force only once it touches (or is within ``touchdown_height``); until then it
-        keeps descending toward its planned foothold (a late touchdown).
+        carries force only once it touches (or is within ``touchdown_height`` of the terrain
+        under it); until then it keeps descending toward its planned foothold (a late
+        touchdown). A foot caught on the terrain on its way to its target (a step edge) never
+        carries force and is lifted over it (:meth:`_lift_over_terrain`).
         """
         s = self.settings
         ref = self.reference.at(t)

@@ -4,6 +4,9 @@ Every primitive (boxes with their edge ramps, gaps, ramps, grids) becomes one Mu
 field over the region the plan covers (its base path widened by ``MARGIN``), sampled every
 ``RESOLUTION`` m, so the simulator's ground is the planner's and the verifier's terrain, not a
 re-modelled copy. Level ground stays MuJoCo's infinite plane (at the level height).
+
+:class:`FootGround` is the same terrain as the tracking controller's spherical feet meet it
+(where a foot sphere rests, and its contact frame there).
 """
 
 from __future__ import annotations
