@@ -84,3 +84,30 @@ def test_wrench_qp_keeps_forces_in_the_friction_cone_of_the_slope():
                                   wanted[None], [], [], [])[0]
     np.testing.assert_allclose(flat, wanted, rtol=1e-3)  # inside the world-z cone
     assert np.linalg.norm(frames[0][:2] @ flat) > 0.8 * frames[0][2] @ flat
+
+
+@pytest.mark.parametrize("terrain, front_down", [
+    ({"name": "flat"}, True),
+    ({"name": "gap under the front feet", "box": [{"x": [0.2, 0.5], "height": -1.5}]}, False),
+])
+def test_a_foot_at_ground_level_over_a_gap_is_not_a_support_foot(terrain, front_down):
+    """Feet in planned stance that do not touch count as support within 5 mm of the ground:
+    on flat ground at z = r, but not over a gap 1.5 m deep (the old test, z − r < 5 mm,
+    loaded a foot passing over a gap)."""
+    pytest.importorskip("pinocchio")
+    from dataclasses import replace
+
+    from ciplan.sim.model import load_models
+    from ciplan.testing import standing_plan
+
+    plan = replace(standing_plan(), terrain=terrain)
+    settings = SimSettings()
+    models = load_models("anymal_c", mu=0.7, physics_dt=settings.physics_dt)
+    controller = WholeBodyController(plan, models, settings, mu=0.7)
+    start = controller.reference.at(0.0)
+    joints, _ = controller.initial_joints(start)
+    base, _ = controller.base_reference(start)
+    q = controller.kin.configuration(base, start.rotation, joints)
+    out = controller.compute(0.0, q, np.zeros(controller.kin.model.nv),
+                             in_contact=np.array([True, True, False, False]))
+    np.testing.assert_array_equal(out["stance"], [True, True, front_down, front_down])
