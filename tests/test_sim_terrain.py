@@ -11,9 +11,9 @@ from ciplan.terrain import terrain_from_dict
 pytestmark = pytest.mark.sim
 pytest.importorskip("qpsolvers")
 
-from ciplan.sim.controller import WholeBodyController  # noqa: E402
-from ciplan.sim.settings import SimSettings  # noqa: E402
-from ciplan.sim.terrain import FootGround  # noqa: E402
+from ciplan.sim.controller import WholeBodyController
+from ciplan.sim.settings import SimSettings
+from ciplan.sim.terrain import FootGround
 
 RADIUS = 0.03
 FEET = np.array([[-0.4, -0.3], [1.2, 0.3]])
