@@ -195,6 +195,33 @@ def test_zeroed_torques_fail_the_verifier(polished_standing):
     assert "rk4_dynamics_velocity" in failed
 
 
+def test_polished_controller_keeps_its_commanded_support_torques_within_the_margin(
+        polished_standing):
+    """The wrench QP bounds the feed-forward torque the polished controller commands,
+    ``τ_plan − Jᵀ(f − f_plan)``: here the plan's first knee torque is offset by −30 N·m
+    (−45.6 N·m against the margin's 40: 0.5 of the effort limit), so the QP has to move
+    force off that foot (measured: the controller before commanded −45.6 N·m)."""
+    from ciplan.sim.controller import PolishedPlanController
+    from ciplan.sim.settings import SimSettings
+
+    torque = polished_standing.joint_torque.copy()
+    torque[:, 2] -= 30.0
+    plan = replace(polished_standing, joint_torque=torque)
+    models = load_models("anymal_c")
+    controller = PolishedPlanController(plan, models, replace(SimSettings(), torque_margin=0.5),
+                                        float(plan.robot["mu"]))
+    node = 2
+    t = float(plan.t[node] - plan.t[0])
+    reference = controller.reference.at(t)
+    base, _ = controller.base_reference(reference)
+    joints = plan.joint_position[node]
+    q = controller.kin.configuration(base, reference.rotation, joints)
+    out = controller.compute(t, q, np.zeros(controller.kin.model.nv), np.ones(4, bool))
+    assert out["stance"].all()
+    excess = np.abs(out["tau_ff"]) - 0.5 * models.effort_limit
+    assert excess.max() <= 1e-6, f"{excess.max():.3f} N·m over the margin"
+
+
 def test_polished_plan_round_trips_and_old_plans_load(tmp_path, polished_standing):
     path = polished_standing.save(tmp_path / "polished.npz")
     loaded = load_plan(path)

@@ -38,6 +38,10 @@ from ciplan.sim.terrain import FootGround
 from ciplan.terrain import terrain_from_description
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
+STANCE_CORRECTION_RAMP = 0.1
+"""Time after touchdown over which a polished plan's support-leg correction is phased in, s
+(:meth:`PolishedPlanController._stance_on_measured_feet`): a step in the joint references
+at touchdown saturated the drives."""
 KNEE_MIN_BEND = 0.1
 """Least knee flexion (rad) the leg inverse kinematics may ask for."""
 PATH_SAMPLES = 24
@@ -430,7 +434,8 @@ class WholeBodyController:
                 share = share + plan_forces[late].sum(axis=0) / np.count_nonzero(stance)
             legs = np.flatnonzero(stance)
             leg_jacobians = [jac[leg][:, kin.leg_v[leg]] for leg in legs]
-            leg_bias = [bias[3 * leg:3 * leg + 3] for leg in legs]
+            support_bias = self.support_bias(t, bias, jac)
+            leg_bias = [support_bias[3 * leg:3 * leg + 3] for leg in legs]
             leg_limits = [self.models.effort_limit[3 * leg:3 * leg + 3] for leg in legs]
             # each foot's friction cone where the plan puts it: a foot that lands a little
             # short of a foothold beyond a step edge rests on the edge, whose tilted normal
@@ -451,6 +456,12 @@ class WholeBodyController:
             "kp": np.where(st, kp_st, kp_sw), "kd": np.where(st, kd_st, kd_sw),
             "forces": forces, "feet_target": targets, "stance": stance, "planned_stance": planned, "reference": ref,
         }
+
+    def support_bias(self, t: float, bias: np.ndarray, jac) -> np.ndarray:
+        """(12,) joint torques ``b`` such that a support leg's feed-forward torque is
+        ``b_i − J_iᵀ f_i`` for its QP force ``f_i``: here the gravity, Coriolis and
+        reference-acceleration torques (N·m)."""
+        return bias
 
     def _lift_over_terrain(self, feet: np.ndarray, targets: np.ndarray,
                            far: np.ndarray) -> np.ndarray:
@@ -575,7 +586,10 @@ class PolishedPlanController(WholeBodyController):
     feed-forward torque is the plan's joint torque (held over each interval) plus the
     torque of the wrench correction: the parent's wrench QP distributes the plan's forces
     plus the CoM and orientation PD terms over the feet in contact, and the difference to
-    the plan's forces enters as ``−Σ J_iᵀ (f_i − f_plan,i)``. With the CoM and orientation
+    the plan's forces enters as ``−Σ J_iᵀ (f_i − f_plan,i)``; the QP keeps the torque so
+    commanded, not the parent's feed-forward, within ``torque_margin`` of the effort limits
+    (``support_bias``; measured on c_diagonal_2s: 108 ms of saturation and not tracked
+    before, 5 ms and tracked with it, docs/polish.md). With the CoM and orientation
     gains at zero this is pure feed-forward plus joint PD, with the polished plans' own joint
     gains (``SimSettings.kp_stance_polished`` ...). No swing bump is added: the polished
     plan's swing feet already clear the terrain.
@@ -599,6 +613,10 @@ class PolishedPlanController(WholeBodyController):
         self.joint_torque = plan.joint_torque[:, order]
         self.plan_forces = plan.foot_force
         self._com_in_base = self._com_offset(self.joint_position[0])
+        self._support_since = np.full(4, np.nan)
+        """Time (s) each leg became a support leg (NaN while it is not one)."""
+        self._support_offset = np.zeros((4, 3))
+        """Each support leg's horizontal offset from its planned foot at touchdown, m."""
 
     def _com_offset(self, joints: np.ndarray) -> np.ndarray:
         """CoM in the base frame at the given joint angles (base at the origin), m."""
@@ -618,17 +636,58 @@ class PolishedPlanController(WholeBodyController):
         joints, rates = hermite(self.t, self.joint_position, self.joint_velocity, t)
         self._com_in_base = self._com_offset(joints)
         out = super().compute(t, q, v, in_contact)
-        k = self.reference.interval(t)
-        after = t >= self.reference.end
-        tau = self.joint_torque[-1 if after else k].copy()
-        if after:  # holding the final state: the parent's static torques
+        if t >= self.reference.end:  # holding the final state: the parent's static torques
             tau = out["tau_ff"]
         else:
-            _, jac = self.kin.feet()
-            stance = out["stance"]
-            planned = np.where(out["planned_stance"][:, None], self.plan_forces[k], 0.0)
-            for leg in np.flatnonzero(stance):
-                correction = out["forces"][leg] - planned[leg]
-                tau[3 * leg:3 * leg + 3] -= jac[leg][:, self.kin.leg_v[leg]].T @ correction
+            feet, jac = self.kin.feet()
+            if self.settings.stance_foothold_correction > 0:
+                joints = self._stance_on_measured_feet(t, joints, feet, jac, out)
+            tau = self.joint_torque[self.reference.interval(t)].copy()
+            support = self.support_bias(t, tau, jac)
+            for leg in np.flatnonzero(out["stance"]):
+                legs = slice(3 * leg, 3 * leg + 3)
+                tau[legs] = support[legs] - jac[leg][:, self.kin.leg_v[leg]].T @ out["forces"][leg]
         out.update(tau_ff=tau, q_ref=joints, dq_ref=rates)
         return out
+
+    def _stance_on_measured_feet(self, t, joints, feet, jac, out) -> np.ndarray:
+        """Support legs' joint references for the reference base on the feet where they are.
+
+        The plan's joint angles hold the base at its planned pose only if the feet stand on
+        the planned footholds; a foot that landed off them (e.g. rotated about the CoM by a
+        base yaw error at touchdown) would make the joint feedback hold the base at that
+        error. Each support leg's reference is moved by the damped inverse of its Jacobian
+        times the foot's horizontal offset from the planned foot at touchdown (first order),
+        times ``stance_foothold_correction``, phased in over ``STANCE_CORRECTION_RAMP``.
+        """
+        joints = joints.copy()
+        planned = out["reference"].feet + self.foot_lift
+        support = out["stance"]
+        touchdown = support & np.isnan(self._support_since)
+        self._support_since[touchdown] = t
+        self._support_offset[touchdown] = feet[touchdown] - planned[touchdown]
+        self._support_offset[:, 2] = 0.0
+        self._support_since[~support] = np.nan
+        for leg in np.flatnonzero(support):
+            share = self.settings.stance_foothold_correction * min(
+                1.0, (t - self._support_since[leg]) / STANCE_CORRECTION_RAMP)
+            offset = self._support_offset[leg]
+            legs = slice(3 * leg, 3 * leg + 3)
+            leg_jacobian = jac[leg][:, self.kin.leg_v[leg]]
+            damped = np.linalg.solve(leg_jacobian.T @ leg_jacobian + 1e-4 * np.eye(3),
+                                     leg_jacobian.T)
+            joints[legs] += share * damped @ offset
+        return joints
+
+    def support_bias(self, t: float, bias: np.ndarray, jac) -> np.ndarray:
+        """The plan's torques plus ``J_iᵀ f_plan,i`` of every leg: a support leg's feed-forward
+        torque is then ``τ_plan,i − J_iᵀ (f_i − f_plan,i)``, and the wrench QP keeps that (the
+        torque actually commanded) within ``torque_margin`` of the effort limits."""
+        if t >= self.reference.end:
+            return bias
+        k = self.reference.interval(t)
+        support = self.joint_torque[k].copy()
+        for leg in range(4):
+            support[3 * leg:3 * leg + 3] += jac[leg][:, self.kin.leg_v[leg]].T @ \
+                self.plan_forces[k][leg]
+        return support

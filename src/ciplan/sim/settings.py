@@ -43,6 +43,12 @@ class SimSettings:
             are consistent with each other, so that stiffer joint feedback only corrects the
             tracking error (docs/polish.md: at the SRB plans' gains the polished default goal
             is not tracked; at these it is, and an SRB plan is not tracked at these).
+        stance_foothold_correction: share (0-1) of a support foot's horizontal offset from
+            its planned foothold at touchdown that a polished plan's support-leg joint
+            references take up, so that the joint feedback pushes the base to its reference
+            pose on the feet where they stand (0: the plan's joint angles). Off by default:
+            measured, it tracked c_turn_180_3s (goal yaw) but saturated the drives for longer
+            (docs/polish.md).
         max_joint_speed: the joint position references move at most this fast (the URDF's
             velocity limit is 7.5), rad/s; 0 for no limit.
         stance_threshold: a foot is in planned stance when its mode z > this.
@@ -98,6 +104,7 @@ class SimSettings:
     kd_stance_polished: tuple[float, float, float] = (6.0, 6.0, 6.0)
     kp_swing_polished: tuple[float, float, float] = (400.0, 400.0, 400.0)
     kd_swing_polished: tuple[float, float, float] = (10.0, 10.0, 10.0)
+    stance_foothold_correction: float = 0.0
     max_joint_speed: float = 7.5
     stance_threshold: float = 0.5
     swing_clearance: float = 0.05
@@ -133,6 +140,8 @@ class SimSettings:
                 f"number of physics steps of {self.physics_dt:g} s")
         if not 0 < self.friction_margin <= 1:
             raise InputError("sim settings: friction_margin must be in (0, 1]")
+        if self.stance_foothold_correction > 1:
+            raise InputError("sim settings: stance_foothold_correction must be in [0, 1]")
 
     @property
     def physics_steps_per_control(self) -> int:
