@@ -222,6 +222,33 @@ def test_polished_controller_keeps_its_commanded_support_torques_within_the_marg
     assert excess.max() <= 1e-6, f"{excess.max():.3f} N·m over the margin"
 
 
+def test_support_legs_take_references_on_the_measured_feet(polished_standing):
+    """With ``stance_foothold_correction`` = 1, feet that stand 2 cm off their planned
+    footholds (the whole robot shifted) give support-leg references that put the feet there
+    from the reference base (first order: to a millimetre), once phased in."""
+    from ciplan.sim.controller import STANCE_CORRECTION_RAMP, PolishedPlanController
+    from ciplan.sim.settings import SimSettings
+
+    plan = polished_standing
+    models = load_models("anymal_c")
+    controller = PolishedPlanController(
+        plan, models, replace(SimSettings(), stance_foothold_correction=1.0),
+        float(plan.robot["mu"]))
+    kin, shift = controller.kin, np.array([0.02, -0.01, 0.0])
+    for t in (0.1, 0.1 + STANCE_CORRECTION_RAMP):
+        reference = controller.reference.at(t)
+        base, _ = controller.base_reference(reference)
+        joints = plan.joint_position[int(np.searchsorted(plan.t - plan.t[0], t))]
+        q = kin.configuration(base + shift, reference.rotation, joints)
+        out = controller.compute(t, q, np.zeros(kin.model.nv), np.ones(4, bool))
+    kin.update(q, np.zeros(kin.model.nv))
+    measured, _ = kin.feet()
+    kin.update(kin.configuration(base, reference.rotation, out["q_ref"]), np.zeros(kin.model.nv))
+    referenced, _ = kin.feet()
+    assert np.abs(referenced - measured)[:, :2].max() < 1e-3
+    assert np.abs(out["q_ref"] - joints).max() > 0.01  # the references did move
+
+
 def test_polished_plan_round_trips_and_old_plans_load(tmp_path, polished_standing):
     path = polished_standing.save(tmp_path / "polished.npz")
     loaded = load_plan(path)
