@@ -57,7 +57,7 @@ from ciplan.verify import verify
 HERE = Path(__file__).resolve().parent
 SIM_ROBOTS = ("anymal_c",)
 STAGE_GROUPS = ("MD prelim", "MD main", "MR relaxed", "MR fixed", "Posa")
-CHECKS = ("dynamics", "contact_gap", "contact_slip", "friction_pyramid", "unilateral_force",
+CHECKS = ("dynamics", "contact_gap", "contact_slip", "friction_cone", "unilateral_force",
           "normal_force_limit", "penetration", "foot_velocity_limit", "kinematic_box",
           "goal_position", "goal_yaw", "modes_binary")
 

@@ -84,7 +84,7 @@ def test_standing_plan_passes(standing):
     assert report.passed, report.summary_line()
     assert report.failed() == []
     assert {c.name for c in report.checks} >= {
-        "dynamics", "contact_gap", "contact_slip", "friction_pyramid", "unilateral_force",
+        "dynamics", "contact_gap", "contact_slip", "friction_cone", "unilateral_force",
         "normal_force_limit", "penetration", "foot_velocity_limit", "kinematic_box",
         "goal_position", "goal_yaw", "modes_binary"}
     assert report.summary_line().startswith("PASS")
@@ -181,27 +181,39 @@ def test_small_dynamics_defect_within_tolerance(standing):
 
 def test_friction_violation(standing):
     """Opposite tangential forces on the two left feet (no net force or moment), each 10 %
-    beyond the friction pyramid."""
+    beyond the friction cone."""
     plan = variant(standing)
     push = 1.1 * plan.robot["mu"] * plan.foot_force[:, LF, 2]
     plan.foot_force[:, LF, 0] += push
     plan.foot_force[:, LH, 0] -= push
     report = verify(plan)
-    assert failed_names(report) == {"friction_pyramid"}
-    worst = check(report, "friction_pyramid")
+    assert failed_names(report) == {"friction_cone"}
+    worst = check(report, "friction_cone")
     assert worst.value == pytest.approx(0.1 * plan.robot["mu"] * plan.foot_force[0, LF, 2])
     assert worst.where.split(",")[0] in ("LH", "LF")
 
 
-def test_friction_at_the_pyramid_edge_passes(standing):
+def _diagonal_push(plan, magnitude):
+    """Opposite diagonal tangential forces of ``magnitude`` × μ f_N on LF and LH."""
+    push = magnitude * plan.robot["mu"] * plan.foot_force[:, LF, 2] / np.sqrt(2)
+    for foot, sign in ((LF, 1.0), (LH, -1.0)):
+        plan.foot_force[:, foot, 0] += sign * push
+        plan.foot_force[:, foot, 1] += sign * push
+
+
+def test_friction_is_judged_on_the_round_cone(standing):
+    """A diagonal force just inside Coulomb's cone passes; one on a corner of the paper's
+    pyramid |f_x|, |f_y| ≤ μ f_z (‖f_t‖ = √2 μ f_z) is 41 % beyond it and fails."""
     plan = variant(standing)
-    push = plan.robot["mu"] * plan.foot_force[:, LF, 2]
-    plan.foot_force[:, LF, 1] += 0.999 * push
-    plan.foot_force[:, LF, 0] += 0.999 * push  # pyramid, not cone: both axes at the edge
-    plan.foot_force[:, LH, 0] -= 0.999 * push
-    plan.foot_force[:, LH, 1] -= 0.999 * push
+    _diagonal_push(plan, 0.999)
     # the y pushes on LF and LH add a roll moment: only ask that friction itself passes
-    assert check(verify(plan), "friction_pyramid").passed
+    assert check(verify(plan), "friction_cone").passed
+    corner = variant(standing)
+    _diagonal_push(corner, 0.999 * np.sqrt(2))
+    worst = check(verify(corner), "friction_cone")
+    assert not worst.passed
+    expected = (0.999 * np.sqrt(2) - 1) * corner.robot["mu"] * corner.foot_force[0, LF, 2]
+    assert worst.value == pytest.approx(expected)
 
 
 def test_goal_miss(standing):

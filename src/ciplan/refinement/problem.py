@@ -389,8 +389,10 @@ def _carry_forces_by_stance_feet(X: np.ndarray, U: np.ndarray, modes: np.ndarray
     shared = share[..., None] * forces.sum(axis=1, keepdims=True)
     local = np.einsum("kiab,kib->kia", frames, shared)  # (t1, t2, n) components
     local[..., 2] = np.clip(local[..., 2], 0.0, robot.max_normal_force)
-    limit = robot.mu * local[..., 2]
-    local[..., :2] = np.clip(local[..., :2], -limit[..., None], limit[..., None])
+    # into the friction pyramid |f_t1| + |f_t2| ≤ μ f_N (contact.FRICTION_FACES), scaled
+    tangential = np.abs(local[..., :2]).sum(axis=-1)
+    scale = np.minimum(1.0, robot.mu * local[..., 2] / np.maximum(tangential, 1e-12))
+    local[..., :2] *= scale[..., None]
     U[rows] = np.einsum("kiab,kia->kib", frames, local).transpose(1, 2, 0)
     _stand_stance_feet(X, modes, terrain)
 

@@ -22,7 +22,8 @@ DETOUR = 1.0
 
 
 def _pyramid_edges(frames: np.ndarray, mu: float) -> np.ndarray:
-    """Edges n ± μ t_j of the friction pyramids at points with contact frames (P, 3, 3)."""
+    """Edges n ± μ t_j of the planner's friction pyramids (``contact.FRICTION_FACES``: inside
+    Coulomb's cone, touching it along t1 and t2) at points with contact frames (P, 3, 3)."""
     t1, t2, n = frames[:, 0], frames[:, 1], frames[:, 2]
     return np.concatenate([n + mu * t1, n - mu * t1, n + mu * t2, n - mu * t2])
 

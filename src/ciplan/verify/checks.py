@@ -233,7 +233,7 @@ def _check_dynamics(checks: _Checks, model, states, inputs, dt, tol: Tolerances)
 def _check_contact(checks: _Checks, plan, robot, terrain, tol: Tolerances, info: dict,
                    srb_limits: bool = True):
     """A loaded foot is on the terrain and at rest at the end of its interval; forces inside
-    the friction pyramid, pushing, below the robot's limit. Returns the loaded table (N, 4)."""
+    the friction cone, pushing, below the robot's limit. Returns the loaded table (N, 4)."""
     products = complementarity_products(plan, robot, terrain, tol)
     loaded = products["loaded"]
     value, index = _worst(products["gap"], loaded)
@@ -249,9 +249,10 @@ def _check_contact(checks: _Checks, plan, robot, terrain, tol: Tolerances, info:
     weight = robot.weight
     normal_force, tangential_force = in_contact_frame(terrain, plan.foot_position[1:],
                                                       plan.foot_force)
-    violation = np.abs(tangential_force).max(axis=-1) - robot.mu * normal_force
+    # Coulomb's cone itself, ‖f_t‖ ≤ μ f_N (not the planner's polyhedral approximation)
+    violation = np.linalg.norm(tangential_force, axis=-1) - robot.mu * normal_force
     value, index = _worst(violation)
-    checks.add("friction_pyramid", value, tol.friction_fraction * weight, "N",
+    checks.add("friction_cone", value, tol.friction_fraction * weight, "N",
                checks.at_foot(index))
     value, index = _worst(-normal_force)
     checks.add("unilateral_force", value, tol.unilateral_fraction * weight, "N",

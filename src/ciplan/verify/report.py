@@ -28,7 +28,7 @@ class Tolerances:
             (0.5 N for ANYmal C): far above solver noise, far below any useful support force.
         contact_gap: a loaded foot's gap φ at the step end, m (1 mm).
         contact_slip_speed: a loaded foot's tangential speed at the step end, m/s (1 mm/s).
-        friction_fraction: friction pyramid violation max(|f_t1|, |f_t2|) − μ f_N allowed, as a
+        friction_fraction: friction cone violation ‖(f_t1, f_t2)‖ − μ f_N allowed, as a
             fraction of m·g (dimensionless); 1e-6.
         penetration: largest allowed terrain penetration −φ at any sample and anywhere on a
             foot's path between samples, m (1e-6).

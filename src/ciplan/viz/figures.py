@@ -166,10 +166,10 @@ def complementarity_figure(plan, floor: float = LOG_FLOOR) -> Figure:
 
 
 def forces_figure(plan) -> Figure:
-    """Per foot, the normal force f_N and the friction-cone margin μ f_N − ‖f_T‖∞ over time."""
+    """Per foot, the normal force f_N and the friction-cone margin μ f_N − ‖f_T‖ over time."""
     mu = float((plan.robot or {}).get("mu", np.nan))
     normal, tangential = normal_tangential(plan, plan.foot_position[:-1], plan.foot_force)
-    margin = mu * normal - np.abs(tangential).max(axis=-1)
+    margin = mu * normal - np.linalg.norm(tangential, axis=-1)
     f_max = (plan.robot or {}).get("max_normal_force")
     figure = _figure(9.0, 7.5)
     grid = figure.subplots(4, 1, sharex=True)
