@@ -16,7 +16,7 @@ Transcription (multiple shooting on the plan's grid, N intervals of length dt):
 
 Constraints (the paper's Sec. V-C list, plus limits): forces zero in swing; in stance the
 friction polygon of the terrain's contact frame (``friction_faces``, ``friction_margin``:
-by default the SRB planner's pyramid) and a non-negative normal force, on the last
+by default the SRB planner's pyramid, inside the cone) and a non-negative normal force, on the last
 stance interval before a lift-off at most ``liftoff_force_fraction`` of the weight; a stance
 foot on the terrain (gap zero) at every node of its stance, within ``foothold_tolerance``
 of its foothold along the terrain, and at rest at the end of every stance interval (where the
@@ -65,12 +65,11 @@ class PolishSettings:
             joint feedback saturated the drives (docs/polish.md).
         friction_faces, friction_margin: stance forces lie in the regular polygon of
             ``friction_faces`` faces inscribed in the friction cone of ``friction_margin``
-            times the robot's friction coefficient μ. The default (4 faces, √2) is the
-            pyramid ``|f_t1|, |f_t2| ≤ μ f_N`` of the SRB planner and its verifier, which
-            reaches √2 μ at its corners: polished plans use them (29 % of the default goal's
-            stance forces are outside the round cone). The octagon inside 0.8 μ (8, 0.8) was
-            measured: 10 s faster in the median on nine 2 s ANYmal goals, no better tracked
-            in MuJoCo, and HyQ's forward goal did not converge with it (docs/polish.md).
+            times the robot's friction coefficient μ, its corners on the contact frame's
+            tangent axes. The default (4 faces, 1) is the pyramid ``|f_t1| + |f_t2| ≤ μ f_N``
+            of the SRB planner (contact.FRICTION_FACES), inside Coulomb's cone that the
+            verifier judges. Earlier measurements (docs/polish.md) used the paper's pyramid
+            (4, √2 then, whose corners reach √2 μ) and the octagon inside 0.8 μ (8, 0.8).
         torque_margin: joint torques are bounded by this fraction of the URDF effort limits.
         velocity_margin: joint velocities by this fraction of the URDF velocity limits.
         w_com, w_orientation: tracking of the SRB plan's CoM (1/m²) and Euler angles (1/rad²).
@@ -108,7 +107,7 @@ class PolishSettings:
     foothold_tolerance: float = 0.01
     liftoff_force_fraction: float = 0.1
     friction_faces: int = 4
-    friction_margin: float = 2 ** 0.5
+    friction_margin: float = 1.0
     torque_margin: float = 0.8
     velocity_margin: float = 0.9
     w_com: float = 100.0
@@ -658,7 +657,7 @@ def input_function(symbolic: SymbolicRobot, settings: PolishSettings, mu: float)
     rows = []
     faces = settings.friction_faces
     radius = settings.friction_margin * mu * np.cos(np.pi / faces)  # per f_N
-    angles = 2 * np.pi * np.arange(faces) / faces
+    angles = 2 * np.pi * (np.arange(faces) + 0.5) / faces  # corners on t1 and t2
     for i in range(4):
         frame = ca.reshape(frames[9 * i:9 * i + 9], 3, 3).T
         local = frame @ forces[:, i]
