@@ -321,9 +321,6 @@ def test_default_plan_polished_is_tracked(default_tracking):
     assert polished_report.success, polished_report.failed_checks
 
 
-@pytest.mark.xfail(strict=True, reason="the issue's targets, not all met: measured 0 ms of "
-                   "torque saturation but a CoM error of 0.039 m against half the SRB plan's "
-                   "0.057 m (docs/polish.md)")
 def test_default_plan_polished_meets_the_tracking_targets(default_tracking):
     """No torque saturation, and at most half the SRB plan's CoM tracking error."""
     srb_report, polished_report = default_tracking
