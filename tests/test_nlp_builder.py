@@ -1,6 +1,8 @@
 """NLPBuilder bookkeeping: offsets, sizes, values by name, and violations by name and time."""
 
 import os
+import shutil
+import time
 
 import casadi as ca
 import numpy as np
@@ -80,11 +82,11 @@ def test_warm_start_variant_solves_the_same_problem():
     assert moved_stats.costs["distance"] == pytest.approx(0.5, abs=1e-6)
 
 
-def _gated_problem(row_bounds: bool) -> NLPBuilder:
+def _gated_problem(row_bounds: bool, **options) -> NLPBuilder:
     """min (f−2)² + (y−1)² with a gate f − 3z ≤ 0.5 on a mode z fixed to 0 (a bound on f once z
     is fixed), a row −2y ≤ 1 (a bound y ≥ −0.5 with a negative coefficient) and a nonlinear
     row y + f² ≥ 0 (two free variables: stays a row). Optimum f = 0.5, y = 1; the gate's
-    multiplier is 2·(2 − f) = 3."""
+    multiplier is 2·(2 − f) = 3. ``options``: more build options."""
     builder = NLPBuilder()
     f = builder.variable("f", 1)
     y = builder.variable("y", 1)
@@ -93,7 +95,7 @@ def _gated_problem(row_bounds: bool) -> NLPBuilder:
     builder.constraint("scaled", -2 * y, lb=-np.inf, ub=1.0)
     builder.constraint("link", y + f ** 2, lb=0.0, ub=np.inf)
     builder.cost("distance", (f - 2) ** 2 + (y - 1) ** 2)
-    builder.build({"row_bounds": row_bounds})
+    builder.build({"row_bounds": row_bounds, **options})
     return builder
 
 
@@ -152,16 +154,16 @@ def test_built_derivatives_equal_casadis_own():
                                            rtol=1e-12, atol=1e-12)
 
 
-def _distance_problem(target: float, cache) -> NLPBuilder:
+def _distance_problem(target: float, cache, compiler: str = "") -> NLPBuilder:
     """min (x − target)² + (y − 2)² subject to x + y³/10 + 0.9·y ≤ 1 (a nonlinear row, so
     that the Hessian carries its multiplier), built with its derivatives kept in the folder
-    ``cache`` ("": none)."""
+    ``cache`` ("": none) and compiled there later by ``compiler`` ("": not)."""
     builder = NLPBuilder()
     x = builder.variable("x", 1)
     y = builder.variable("y", 1)
     builder.constraint("sum", x + y ** 3 / 10 + y * 0.9, lb=-np.inf, ub=1.0)
     builder.cost("distance", (x - target) ** 2 + (y - 2) ** 2)
-    builder.build({"derivative_cache": str(cache)})
+    builder.build({"derivative_cache": str(cache), "derivative_compiler": compiler})
     return builder
 
 
@@ -235,3 +237,70 @@ def test_the_least_recently_used_files_go_beyond_the_size_limit(tmp_path, monkey
     _distance_problem(-1.0, tmp_path)
     remaining = list(tmp_path.glob("*.casadi"))
     assert len(remaining) == 1 and remaining[0] != first
+
+
+needs_compiler = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler 'cc'")
+
+
+@needs_compiler
+def test_compiled_derivatives_serve_a_later_build_with_the_same_solution(tmp_path, monkeypatch):
+    """The stored derivatives compiled into a library: a later build loads it (nothing
+    derived, no serialized file left), finds the same rows to hand over as bounds (the
+    stored dependency pattern) and reaches the same solution and multipliers."""
+    first = _gated_problem(True, derivative_cache=str(tmp_path))
+    values, stats, lam = first.solve("derived", {})
+    (serialized,) = tmp_path.glob("*.casadi")
+    assert DerivativeCache(tmp_path).compile(serialized.stem, "cc")
+    assert not serialized.exists() and (tmp_path / f"{serialized.stem}.so").is_file()
+
+    def not_derived(*args):
+        raise AssertionError("derived again although compiled")
+
+    monkeypatch.setattr(ca, "hessian", not_derived)
+    later = _gated_problem(True, derivative_cache=str(tmp_path))
+    assert later._solver.get_function("nlp_hess_l").class_name() == "External"
+    later_values, later_stats, later_lam = later.solve("compiled", {})
+    assert later_stats.success and later_stats.rows_as_bounds == stats.rows_as_bounds == 2
+    assert later_stats.iterations == stats.iterations
+    for name in ("f", "y"):
+        np.testing.assert_array_equal(later_values[name], values[name])
+    np.testing.assert_array_equal(later_lam["lam_g"], lam["lam_g"])
+
+
+@needs_compiler
+def test_a_new_problem_is_compiled_by_a_process_of_its_own(tmp_path):
+    """The build returns at once; the detached process leaves the library and no marker."""
+    _distance_problem(3.0, tmp_path, compiler="cc")
+    deadline = time.monotonic() + 120
+    while (list(tmp_path.glob("*.compiling")) or not list(tmp_path.glob("*.so"))) \
+            and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert len(list(tmp_path.glob("*.so"))) == 1
+    assert not list(tmp_path.glob("*.compiling")) and not list(tmp_path.glob("*.casadi"))
+    np.testing.assert_allclose(_solution(_distance_problem(3.0, tmp_path)),
+                               _solution(_distance_problem(3.0, "")), atol=1e-8)
+
+
+def test_without_the_compiler_the_derivatives_stay_serialized(tmp_path, caplog):
+    caplog.set_level("INFO", logger="ciplan")
+    builder = NLPBuilder()
+    x = builder.variable("x", 1)
+    builder.cost("distance", (x - 1) ** 2)
+    builder.build({"derivative_cache": str(tmp_path), "derivative_compiler": "no-such-cc"})
+    assert len(list(tmp_path.glob("*.casadi"))) == 1 and not list(tmp_path.glob("*.compiling"))
+    assert "no C compiler 'no-such-cc'" in caplog.text
+
+
+def test_an_unloadable_library_is_removed_and_the_serialized_file_serves(tmp_path, monkeypatch):
+    _distance_problem(3.0, tmp_path)
+    (serialized,) = tmp_path.glob("*.casadi")
+    library = tmp_path / f"{serialized.stem}.so"
+    library.write_bytes(b"not a shared library" * 100)
+    expected = _solution(_distance_problem(3.0, ""))
+
+    def not_derived(*args):
+        raise AssertionError("derived again although stored")
+
+    monkeypatch.setattr(ca, "hessian", not_derived)
+    np.testing.assert_allclose(_solution(_distance_problem(3.0, tmp_path)), expected, atol=1e-8)
+    assert not library.exists() and serialized.exists()

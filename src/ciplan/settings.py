@@ -250,6 +250,14 @@ class SolverSettings(BaseModel):
         "", description="folder where the derivatives IPOPT needs of each built problem are "
         "kept for later processes (named by a hash of the problem; a stale or unreadable "
         "file is derived again; at most 1 GiB, the least recently used files go); '' : off")
+    # Measured on the fixed trot of 2 s (docs/speed.md): the compiled derivatives load in
+    # about 1 ms against 0.34 s serialized, evaluate as fast and give the same bits; the
+    # compile takes about 22 s of CPU once per problem, in a process of its own.
+    derivative_compiler: str = Field(
+        "cc", description="C compiler that compiles the derivatives of derivative_cache into "
+        "a shared library, in a detached low-priority process after the problem is first "
+        "stored (later processes load it instead of the serialized file); '' or a compiler "
+        "that is not found: they stay serialized")
     print_level: int = Field(0, ge=0, le=12, description="IPOPT print_level (0: silent, 5: per iteration)")
     retries: int = Field(1, ge=0, le=5, description="extra attempts when the plan fails: MR "
                          "from the periodic guess first, then MD → MR with the next seeds")

@@ -23,8 +23,8 @@ without perturb_always_cd)."""
 
 def ipopt_options(solver: SolverSettings, modes_fixed: bool = False, **overrides) -> dict:
     """The build options of a problem solved with ``solver`` (``NLPBuilder.build``: nlpsol
-    options, ``row_bounds`` and ``derivative_cache``), IPOPT options replaced by
-    ``overrides``; ``modes_fixed``: the problem's contact modes are fixed (MR's fixed-mode
+    options, ``row_bounds``, ``derivative_cache`` and ``derivative_compiler``), IPOPT options
+    replaced by ``overrides``; ``modes_fixed``: the problem's contact modes are fixed (MR's fixed-mode
     problem), see ``solver.row_bounds`` and ``solver.constraint_regularization``."""
     options = {"max_iter": solver.max_iterations, "max_wall_time": solver.max_wall_time,
                "tol": solver.tolerance, "constr_viol_tol": solver.constraint_tolerance,
@@ -38,7 +38,8 @@ def ipopt_options(solver: SolverSettings, modes_fixed: bool = False, **overrides
                     "jacobian_regularization_value": CONSTRAINT_REGULARIZATION}
     options.update(overrides)
     return {"ipopt": options, "row_bounds": applies(solver.row_bounds, modes_fixed),
-            "derivative_cache": solver.derivative_cache}
+            "derivative_cache": solver.derivative_cache,
+            "derivative_compiler": solver.derivative_compiler}
 
 
 def applies(scope: str, modes_fixed: bool) -> bool:

@@ -1,13 +1,22 @@
 """IPOPT's derivatives of a built problem kept on disk, for later processes (opt-in).
 
 Deriving ∇f, the constraint Jacobian and the Lagrangian's Hessian as SX graphs is most of a
-build: measured 0.64–0.87 s of CPU for the fixed trot of 2 s; reading them back with
-CasADi's serialization 0.32–0.36 s (a file of 34 MB), see docs/speed.md. The file's name is a hash of the problem itself (the serialized MX graph of
-f and g over the variables and parameters, and the CasADi version), so a changed problem,
-robot, grid or setting never reads another's derivatives; a file that cannot be read or
-does not fit the problem is removed and the derivatives are derived again. Writing a new
-file costs about as much as reading one, once. Beyond ``MAX_BYTES`` in all the least
-recently used files go. The iteration callback (progress) is no part of what is stored.
+build: measured 0.52 s of CPU for the fixed trot of 2 s; reading them back with CasADi's
+serialization 0.34 s (a file of 35 MB), loading them compiled into a shared library about
+1 ms (docs/speed.md). The files' names are a hash of the problem itself (the serialized MX
+graph of f and g over the variables and parameters, and the CasADi version), so a changed
+problem, robot, grid or setting never reads another's derivatives; a file that cannot be
+read or does not fit the problem is removed and the derivatives are derived again.
+
+A problem first met is derived and stored serialized (writing costs about as much as
+reading); with a C compiler, a process of its own (low priority, detached: the plan does
+not wait for it) then compiles the stored derivatives into ``KEY.so`` with ``-O0`` and
+removes the serialized file: about 22 s of CPU and 11 MB for the fixed trot of 2 s. At
+``-O0`` the compiled functions evaluate as fast as CasADi's interpreter and give the same
+bits (measured on the fixed trot's three functions), so a plan does not depend on which
+file served it. A later process loads the library if there is one, else the serialized
+file. Beyond ``MAX_BYTES`` in all the least recently used files go. The iteration callback
+(progress) is no part of what is stored.
 """
 
 from __future__ import annotations
@@ -15,6 +24,11 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
 from pathlib import Path
 
 import casadi as ca
@@ -24,16 +38,32 @@ from ciplan.errors import OutputError
 
 logger = logging.getLogger("ciplan")
 
-FORMAT = 1
-"""Version of the file layout (part of every key): the three functions of ``NAMES``."""
+FORMAT = 2
+"""Version of the file layout (part of every key): the functions of ``NAMES``."""
 
-NAMES = ("grad_f", "jac_g", "hess_lag")
-"""The stored functions, in file order (nlpsol's option names)."""
+NAMES = ("grad_f", "jac_g", "hess_lag", "jac_g_dependency")
+"""The stored functions, in file order (nlpsol's option names, and ``dependency_function``)."""
+
+FUNCTION_NAMES = {"grad_f": "nlp_grad_f", "jac_g": "nlp_jac_g", "hess_lag": "nlp_hess_l",
+                  "jac_g_dependency": "nlp_jac_g_dependency"}
+"""The functions' own names (those ``NLPBuilder`` gives them: the symbols of a library)."""
 
 MAX_BYTES = 1 << 30
 """Largest total size of a cache folder (1 GiB: some 20–40 problems)."""
 
 SUFFIX = ".casadi"
+"""Serialized derivatives (CasADi's FileSerializer)."""
+
+LIBRARY_SUFFIX = ".so"
+"""Compiled derivatives (a shared library of the three functions)."""
+
+COMPILE_FLAGS = ("-O0", "-shared", "-fPIC")
+"""The compiler's flags: ``-O0`` compiles the fixed trot's 10 MB of C in about 22 s and
+evaluates as fast as the interpreter, with the same results to the bit; ``-O1`` took 221 s
+(docs/speed.md)."""
+
+COMPILE_STALE_S = 3600.0
+"""A compile marker older than this (s) is taken for one whose process died."""
 
 
 def problem_key(x: ca.MX, p: ca.MX, f: ca.MX, g: ca.MX) -> str:
@@ -43,16 +73,27 @@ def problem_key(x: ca.MX, p: ca.MX, f: ca.MX, g: ca.MX) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def dependency_function(jac_g: ca.Function) -> ca.Function:
+    """A function whose output has the sparsity of d vec(J)/dx, J the constraint Jacobian of
+    ``jac_g`` (which entry of J depends on which variable; ``row_bounds.JacobianStructure``):
+    CasADi takes the derivatives of a compiled function as dense (measured: 25 s for the
+    fixed trot's row analysis, and no row found), so the pattern is stored with it."""
+    x = ca.SX.sym("x", jac_g.size1_in(0))
+    return ca.Function(FUNCTION_NAMES["jac_g_dependency"], [x], [ca.SX(jac_g.jac_sparsity(1, 0))])
+
+
 def _fits(functions: dict[str, ca.Function], n_x: int, n_p: int, n_g: int) -> bool:
     """Whether loaded functions have the inputs and outputs of this problem's derivatives."""
-    grad_f, jac_g, hess_lag = (functions[name] for name in NAMES)
+    grad_f, jac_g, hess_lag, dependency = (functions[name] for name in NAMES)
     inputs = [(n_x, 1), (n_p, 1)]
     return (grad_f.n_in() == 2 and [grad_f.size_in(i) for i in range(2)] == inputs
             and grad_f.n_out() == 2 and grad_f.size_out(1) == (n_x, 1)
             and jac_g.n_in() == 2 and [jac_g.size_in(i) for i in range(2)] == inputs
             and jac_g.n_out() == 2 and jac_g.size_out(1) == (n_g, n_x)
             and hess_lag.n_in() == 4 and hess_lag.size_in(3) == (n_g, 1)
-            and hess_lag.n_out() == 1 and hess_lag.size_out(0) == (n_x, n_x))
+            and hess_lag.n_out() == 1 and hess_lag.size_out(0) == (n_x, n_x)
+            and dependency.n_in() == 1 and dependency.n_out() == 1
+            and dependency.size_out(0) == (n_g * n_x, n_x))
 
 
 class DerivativeCache:
@@ -62,25 +103,90 @@ class DerivativeCache:
         self.folder = Path(folder).expanduser()
 
     def path(self, key: str) -> Path:
+        """The serialized derivatives of problem ``key``."""
         return self.folder / f"{key}{SUFFIX}"
 
+    def library(self, key: str) -> Path:
+        """The compiled derivatives of problem ``key``."""
+        return self.folder / f"{key}{LIBRARY_SUFFIX}"
+
+    def _marker(self, key: str) -> Path:
+        return self.folder / f"{key}.compiling"
+
     def load(self, key: str, n_x: int, n_p: int, n_g: int) -> dict[str, ca.Function] | None:
-        """The stored derivatives of problem ``key``, or None (missing, unreadable, or not
-        this problem's: such a file is removed)."""
-        path = self.path(key)
-        if not path.is_file():
-            return None
+        """The stored derivatives of problem ``key``, compiled if they are, or None
+        (missing, unreadable, or not this problem's: such a file is removed)."""
+        for path, read in ((self.library(key), _read_library), (self.path(key), _read_serialized)):
+            if not path.is_file():
+                continue
+            try:
+                functions = read(path)
+                if not _fits(functions, n_x, n_p, n_g):
+                    raise ValueError("the functions do not fit the problem")
+            except Exception as error:  # noqa: BLE001 - any unreadable file is derived again
+                logger.debug("derivative cache: %s unusable (%s)", path, error)
+                path.unlink(missing_ok=True)
+                continue
+            os.utime(path)  # recently used
+            return functions
+        return None
+
+    def compile_later(self, key: str, compiler: str) -> None:
+        """Compile the stored derivatives of ``key`` in a detached process of low priority
+        (``compile``), unless a library exists, another process compiles them, or there is
+        no ``compiler`` (then the serialized file serves, with a note on the logger)."""
+        if not compiler or self.library(key).is_file():
+            return
+        executable = shutil.which(compiler)
+        if executable is None:
+            logger.info("derivative cache: no C compiler %r, the derivatives stay serialized",
+                        compiler)
+            return
+        marker = self._marker(key)
         try:
-            reader = ca.FileDeserializer(str(path))
-            functions = {name: reader.unpack() for name in NAMES}
-            if not _fits(functions, n_x, n_p, n_g):
-                raise ValueError("the functions do not fit the problem")
-        except Exception as error:  # noqa: BLE001 - any unreadable file is derived again
-            logger.debug("derivative cache: %s unusable (%s), deriving again", path, error)
-            path.unlink(missing_ok=True)
-            return None
-        os.utime(path)  # recently used
-        return functions
+            if time.time() - marker.stat().st_mtime < COMPILE_STALE_S:
+                return  # being compiled
+            marker.unlink(missing_ok=True)
+        except FileNotFoundError:
+            pass
+        try:
+            os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644))
+            source_root = str(Path(__file__).resolve().parents[2])  # where ciplan is imported from
+            path = os.pathsep.join(filter(None, [source_root, os.environ.get("PYTHONPATH")]))
+            subprocess.Popen(
+                [sys.executable, "-m", "ciplan.transcription.derivative_cache",
+                 str(self.folder), key, executable], start_new_session=True,
+                env={**os.environ, "PYTHONPATH": path}, stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        except OSError as error:  # another process won the marker, or no process can start
+            logger.debug("derivative cache: not compiling %s (%s)", key, error)
+
+    def compile(self, key: str, compiler: str) -> bool:
+        """Compile the serialized derivatives of ``key`` into its library (written under a
+        temporary name, then renamed), then remove the serialized file; False, with a
+        warning, when there is nothing to compile or compiling fails."""
+        try:
+            functions = _read_serialized(self.path(key))
+            generator = ca.CodeGenerator(f"derivatives_{key[:16]}.c")
+            for name in NAMES:
+                generator.add(functions[name])
+            with tempfile.TemporaryDirectory(dir=self.folder) as work:
+                source, output = Path(work) / "derivatives.c", Path(work) / "derivatives.so"
+                source.write_text(generator.dump())
+                done = subprocess.run([compiler, *COMPILE_FLAGS, str(source), "-o", str(output)],
+                                      capture_output=True, text=True, check=False)
+                if done.returncode:
+                    raise RuntimeError(f"{compiler} exited with {done.returncode}: "
+                                       f"{done.stderr.strip()[:200]}")
+                _read_library(output)  # loads
+                os.replace(output, self.library(key))
+        except Exception as error:  # noqa: BLE001 - the serialized file goes on serving
+            logger.warning("derivative cache: compiling %s failed (%s)", key,
+                           str(error).splitlines()[0] if str(error) else type(error).__name__)
+            return False
+        self.path(key).unlink(missing_ok=True)
+        self._trim()
+        return True
 
     def save(self, key: str, functions: dict[str, ca.Function]) -> None:
         """Store the derivatives of problem ``key`` (atomically), then trim the folder; a
@@ -99,7 +205,7 @@ class DerivativeCache:
     def _trim(self) -> None:
         """Remove the least recently used files while the folder holds more than MAX_BYTES."""
         files = []
-        for path in self.folder.glob(f"*{SUFFIX}"):
+        for path in [*self.folder.glob(f"*{SUFFIX}"), *self.folder.glob(f"*{LIBRARY_SUFFIX}")]:
             try:
                 stat = path.stat()
             except OSError:
@@ -111,3 +217,31 @@ class DerivativeCache:
                 break
             path.unlink(missing_ok=True)
             total -= size
+
+
+def _read_serialized(path: Path) -> dict[str, ca.Function]:
+    reader = ca.FileDeserializer(str(path))
+    return {name: reader.unpack() for name in NAMES}
+
+
+def _read_library(path: Path) -> dict[str, ca.Function]:
+    return {name: ca.external(function_name, str(path))
+            for name, function_name in FUNCTION_NAMES.items()}
+
+
+def main(argv: list[str]) -> int:
+    """``python -m ciplan.transcription.derivative_cache FOLDER KEY COMPILER``: compile one
+    problem's stored derivatives (what ``compile_later`` starts), at low priority. A failed
+    compile leaves its marker, so that later processes do not try again for
+    ``COMPILE_STALE_S``."""
+    folder, key, compiler = argv
+    os.nice(19)
+    cache = DerivativeCache(folder)
+    if not cache.compile(key, compiler):
+        return 1
+    cache._marker(key).unlink(missing_ok=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

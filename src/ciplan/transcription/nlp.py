@@ -20,7 +20,12 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ciplan.transcription.derivative_cache import DerivativeCache, problem_key
+from ciplan.transcription.derivative_cache import (
+    FUNCTION_NAMES,
+    DerivativeCache,
+    dependency_function,
+    problem_key,
+)
 from ciplan.transcription.row_bounds import JacobianStructure, RowBounds, row_bounds
 
 MAX_REDUCED_VARIANTS = 8
@@ -250,7 +255,8 @@ class NLPBuilder:
         constraint row that bounds a single free variable to IPOPT as that variable's bounds
         (``row_bounds.py``); the reports still judge every row; ``derivative_cache``: a
         folder where the derivatives of an expanded problem are kept across processes
-        (``derivative_cache.py``; "" or absent: none).
+        (``derivative_cache.py``; "" or absent: none); ``derivative_compiler``: the C compiler
+        that compiles them there for a faster load ("" or absent: kept serialized).
         """
         start = time.perf_counter()
         w = ca.vertcat(*[ca.vec(s) for s in self._symbols])
@@ -261,6 +267,7 @@ class NLPBuilder:
         options = dict(options or {})
         self._use_row_bounds = bool(options.pop("row_bounds", False))
         cache_folder = options.pop("derivative_cache", "")
+        compiler = options.pop("derivative_compiler", "")
         for key, value in options.items():
             if key == "ipopt":
                 opts["ipopt"].update(value)
@@ -274,19 +281,20 @@ class NLPBuilder:
         self._options = opts
         self._variants = {}
         self._jacobian_structure = None
+        self._jacobian_dependency = None  # d vec(J)/dx's sparsity, when the cache holds it
         self._solver = (self._expanded_solver(
-            opts, DerivativeCache(cache_folder) if cache_folder else None) if expand
+            opts, DerivativeCache(cache_folder) if cache_folder else None, compiler) if expand
             else ca.nlpsol("nlp", "ipopt", self._nlp, opts))
         self._cost_function = ca.Function("costs", [w, p], [ca.vertcat(*self._costs.values())])
         self._g_function = ca.Function("g", [w, p], [g])
         return time.perf_counter() - start
 
-    def _expanded_solver(self, options: dict, cache: DerivativeCache | None):
+    def _expanded_solver(self, options: dict, cache: DerivativeCache | None, compiler: str):
         """The IPOPT solver of the NLP as SX graphs, with the derivatives IPOPT needs built
         here: ∇f, the constraint Jacobian in reverse mode (the fixed trot of 2 s: 138k
         instructions against 144k in forward mode, ``nlpsol``'s choice) and the upper
         triangle of the Lagrangian's Hessian (docs/speed.md); read from ``cache`` when it
-        holds them, else derived (and stored there)."""
+        holds them, else derived (and stored there, compiled later by ``compiler``)."""
         nlp = ca.Function("nlp", [self._nlp["x"], self._nlp["p"]],
                           [self._nlp["f"], self._nlp["g"]]).expand()
         x, p = ca.SX.sym("x", self._offset), ca.SX.sym("p", nlp.size1_in(1))
@@ -302,13 +310,20 @@ class NLPBuilder:
             lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", self._g_size)
             hessian = ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), x)[0])
             derivatives = {
-                "grad_f": ca.Function("nlp_grad_f", [x, p], [f, ca.gradient(f, x)], ["x", "p"],
-                                      ["f", "grad_f_x"]),
-                "jac_g": g_function.factory("nlp_jac_g", ["x", "p"], ["g", "jac:g:x"]),
-                "hess_lag": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [hessian],
+                "grad_f": ca.Function(FUNCTION_NAMES["grad_f"], [x, p], [f, ca.gradient(f, x)],
+                                      ["x", "p"], ["f", "grad_f_x"]),
+                "jac_g": g_function.factory(FUNCTION_NAMES["jac_g"], ["x", "p"],
+                                            ["g", "jac:g:x"]),
+                "hess_lag": ca.Function(FUNCTION_NAMES["hess_lag"], [x, p, lam_f, lam_g], [hessian],
                                         ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])}
             if cache is not None:
+                derivatives["jac_g_dependency"] = dependency_function(derivatives["jac_g"])
                 cache.save(key, derivatives)
+        if cache is not None:
+            cache.compile_later(key, compiler)
+        dependency = derivatives.pop("jac_g_dependency", None)
+        self._jacobian_dependency = (dependency.sparsity_out(0) if dependency is not None
+                                     else None)
         x_mx, p_mx = ca.MX.sym("x", self._offset), ca.MX.sym("p", nlp.size1_in(1))
         problem = {"x": x_mx, "p": p_mx, "f": ca.densify(f_function(x_mx, p_mx)),
                    "g": g_function(x_mx, p_mx)}  # f dense, also without costs
@@ -442,7 +457,9 @@ class NLPBuilder:
     def _row_bounds(self, x0, p, lbx, ubx) -> RowBounds | None:
         """The single-variable rows of this solve as bounds (``row_bounds.py``), or None."""
         if self._jacobian_structure is None:
-            self._jacobian_structure = JacobianStructure.of(self._solver.get_function("nlp_jac_g"))
+            jac_g = self._solver.get_function("nlp_jac_g")
+            self._jacobian_structure = JacobianStructure.of(
+                jac_g, self._jacobian_dependency or jac_g.jac_sparsity(1, 0))
         return row_bounds(self._jacobian_structure, self._solver.get_function("nlp_jac_g"),
                           x0, p, lbx, ubx, self._lbg, self._ubg)
 

@@ -46,14 +46,14 @@ class JacobianStructure:
     depends_variable: np.ndarray
 
     @classmethod
-    def of(cls, jac_g: ca.Function) -> JacobianStructure:
-        """From the solver's ``nlp_jac_g`` (outputs g and its Jacobian)."""
+    def of(cls, jac_g: ca.Function, dependency: ca.Sparsity) -> JacobianStructure:
+        """From the solver's ``nlp_jac_g`` (outputs g and its Jacobian) and the sparsity of
+        d vec(J)/dx (``jac_g.jac_sparsity(1, 0)``; rows are the dense, column-major indices
+        of J's entries)."""
         sparsity = jac_g.sparsity_out(1)
         rows, cols = (np.asarray(v, dtype=np.int64) for v in sparsity.get_triplet())
         m = sparsity.size1()
-        # d vec(J)/dx: rows are the dense (column-major) indices of J's entries
-        second = jac_g.jac_sparsity(1, 0)
-        dense_rows, variables = (np.asarray(v, dtype=np.int64) for v in second.get_triplet())
+        dense_rows, variables = (np.asarray(v, dtype=np.int64) for v in dependency.get_triplet())
         dense = rows + m * cols
         order = np.argsort(dense)
         entries = order[np.searchsorted(dense, dense_rows, sorter=order)]
