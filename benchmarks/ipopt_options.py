@@ -64,6 +64,12 @@ OPTION_SETS: dict[str, dict] = {
     "defaults, barrier_tol_factor 100": {"barrier_tol_factor": 100.0},
     "defaults, mu_linear_decrease_factor 0.1": {"mu_linear_decrease_factor": 0.1},
     "defaults, mu_superlinear_decrease_power 1.8": {"mu_superlinear_decrease_power": 1.8},
+    "defaults, constr_mult_init_max 0": {"constr_mult_init_max": 0.0},
+    "defaults, max_soc 0": {"max_soc": 0},
+    "defaults, mumps_pivtol 1e-8": {"mumps_pivtol": 1e-8},
+    "defaults, mumps_scaling none": {"mumps_scaling": 0},
+    "defaults, hessian_approximation limited-memory": {
+        "hessian_approximation": "limited-memory"},
 }
 """IPOPT overrides of each option set (on top of the defaults' options, which regularize
 the constraint rows with jacobian_regularization_value 1e-6 and perturb_always_cd)."""

@@ -21,9 +21,11 @@ file. Beyond ``MAX_BYTES`` in all the least recently used files go. The iteratio
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import logging
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -61,6 +63,9 @@ COMPILE_FLAGS = ("-O0", "-shared", "-fPIC")
 """The compiler's flags: ``-O0`` compiles the fixed trot's 10 MB of C in about 22 s and
 evaluates as fast as the interpreter, with the same results to the bit; ``-O1`` took 221 s
 (docs/speed.md)."""
+
+COMPILE_LOCK = ".compile.lock"
+"""The file whose lock a compiling process holds (compiles of one folder queue)."""
 
 COMPILE_STALE_S = 3600.0
 """A compile marker older than this (s) is taken for one whose process died."""
@@ -174,7 +179,8 @@ class DerivativeCache:
                 source, output = Path(work) / "derivatives.c", Path(work) / "derivatives.so"
                 source.write_text(generator.dump())
                 done = subprocess.run([compiler, *COMPILE_FLAGS, str(source), "-o", str(output)],
-                                      capture_output=True, text=True, check=False)
+                                      capture_output=True, text=True, check=False,
+                                      preexec_fn=_large_stack)
                 if done.returncode:
                     raise RuntimeError(f"{compiler} exited with {done.returncode}: "
                                        f"{done.stderr.strip()[:200]}")
@@ -219,6 +225,14 @@ class DerivativeCache:
             total -= size
 
 
+def _large_stack() -> None:
+    """Let the compiler's process grow its stack up to the hard limit: gcc 12 crashed
+    (segmentation fault in cc1) with the usual 8 MiB on the fixed trot of 4 s, whose
+    Hessian is one C function of 17 MB."""
+    _, hard = resource.getrlimit(resource.RLIMIT_STACK)
+    resource.setrlimit(resource.RLIMIT_STACK, (hard, hard))
+
+
 def _read_serialized(path: Path) -> dict[str, ca.Function]:
     reader = ca.FileDeserializer(str(path))
     return {name: reader.unpack() for name in NAMES}
@@ -231,14 +245,17 @@ def _read_library(path: Path) -> dict[str, ca.Function]:
 
 def main(argv: list[str]) -> int:
     """``python -m ciplan.transcription.derivative_cache FOLDER KEY COMPILER``: compile one
-    problem's stored derivatives (what ``compile_later`` starts), at low priority. A failed
+    problem's stored derivatives (what ``compile_later`` starts), at low priority, one
+    compile at a time per folder (a lock on its ``COMPILE_LOCK`` file). A failed
     compile leaves its marker, so that later processes do not try again for
     ``COMPILE_STALE_S``."""
     folder, key, compiler = argv
     os.nice(19)
     cache = DerivativeCache(folder)
-    if not cache.compile(key, compiler):
-        return 1
+    with open(cache.folder / COMPILE_LOCK, "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # one compile at a time per folder
+        if not cache.compile(key, compiler):
+            return 1
     cache._marker(key).unlink(missing_ok=True)
     return 0
 
