@@ -54,9 +54,11 @@ GOALS = ["1,0,0,2", "1,0.5,0,2", "0,0,1.5708,2", "1,1,1.5708,3", "2,0,0,4",
          "0.8,-0.4,0.3,2", "-0.6,0,0,2"]
 """The seven goals of the speed targets (x m, y m, yaw rad, horizon s)."""
 
-BASELINE = {"solver": {"row_bounds": "never", "constraint_regularization": "never"}}
+BASELINE = {"solver": {"row_bounds": "never", "constraint_regularization": "never",
+                       "refinement_on_demand": "never"}}
 """The defaults before this work: every constraint row stays a row, IPOPT regularizes the
-constraint rows only of a KKT matrix it finds singular."""
+constraint rows only of a KKT matrix it finds singular and refines every KKT solve at least
+once."""
 
 CANDIDATE: list[str] = []
 """The candidate's overrides when ``--set`` is not given: none (the current defaults)."""

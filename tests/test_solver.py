@@ -39,3 +39,11 @@ def test_a_regularized_solve_of_dependent_rows_meets_the_strict_tolerances():
     assert stats.success
     np.testing.assert_allclose([values["x"][0, 0], values["y"][0, 0]], [0.0, 1.0], atol=1e-6)
     assert max(v["value"] for v in stats.violations.values()) <= solver.constraint_tolerance
+
+
+@pytest.mark.parametrize(("scope", "modes_fixed", "on_demand"), [
+    ("fixed_modes", True, True), ("fixed_modes", False, False), ("always", False, True),
+    ("never", True, False)])
+def test_refinement_on_demand_acts_where_its_setting_says(scope, modes_fixed, on_demand):
+    options = ipopt_options(SolverSettings(refinement_on_demand=scope), modes_fixed)["ipopt"]
+    assert (options.get("min_refinement_steps") == 0) is on_demand

@@ -243,6 +243,14 @@ class SolverSettings(BaseModel):
         "solves (perturb_always_cd, delta_c = 1e-6 * mu^0.25) instead of only those it finds "
         "singular; a step's perturbation, not a change of what a solution must satisfy: "
         "'fixed_modes' in MR's problem with fixed modes, 'always' in every problem, 'never'")
+    # The fixed-mode MR solves of the seven goals of benchmarks/speed.py from the same start
+    # (benchmarks/results/ipopt_options_trot_speed5.md): 7/7 strict either way, 181 -> 171
+    # IPOPT iterations in all, CPU 4.00 -> 3.42 s. IPOPT still refines a solve whose residual
+    # is too large (residual_ratio_max); the regularized KKT matrices rarely need it.
+    refinement_on_demand: Literal["fixed_modes", "always", "never"] = Field(
+        "fixed_modes", description="let IPOPT refine the solution of a KKT system only when "
+        "its residual is too large (min_refinement_steps = 0) instead of at least once: "
+        "'fixed_modes' in MR's problem with fixed modes, 'always' in every problem, 'never'")
     # Measured on the fixed trot of 2 s (docs/speed.md): reading the derivatives 0.32-0.36 s
     # of CPU against 0.64-0.87 s to derive them (34 MB). Off by default: it writes tens of MB
     # per problem into a folder of the user's.

@@ -25,7 +25,8 @@ def ipopt_options(solver: SolverSettings, modes_fixed: bool = False, **overrides
     """The build options of a problem solved with ``solver`` (``NLPBuilder.build``: nlpsol
     options, ``row_bounds``, ``derivative_cache`` and ``derivative_compiler``), IPOPT options
     replaced by ``overrides``; ``modes_fixed``: the problem's contact modes are fixed (MR's fixed-mode
-    problem), see ``solver.row_bounds`` and ``solver.constraint_regularization``."""
+    problem), see ``solver.row_bounds``, ``solver.constraint_regularization`` and
+    ``solver.refinement_on_demand``."""
     options = {"max_iter": solver.max_iterations, "max_wall_time": solver.max_wall_time,
                "tol": solver.tolerance, "constr_viol_tol": solver.constraint_tolerance,
                "mumps_pivot_order": MUMPS_ORDERING[solver.linear_solver_ordering],
@@ -36,6 +37,8 @@ def ipopt_options(solver: SolverSettings, modes_fixed: bool = False, **overrides
     if applies(solver.constraint_regularization, modes_fixed):
         options |= {"perturb_always_cd": "yes",
                     "jacobian_regularization_value": CONSTRAINT_REGULARIZATION}
+    if applies(solver.refinement_on_demand, modes_fixed):
+        options["min_refinement_steps"] = 0
     options.update(overrides)
     return {"ipopt": options, "row_bounds": applies(solver.row_bounds, modes_fixed),
             "derivative_cache": solver.derivative_cache,
