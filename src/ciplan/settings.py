@@ -259,8 +259,8 @@ class SolverSettings(BaseModel):
         "kept for later processes (named by a hash of the problem; a stale or unreadable "
         "file is derived again; at most 1 GiB, the least recently used files go); '' : off")
     # Measured on the fixed trot of 2 s (docs/speed.md): the compiled derivatives load in
-    # about 1 ms against 0.34 s serialized, evaluate as fast and give the same bits; the
-    # compile takes about 22 s of CPU once per problem, in a process of its own.
+    # about 1 ms against 0.34 s serialized, evaluate a little faster and give the same bits;
+    # the compile takes about 90 s of CPU once per problem, in a process of its own.
     derivative_compiler: str = Field(
         "cc", description="C compiler that compiles the derivatives of derivative_cache into "
         "a shared library, in a detached low-priority process after the problem is first "

@@ -10,11 +10,10 @@ read or does not fit the problem is removed and the derivatives are derived agai
 
 A problem first met is derived and stored serialized (writing costs about as much as
 reading); with a C compiler, a process of its own (low priority, detached: the plan does
-not wait for it) then compiles the stored derivatives into ``KEY.so`` with ``-O0`` and
-removes the serialized file: about 22 s of CPU and 11 MB for the fixed trot of 2 s. At
-``-O0`` the compiled functions evaluate as fast as CasADi's interpreter and give the same
-bits (measured on the fixed trot's three functions), so a plan does not depend on which
-file served it. A later process loads the library if there is one, else the serialized
+not wait for it) then compiles the stored derivatives into ``KEY.so`` (``COMPILE_FLAGS``)
+and removes the serialized file: about 90 s of CPU and 7.5 MB for the fixed trot of 2 s.
+The compiled functions give the same bits as CasADi's interpreter (measured on the fixed
+trot's three functions and plans), so a plan does not depend on which file served it. A later process loads the library if there is one, else the serialized
 file. Beyond ``MAX_BYTES`` in all the least recently used files go. The iteration callback
 (progress) is no part of what is stored.
 """
@@ -59,10 +58,11 @@ SUFFIX = ".casadi"
 LIBRARY_SUFFIX = ".so"
 """Compiled derivatives (a shared library of the three functions)."""
 
-COMPILE_FLAGS = ("-O0", "-shared", "-fPIC")
-"""The compiler's flags: ``-O0`` compiles the fixed trot's 10 MB of C in about 22 s and
-evaluates as fast as the interpreter, with the same results to the bit; ``-O1`` took 221 s
-(docs/speed.md)."""
+COMPILE_FLAGS = ("-Og", "-shared", "-fPIC")
+"""The compiler's flags. Measured on the fixed trot of 2 s (10 MB of C, docs/speed.md):
+``-Og`` compiles in about 90 s of CPU and the solve takes 0.38 s against 0.41 s with the
+interpreter; ``-O0`` compiles in 22 s but the solve takes 0.47 s (the unoptimized code is
+twice the size and evaluates slower inside IPOPT); ``-O1`` took 221 s and more."""
 
 COMPILE_LOCK = ".compile.lock"
 """The file whose lock a compiling process holds (compiles of one folder queue)."""
