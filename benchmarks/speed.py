@@ -113,7 +113,7 @@ def run_in_process(tree: Path, spec: str, mode: str, overrides: list[str],
            "PYTHONDONTWRITEBYTECODE": "1"}
     command = [sys.executable, "-m", "benchmarks.speed", f"--worker={spec}", "--modes", mode,
                *(["--warm"] if warm else []), "--set", *overrides]
-    done = subprocess.run(command, env=env, cwd=ROOT, capture_output=True, text=True)
+    done = subprocess.run(command, env=env, cwd=ROOT, capture_output=True, text=True, check=False)
     if done.returncode:
         raise RuntimeError(f"the plan of {spec} ({mode}) with {tree} failed:\n{done.stderr}")
     return json.loads(done.stdout.splitlines()[-1])
