@@ -243,6 +243,14 @@ class SolverSettings(BaseModel):
         "solves (perturb_always_cd, delta_c = 1e-6 * mu^0.25) instead of only those it finds "
         "singular; a step's perturbation, not a change of what a solution must satisfy: "
         "'fixed_modes' in MR's problem with fixed modes, 'always' in every problem, 'never'")
+    # The fixed-mode MR solves of the seven goals of benchmarks/speed.py from the same start
+    # (benchmarks/results/ipopt_options_trot_speed5.md): 7/7 strict either way, 181 -> 171
+    # IPOPT iterations in all, CPU 4.00 -> 3.42 s. IPOPT still refines a solve whose residual
+    # is too large (residual_ratio_max); the regularized KKT matrices rarely need it.
+    refinement_on_demand: Literal["fixed_modes", "always", "never"] = Field(
+        "fixed_modes", description="let IPOPT refine the solution of a KKT system only when "
+        "its residual is too large (min_refinement_steps = 0) instead of at least once: "
+        "'fixed_modes' in MR's problem with fixed modes, 'always' in every problem, 'never'")
     # Measured on the fixed trot of 2 s (docs/speed.md): reading the derivatives 0.32-0.36 s
     # of CPU against 0.64-0.87 s to derive them (34 MB). Off by default: it writes tens of MB
     # per problem into a folder of the user's.
@@ -250,6 +258,14 @@ class SolverSettings(BaseModel):
         "", description="folder where the derivatives IPOPT needs of each built problem are "
         "kept for later processes (named by a hash of the problem; a stale or unreadable "
         "file is derived again; at most 1 GiB, the least recently used files go); '' : off")
+    # Measured on the fixed trot of 2 s (docs/speed.md): the compiled derivatives load in
+    # about 1 ms against 0.34 s serialized, evaluate a little faster and give the same bits;
+    # the compile takes about 90 s of CPU once per problem, in a process of its own.
+    derivative_compiler: str = Field(
+        "cc", description="C compiler that compiles the derivatives of derivative_cache into "
+        "a shared library, in a detached low-priority process after the problem is first "
+        "stored (later processes load it instead of the serialized file); '' or a compiler "
+        "that is not found: they stay serialized")
     print_level: int = Field(0, ge=0, le=12, description="IPOPT print_level (0: silent, 5: per iteration)")
     retries: int = Field(1, ge=0, le=5, description="extra attempts when the plan fails: MR "
                          "from the periodic guess first, then MD → MR with the next seeds")
