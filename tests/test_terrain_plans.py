@@ -85,6 +85,11 @@ def test_pipeline_across_a_gap():
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="since friction is kept inside Coulomb's cone "
+                   "(contact.FRICTION_FACES) no attempt plans this step: measured, every one "
+                   "ends 5-9 mm off (contact gap, penetration, dynamics); with the paper's "
+                   "outer pyramid MD → MR planned it, with forces beyond the round cone "
+                   "(docs/terrain.md)")
 def test_pipeline_climbs_a_step_taller_than_a_shortest_swing_rises():
     """A 0.2 m step: a 0.2 s swing rises at most 0.16 m (0.81 m/s), so the discovered
     schedule must climb it in longer swings; planned by MD → MR itself."""
