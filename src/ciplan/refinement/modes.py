@@ -31,7 +31,6 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.sparse import coo_matrix, csr_matrix
 
 from ciplan.robots import FOOT_NAMES, Robot
@@ -115,6 +114,10 @@ def closest_valid_schedule(stance_cost: np.ndarray, swing_cost: np.ndarray,
     second for a few hundred binaries; all-stance is always feasible, so a solution always
     exists. If HiGHS stops at ``time_limit`` (s) its best schedule is returned.
     """
+    # imported here: scipy.optimize is a quarter of `import ciplan` (0.24 s), and a fixed
+    # gait on level ground never needs it
+    from scipy.optimize import Bounds, LinearConstraint, milp
+
     n_steps = stance_cost.shape[0]
     # An unbounded row's upper end becomes the most the row can reach on binaries (no
     # schedule is cut off): HiGHS breaks ties between schedules of equal cost differently

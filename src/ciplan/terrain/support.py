@@ -15,7 +15,6 @@ at a kink is a line of zero width that no stance can rely on.
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import linprog
 
 DETOUR = 1.0
 """Largest lateral offset from the straight line that the check tries, m."""
@@ -39,6 +38,8 @@ def can_carry(terrain, robot, base_xy: np.ndarray, yaw: float, samples: int = 5)
                              np.linspace(lower[1], upper[1], samples))
         points.append(np.stack([gx.ravel(), gy.ravel()], axis=1) @ rotation.T + base_xy)
     points = np.concatenate(points)
+    from scipy.optimize import linprog  # here: only off level ground (see modes.py)
+
     edges = _pyramid_edges(terrain.frame(points[:, 0], points[:, 1]), robot.mu)
     # find weights w ≥ 0 with Σ w·edge = (0, 0, 1)
     result = linprog(np.zeros(len(edges)), A_eq=edges.T, b_eq=[0.0, 0.0, 1.0],
