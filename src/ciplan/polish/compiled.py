@@ -21,10 +21,11 @@ import os
 import re
 import shutil
 import subprocess
-import tempfile
 from pathlib import Path
 
 import casadi as ca
+
+from ciplan._compile import compile_library
 
 logger = logging.getLogger("ciplan")
 
@@ -82,17 +83,7 @@ def _load(functions: list[ca.Function], library: Path) -> list[ca.Function]:
 
 
 def _build(source: str, compiler: str, library: Path) -> None:
-    """Compile `source` into `library` (written under a temporary name, then renamed, so a
-    concurrent or interrupted build never leaves a half-written library in the cache)."""
-    library.parent.mkdir(parents=True, exist_ok=True)
+    """Compile `source` into `library` (``_compile.compile_library``: never half-written)."""
     logger.info("compiling %s once for this robot (about a minute) into %s", library.stem,
                 library.parent)
-    with tempfile.TemporaryDirectory(dir=library.parent) as work:
-        c_file, output = Path(work) / "source.c", Path(work) / library.name
-        c_file.write_text(source)
-        result = subprocess.run([compiler, OPTIMIZATION, "-shared", "-fPIC", str(c_file), "-o",
-                                 str(output)], capture_output=True, text=True, check=False)
-        if result.returncode != 0:
-            raise RuntimeError(f"{compiler} exited with {result.returncode}: "
-                               f"{result.stderr.strip()[:200]}")
-        os.replace(output, library)
+    compile_library(source, compiler, (OPTIMIZATION, "-shared", "-fPIC"), library)

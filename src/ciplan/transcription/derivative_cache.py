@@ -28,13 +28,13 @@ import resource
 import shutil
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import casadi as ca
 
 from ciplan._atomic import atomic_path
+from ciplan._compile import compile_library
 from ciplan.errors import OutputError
 
 logger = logging.getLogger("ciplan")
@@ -175,17 +175,8 @@ class DerivativeCache:
             generator = ca.CodeGenerator(f"derivatives_{key[:16]}.c")
             for name in NAMES:
                 generator.add(functions[name])
-            with tempfile.TemporaryDirectory(dir=self.folder) as work:
-                source, output = Path(work) / "derivatives.c", Path(work) / "derivatives.so"
-                source.write_text(generator.dump())
-                done = subprocess.run([compiler, *COMPILE_FLAGS, str(source), "-o", str(output)],
-                                      capture_output=True, text=True, check=False,
-                                      preexec_fn=_large_stack)
-                if done.returncode:
-                    raise RuntimeError(f"{compiler} exited with {done.returncode}: "
-                                       f"{done.stderr.strip()[:200]}")
-                _read_library(output)  # loads
-                os.replace(output, self.library(key))
+            compile_library(generator.dump(), compiler, COMPILE_FLAGS, self.library(key),
+                            check=_read_library, preexec_fn=_large_stack)
         except Exception as error:  # noqa: BLE001 - the serialized file goes on serving
             logger.warning("derivative cache: compiling %s failed (%s)", key,
                            str(error).splitlines()[0] if str(error) else type(error).__name__)
