@@ -12,6 +12,7 @@ re-modelled copy. Level ground stays MuJoCo's infinite plane (at the level heigh
 from __future__ import annotations
 
 import numpy as np
+from scipy.ndimage import grey_dilation
 
 RESOLUTION = 0.01
 """Sample spacing of the height field, m (a third of the default 3 cm edge ramp)."""
@@ -83,16 +84,14 @@ class FootGround:
         xs, ys, heights = height_samples(terrain, (low[0] - reach * res, high[0] + reach * res),
                                          (low[1] - reach * res, high[1] + reach * res), res)
         ny, nx = heights.shape[0] - 2 * reach, heights.shape[1] - 2 * reach
-        rest = np.full((ny, nx), -np.inf)
-        for dy in range(-reach, reach + 1):
-            for dx in range(-reach, reach + 1):
-                squared = (dx * dx + dy * dy) * res * res
-                if squared > self.radius ** 2:
-                    continue
-                window = heights[reach + dy:reach + dy + ny, reach + dx:reach + dx + nx]
-                np.maximum(rest, window + np.sqrt(self.radius ** 2 - squared), out=rest)
+        # the dilation by the sphere: a grey dilation with the sphere's cap as its structure
+        offsets = np.arange(-reach, reach + 1) * res
+        squared = offsets[:, None] ** 2 + offsets[None, :] ** 2
+        disc = squared <= self.radius ** 2
+        cap = np.sqrt(np.clip(self.radius ** 2 - squared, 0.0, None))
+        rest = grey_dilation(heights, footprint=disc, structure=np.where(disc, cap, 0.0))
         self.origin = np.array([xs[reach], ys[reach]])
-        self.rest = rest
+        self.rest = rest[reach:reach + ny, reach:reach + nx]
         self.heights = heights[reach:reach + ny, reach:reach + nx]
 
     def _cells(self, xy: np.ndarray):
