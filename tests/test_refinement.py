@@ -89,9 +89,11 @@ def test_fixed_mode_rows_handed_over_as_bounds_solve_the_same_problem(setup):
         == [0, True]
     assert results[1].stages[-1].objective == pytest.approx(results[0].stages[-1].objective,
                                                             rel=1e-6)
-    # the same optimum: the objective agrees to 1e-6 and the motion to a millimetre; the
-    # swinging foot's velocity (weakly weighted) is where the two solves differ most, by
-    # 2e-4 m/s, since friction is the pyramid inside the cone (contact.FRICTION_FACES)
+    # the same optimum: the objective agrees to 1e-6. The states were compared to 1e-4 until
+    # friction became the pyramid inside the cone (contact.FRICTION_FACES); since then the
+    # two solves differ by 2.1e-4 m/s in the swinging foot's velocity, also with IPOPT's tol
+    # at 1e-9 (objectives then equal to 1e-9): a flat direction of the optimum, not solver
+    # slack. So the motion is compared to 1e-3 (loosened from 1e-4, measured)
     np.testing.assert_allclose(results[1].states, results[0].states, atol=1e-3)
     assert verify(as_plan(setup, results[1])).passed
 
