@@ -151,3 +151,36 @@ def test_a_swing_too_short_to_climb_a_step_is_found_and_lengthened(robot):
     assert len(swing_steps) >= 9 and swing_steps[-1] == 14  # lifts off earlier, lands as before
     assert failed(schedule, robot) == {}
     assert short_swings(schedule, feet, step, robot, 0.04) == []
+
+
+def test_a_swing_down_a_step_needs_its_travel_to_the_edge_before_its_descent(robot):
+    from ciplan.model.srb import LAYOUT
+    from ciplan.refinement.problem import short_swings
+    from ciplan.terrain import terrain_from_dict
+
+    step_down = terrain_from_dict({"box": [{"x": [0.6, 10.0], "height": -0.1}]})
+    states, _ = climbing_motion(robot, step_down, swing=(11, 18), start_x=0.38, end_x=0.755)
+    feet = states[:, LAYOUT.foot_position].reshape(-1, 4, 3)
+    modes = np.ones((30, 4))
+    modes[11:18, 0] = 0.0  # 8 steps from lift-off to touch-down
+    # by hand, at 0.75 of the limits (0.0489 m and 0.0243 m per step of 0.04 s): 0.375 m
+    # forwards alone is 8 steps, 0.1 m down alone 5 + 1; but the descent starts at the edge,
+    # 0.22 m ahead: 4.50 + 0.1 / 0.0243 = 8.61, so 9 steps
+    assert short_swings(modes, feet, step_down, robot, 0.04) == [(0, 11, 18, 1)]
+
+
+def test_a_swing_is_judged_from_where_its_stance_touched_down(robot):
+    from ciplan.model.srb import LAYOUT
+    from ciplan.refinement.problem import short_swings
+    from ciplan.terrain import load_terrain
+
+    flat = load_terrain("flat")
+    states, _ = climbing_motion(robot, flat, swing=(11, 18), start_x=0.38, end_x=0.7)
+    feet = states[:, LAYOUT.foot_position].reshape(-1, 4, 3)
+    modes = np.ones((30, 4))
+    modes[11:18, 0] = 0.0  # 8 steps: 0.32 m is 7 steps at 0.75 of the speed limit
+    assert short_swings(modes, feet, flat, robot, 0.04) == []
+    # the motion's loaded foot slid forwards 0.1 m during its stance from the start (soft
+    # contact): MR's foot stands still there, at the start, 0.42 m from its next foothold
+    feet[:11, 0, 0] = np.linspace(0.28, 0.38, 11)
+    assert short_swings(modes, feet, flat, robot, 0.04) == [(0, 11, 18, 1)]

@@ -12,7 +12,7 @@ import pytest
 from ciplan.model.srb import LAYOUT
 from ciplan.refinement.footholds import foothold_bounds, foothold_cell, stance_phases
 from ciplan.refinement.swing_paths import CUT_MARGIN, cut_parameters, edge_cut_rows, edge_dips
-from ciplan.terrain import Box, Terrain
+from ciplan.terrain import Box, Ramp, Terrain
 
 STEP = Terrain((Box(x=(0.6, 10.0), height=0.1),), "step")
 
@@ -30,8 +30,10 @@ def test_a_stance_on_an_edge_ramp_is_held_on_the_nearest_flat_cell():
     states[LAYOUT.foot(0, LAYOUT.foot_position).start] = 0.625  # LH on the ramp
     lb, ub = foothold_bounds(step, states, modes, max_slope=0.7)
     row = LAYOUT.foot(0, LAYOUT.foot_position).start
-    assert lb[row, 1:3] == pytest.approx([0.631, 0.631])
-    assert ub[row, 1:3] == pytest.approx([9.969, 9.969])
+    # inside both convex edges of the top by the width where the contact frame still leans
+    # (slope jump 0.1/0.03: 5 mm · ln(66.7 − 1) = 20.9 mm, frame_margin)
+    assert lb[row, 1:3] == pytest.approx([0.63 + 0.020923, 0.63 + 0.020923], abs=1e-6)
+    assert ub[row, 1:3] == pytest.approx([9.97 - 0.020923, 9.97 - 0.020923], abs=1e-6)
     assert np.isinf(lb[row, [0, 3]]).all()  # knot 0 and knots after the stance stay free
 
 
@@ -86,8 +88,27 @@ def test_segments_above_the_edge_or_not_crossing_it_have_no_dip():
     assert edge_dips(STEP, on_top) == {}
 
 
-def test_a_round_foot_is_held_away_from_the_foot_of_a_step_but_not_from_its_top_edge():
-    from ciplan.refinement.footholds import is_valley
+def test_a_held_foothold_stands_where_the_contact_frame_is_its_faces_own():
+    from ciplan.refinement.footholds import FRAME_TILT, frame_margin
+
+    for height in (0.1, 0.2, -0.1):
+        step = Terrain((Box(x=(0.6, 10.0), height=height),), "step")
+        for line, face in ((0.63, 1.0), (0.6, -1.0)):  # beside the top's edge, before the step
+            margin = frame_margin(step, 0, line, 0.0)
+            assert 0.015 < margin < 0.03
+
+            def lean(terrain, x):
+                normal = terrain.normal(np.array(x), np.array(0.0))
+                return abs(normal[0] / normal[2])  # the frame's slope; the faces' is 0
+
+            assert lean(step, line + face * margin) == pytest.approx(FRAME_TILT, rel=0.02)
+            assert lean(step, line + face * 0.004) > 1.0  # 4 mm from the edge: past 45°
+    gentle = Terrain((Ramp(x=(0.6, 3.0), height=(0.0, 0.42)),), "ramp")  # 10°: slope 0.175
+    assert 0.0 < frame_margin(gentle, 0, 0.6, 0.0) < 0.006
+
+
+def test_a_round_foot_is_held_away_from_the_foot_of_a_step_and_from_a_leaning_frame():
+    from ciplan.refinement.footholds import frame_margin, is_valley
 
     assert is_valley(STEP, 0, 0.6, 0.0)  # the floor meets the rising ramp
     assert not is_valley(STEP, 0, 0.63, 0.0)  # the ramp meets the top: a convex edge
@@ -97,9 +118,10 @@ def test_a_round_foot_is_held_away_from_the_foot_of_a_step_but_not_from_its_top_
     states[row] = 0.5  # RH on the floor before the step
     lb, ub = foothold_bounds(STEP, states, modes, max_slope=0.7, edge_margin=0.03)
     assert ub[row, 1] == pytest.approx(0.57)
-    states[row] = 0.7  # on the top: 1 mm from the convex edge, 3 cm from the far valley
+    states[row] = 0.7  # on the top: the convex edge needs no foot radius, but the frame's
     lb, ub = foothold_bounds(STEP, states, modes, max_slope=0.7, edge_margin=0.03)
-    assert lb[row, 1] == pytest.approx(0.631)
+    assert lb[row, 1] == pytest.approx(0.63 + frame_margin(STEP, 0, 0.63, 0.0))
+    assert 0.63 + 0.015 < lb[row, 1] < 0.63 + 0.03
 
 
 def test_a_stance_over_a_gap_is_held_on_the_nearest_ground_within_reach():

@@ -93,14 +93,46 @@ def foothold_cell(terrain: Terrain, x: float, y: float, max_slope: float,
     return min(options)[1] if options else here
 
 
-def is_valley(terrain: Terrain, axis: int, line: float, at: float) -> bool:
-    """True when the kink line ``axis`` = ``line`` (m) is concave at the other coordinate
-    ``at``: the slope across it increases, so a round foot near it touches the rising face."""
+def slope_jump(terrain: Terrain, axis: int, line: float, at: float) -> float:
+    """The change of the terrain's slope across the kink line ``axis`` = ``line`` (m) at the
+    other coordinate ``at``, in the direction of increasing ``axis`` (positive: concave)."""
     step = 1e-4
     point = lambda value: (value, at) if axis == 0 else (at, value)  # noqa: E731
     heights = [float(terrain.height(*point(line + offset))) for offset in (-2 * step, -step,
                                                                              step, 2 * step)]
-    return (heights[3] - heights[2]) - (heights[1] - heights[0]) > 1e-9
+    return ((heights[3] - heights[2]) - (heights[1] - heights[0])) / step
+
+
+def is_valley(terrain: Terrain, axis: int, line: float, at: float) -> bool:
+    """True when the kink line ``axis`` = ``line`` (m) is concave at the other coordinate
+    ``at``: the slope across it increases, so a round foot near it touches the rising face."""
+    return slope_jump(terrain, axis, line, at) > 1e-5
+
+
+FRAME_TILT = 0.05
+"""Largest difference (slope, ≈ 3°) between the contact frame's surface and the face a held
+foothold stands on (``frame_margin``)."""
+
+
+def frame_margin(terrain: Terrain, axis: int, line: float, at: float) -> float:
+    """How far (m) from the kink line a foothold must stand for its contact frame to be its
+    face's own within ``FRAME_TILT``.
+
+    The contact frame's normal is the surface's blended over σ = ``terrain.frame_smoothing``
+    (``surface.FRAME_SMOOTHING``): at a distance d beside a kink where the slope jumps by Δ,
+    the blend's slope differs from the face's by Δ·s(−d/σ) (s the logistic function, the
+    derivative of the softplus), within FRAME_TILT from d = σ·ln(Δ/FRAME_TILT − 1): 2.4 cm
+    beside a 0.2 m step's 3 cm edge ramp, 5 mm at a 10° ramp's foot. Measured on a 0.2 m
+    step (1.2 m in 3 s): a foothold held 1 mm inside the top's convex edge stood 3.5 mm from
+    it, where the frame's normal leant 65° back (the friction cone of μ = 0.7 then excludes
+    any upward push); the foot carried nothing until it slid 6 mm onto the top, and the held
+    solve stopped at its cap 2.9e-3 off.
+    """
+    sigma = max(terrain.smoothing, terrain.frame_smoothing)
+    jump = abs(slope_jump(terrain, axis, line, at))
+    if sigma <= 0 or jump <= 2 * FRAME_TILT:
+        return 0.0
+    return sigma * math.log(jump / FRAME_TILT - 1)
 
 
 def held_interval(lo: float, hi: float, margins: tuple[float, float]) -> tuple[float, float]:
@@ -127,7 +159,8 @@ def foothold_bounds(terrain: Terrain, states: np.ndarray, modes: np.ndarray, max
     here. ``edge_margin`` (m, the foot's radius) keeps a foothold that far from the cell's
     concave kink lines (``is_valley``, ``held_interval``): a round foot standing there would
     touch the rising face beside it; at a convex edge (a step's top) its contact point stays
-    on the face, so the hold is only ``CELL_MARGIN`` there. ``reach`` (m): the farthest a
+    on the face. At either, a foothold also stays where its contact frame is its face's own
+    (``frame_margin``), else ``CELL_MARGIN`` inside. ``reach`` (m): the farthest a
     foot can be from the CoM; terrain lower than that below the stance's mean base height is
     out of reach (``foothold_cell``). Rows other than the stance feet's x and y are unbounded.
     """
@@ -145,9 +178,9 @@ def foothold_bounds(terrain: Terrain, states: np.ndarray, modes: np.ndarray, max
         cell = foothold_cell(terrain, float(x), float(y), max_slope, float(base_height - reach))
         for offset, side in enumerate(cell):
             other = float(y if offset == 0 else x)
-            margins = tuple(edge_margin if np.isfinite(line) and is_valley(terrain, offset, line,
-                                                                           other) else 0.0
-                            for line in side)
+            margins = tuple(max(edge_margin if is_valley(terrain, offset, line, other) else 0.0,
+                                frame_margin(terrain, offset, line, other))
+                            if np.isfinite(line) else 0.0 for line in side)
             lo, hi = held_interval(*side, margins)
             lb[rows.start + offset, knots] = lo
             ub[rows.start + offset, knots] = hi

@@ -247,36 +247,80 @@ def short_swings(modes: np.ndarray, feet: np.ndarray, terrain: Terrain, robot,
                  dt: float) -> list[tuple[int, int, int, int]]:
     """Swings too short for their foot's travel: (foot, first step, end step, steps missing).
 
-    A swing over steps a .. b−1 carries its foot from where it stood after step a−1 to where it
-    stands after step b, in b − a + 1 steps of ``dt`` s (the touch-down step moves it too).
-    Within ``SWING_SPEED_SHARE`` of the foot speed limits (vertical v_z, horizontal v_h per
-    axis, m/s) that takes at least ceil(rise / (v_z·dt)) + ceil(descent / (v_z·dt)) + 1 steps,
-    rise and descent being to and from the highest terrain under the straight line between
-    the two footholds (the last step crosses that top), and ceil(max(|Δx|, |Δy|) / (v_h·dt))
-    steps. ``feet`` (N, 4, 3): the foot positions after each step of the motion the schedule
-    is read from, m.
+    A swing over steps a .. b−1 carries its foot from the foothold of the stance before it to
+    that of the stance from step b, in b − a + 1 steps of ``dt`` s (the touch-down step moves
+    it too); ``_steps_to_cross`` says how many steps that travel needs within ``SWING_SPEED_SHARE`` of
+    the foot speed limits.
+
+    A loaded foot of MD's soft contact slides, one of MR's stands still: so the swing is
+    judged between the footholds MR's stances will keep, as the held footholds are read
+    (``footholds.foothold_bounds``): the mean of the motion's foot over the stance, and for a
+    stance from the start the start itself (measured on a 0.1 m step down, 1 m in 2 s: a
+    hind foot slid 0.18 m while loaded, from its start to 0.54 m, and MR kept it at the
+    start, so its swing over the edge was 0.19 m longer than the check had assumed from the
+    lift-off point). ``feet`` (N, 4, 3): the foot positions after each step of the motion
+    the schedule is read from (the first, the start's for a foot in stance from it), m.
     """
     n_steps = len(modes)
     found = []
-    line = np.linspace(0.0, 1.0, 41)[:, None]
     rise_per_step = SWING_SPEED_SHARE * robot.max_foot_vertical_velocity * dt
     travel_per_step = SWING_SPEED_SHARE * robot.max_foot_velocity * dt
     for i in range(4):
         switches = np.diff(np.r_[1.0, modes[:, i], 1.0])
-        for a, b in zip(np.flatnonzero(switches < 0), np.flatnonzero(switches > 0)):
+        lift_offs, touch_downs = np.flatnonzero(switches < 0), np.flatnonzero(switches > 0)
+        stance_starts = np.r_[0, touch_downs]  # a stance runs from step 0 or a touch-down
+        stance_ends = np.r_[lift_offs, n_steps]
+        for a, b in zip(lift_offs, touch_downs):
             if a == 0 or b >= n_steps:
                 continue
-            lift, land = feet[a - 1, i, :2], feet[b, i, :2]
-            path = lift + line * (land - lift)
-            heights = terrain.height(path[:, 0], path[:, 1])
-            top = heights.max()
-            vertical = (math.ceil((top - heights[0]) / rise_per_step - 1e-9)
-                        + math.ceil((top - heights[-1]) / rise_per_step - 1e-9) + 1)
-            horizontal = math.ceil(np.abs(land - lift).max() / travel_per_step - 1e-9)
-            missing = max(vertical, horizontal) - (b - a + 1)
+            lift = _stance_foothold(feet[:, i], stance_starts[stance_starts < a].max(),
+                                    stance_ends)
+            land = _stance_foothold(feet[:, i], b, stance_ends)
+            required = _steps_to_cross(lift, land, terrain, rise_per_step, travel_per_step)
+            missing = required - (b - a + 1)
             if missing > 0:
                 found.append((i, int(a), int(b), int(missing)))
     return found
+
+
+def _stance_foothold(foot: np.ndarray, first: int, stance_ends: np.ndarray) -> np.ndarray:
+    """Where the stance from step ``first`` stands (x, y, z), m: the start for a stance from
+    it, else the mean of the foot's positions ``foot`` (N, 3) over the stance, which ends at
+    the first of ``stance_ends`` after ``first``."""
+    if first == 0:
+        return foot[0]
+    return foot[first:stance_ends[stance_ends > first].min()].mean(axis=0)
+
+
+def _steps_to_cross(lift: np.ndarray, land: np.ndarray, terrain: Terrain,
+                    rise_per_step: float, travel_per_step: float) -> int:
+    """Steps a foot needs from foothold ``lift`` to ``land`` (m, x-y first) over the terrain
+    under the straight line between them, moving at most ``rise_per_step`` (m) vertically and
+    ``travel_per_step`` (m, each horizontal axis) per step.
+
+    At least ceil(rise / v_z) + ceil(descent / v_z) + 1, rise and descent being to and from
+    the highest terrain under the line (the last step crosses that top), and the limits act
+    one after the other: to be above the terrain at a point s of the line (a share of the
+    way) the foot first covers s of the horizontal travel and rises to that point's terrain,
+    whichever takes longer, and only then covers the rest and comes down to its touch-down;
+    so it takes at least the largest, over s, of max(s·travel / v_h, rise(s) / v_z) +
+    max((1 − s)·travel / v_h, descent(s) / v_z). Measured on a 0.1 m step down (1 m in 2 s):
+    MD's swings over the edge had 7 steps, enough for each limit alone (6 and 7) but not for
+    both (9), and MR ended locally infeasible there, 4-6 mm off.
+    """
+    share = np.linspace(0.0, 1.0, 201)
+    lift, land = lift[:2], land[:2]
+    path = lift + share[:, None] * (land - lift)
+    heights = terrain.height(path[:, 0], path[:, 1])
+    top = heights.max()
+    vertical = (math.ceil((top - heights[0]) / rise_per_step - 1e-9)
+                + math.ceil((top - heights[-1]) / rise_per_step - 1e-9) + 1)
+    travel = np.abs(land - lift).max() / travel_per_step  # steps, the per-axis largest
+    rise = np.clip(heights - heights[0], 0.0, None) / rise_per_step
+    descent = np.clip(heights - heights[-1], 0.0, None) / rise_per_step
+    one_after_other = (np.maximum(share * travel, rise)
+                       + np.maximum((1 - share) * travel, descent)).max()
+    return max(vertical, math.ceil(one_after_other - 1e-9))
 
 
 def motion_schedule(states_after: np.ndarray, forces: np.ndarray, robot, terrain: Terrain,
