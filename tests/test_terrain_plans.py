@@ -86,10 +86,11 @@ def test_pipeline_across_a_gap():
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="since friction is kept inside Coulomb's cone "
-                   "(contact.FRICTION_FACES) no attempt plans this step: measured, every one "
-                   "ends 5-9 mm off (contact gap, penetration, dynamics); with the paper's "
-                   "outer pyramid MD → MR planned it, with forces beyond the round cone "
-                   "(docs/terrain.md)")
+                   "(contact.FRICTION_FACES) MD → MR does not plan this step: measured, its "
+                   "ε solve stops at its cap 0.23 off and the held solve 2.2e-3 off (a stance "
+                   "foot creeping); the pipeline plans it by MR from the periodic guess. With "
+                   "the paper's outer pyramid MD → MR planned it, with forces beyond the "
+                   "round cone (docs/terrain.md)")
 def test_pipeline_climbs_a_step_taller_than_a_shortest_swing_rises():
     """A 0.2 m step: a 0.2 s swing rises at most 0.16 m (0.81 m/s), so the discovered
     schedule must climb it in longer swings; planned by MD → MR itself."""
