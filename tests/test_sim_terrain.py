@@ -111,3 +111,48 @@ def test_a_foot_at_ground_level_over_a_gap_is_not_a_support_foot(terrain, front_
     out = controller.compute(0.0, q, np.zeros(controller.kin.model.nv),
                              in_contact=np.array([True, True, False, False]))
     np.testing.assert_array_equal(out["stance"], [True, True, front_down, front_down])
+
+
+def _euler_swing_plan(integrator: str):
+    """A standing plan whose LF foot swings 0.2 m forward over intervals 10-19 the way a
+    forward-Euler plan moves it: one sample after its lift-off it has not moved yet, and it
+    stands on its foothold only at the sample after its first stance interval (20)."""
+    from dataclasses import replace
+
+    from ciplan.testing import standing_plan
+
+    plan = standing_plan(horizon=1.2, dt=0.04)
+    feet = plan.foot_position.copy()
+    velocity = np.zeros_like(plan.foot_velocity)
+    contact = plan.contact.copy()
+    contact[10:20, 2] = 0.0
+    start, step = feet[0, 2, 0], 0.2
+    moving = np.arange(11, 22)  # samples 11 … 21: from the lift-off point to the foothold
+    feet[moving, 2, 0] = start + step * (moving - 11) / 10
+    feet[21:, 2, 0] = start + step
+    velocity[10:20, 2, 0] = step / 10 / 0.04
+    return replace(plan, foot_position=feet, foot_velocity=velocity, contact=contact,
+                   integrator=integrator), start, step
+
+
+def test_swing_reference_reaches_the_foothold_at_the_planned_touchdown():
+    """On uneven terrain a forward-Euler plan's feet are taken one sample ahead: the LF
+    reference leaves at the planned lift-off (0.40 s) and is on its foothold at the planned
+    touchdown (0.80 s) and through the stance. On level ground, and for a polished plan, the
+    feet are taken as they are (on its foothold one interval after the planned touchdown)."""
+    from ciplan.sim.controller import PlanReference
+
+    plan, start, step = _euler_swing_plan("forward_euler")
+    uneven = FootGround(terrain_from_dict(STEP), RADIUS, plan.foot_position[..., :2])
+    ahead = PlanReference(plan, stance_threshold=0.5, ground=uneven)
+    assert ahead.at(0.40).feet[2, 0] == pytest.approx(start)
+    assert ahead.at(0.42).feet[2, 0] > start + 0.005
+    for t in (0.80, 0.90, 1.10):
+        assert ahead.at(t).feet[2, 0] == pytest.approx(start + step)
+    level = FootGround(terrain_from_dict({"name": "flat"}), RADIUS, FEET)
+    polished, _, _ = _euler_swing_plan("rk4_full_robot")
+    for reference in (PlanReference(plan, stance_threshold=0.5, ground=level),
+                      PlanReference(polished, stance_threshold=0.5, ground=uneven)):
+        assert reference.at(0.42).feet[2, 0] == pytest.approx(start)
+        assert reference.at(0.80).feet[2, 0] == pytest.approx(start + step * 0.9)
+        assert reference.at(0.84).feet[2, 0] == pytest.approx(start + step)

@@ -112,6 +112,19 @@ class Reference:
 class PlanReference:
     """Samples a plan at any time; after its end, its final state is held at rest.
 
+    On uneven terrain (a `ground` that is not level) the feet of a forward-Euler plan
+    (``integrator`` ``"forward_euler"``, every SRB plan) are taken one sample ahead of the
+    base: there ``foot_k+1 = foot_k + dt_k · v_k`` and the verifier pairs interval k's force
+    with the foot at sample k + 1, so a swing foot starts to move at the sample after its
+    planned lift-off and stands on its foothold only at the sample after its planned
+    touchdown. One sample ahead, the swing reference leaves at the planned lift-off and
+    reaches the foothold at the planned touchdown; followed in time, it reaches the foothold
+    one interval late and the feet touch down on the way, 3.9 cm short of their footholds on
+    average (40 plans). A foot short of its foothold is what meets step edges; on level
+    ground it is harmless, and there the lead measured worse (one of 13 flat plans no longer
+    tracked), so level ground keeps the plan's timing (benchmarks/results/terrain_tracking.md).
+    A polished plan's feet (on the terrain at every stance node) are taken as they are.
+
     Swing feet get ``swing_clearance · sin²(π s)`` added to their planned height, s the
     phase (0 → 1) of their swing in the plan's contact schedule: the planner's swing feet
     may skim the ground (its contact model only asks for z ≥ 0), which on the real robot
@@ -132,6 +145,9 @@ class PlanReference:
         self.stance = plan.contact > stance_threshold
         self.clearance = float(swing_clearance)
         self.ground = ground
+        uneven = ground is not None and ground.level is None
+        self.foot_lead = 1 if uneven and plan.integrator == "forward_euler" else 0
+        """Samples by which the feet are taken ahead of the base and the forces."""
         n = len(self.stance)
         self.swing_start = np.full((n, 4), np.nan)
         self.swing_end = np.full((n, 4), np.nan)
@@ -169,6 +185,16 @@ class PlanReference:
         w = (t - self.t[k]) / (self.t[k + 1] - self.t[k])
         return (1 - w) * array[k] + w * array[k + 1]
 
+    def _feet_at(self, array: np.ndarray, t: float) -> np.ndarray:
+        """A foot array (N+1, 4, 3) at t, ``foot_lead`` samples ahead, held at its last."""
+        if t >= self.end:
+            return array[-1].copy()
+        k = self.interval(t)
+        w = max(t - self.t[k], 0.0) / (self.t[k + 1] - self.t[k])
+        last = len(array) - 1
+        return ((1 - w) * array[min(k + self.foot_lead, last)]
+                + w * array[min(k + 1 + self.foot_lead, last)])
+
     def interval(self, t: float) -> int:
         n = len(self.t) - 1
         return int(np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, n - 1))
@@ -178,9 +204,10 @@ class PlanReference:
         k = self.interval(t)
         after = t >= self.end
         euler = self._lerp(self.euler, t)
-        feet = self._lerp(p.foot_position, t)
-        feet_velocity = np.zeros((4, 3)) if after else self._lerp(p.foot_velocity, t)
-        feet_acceleration = np.zeros((4, 3)) if after else p.foot_acceleration[k].copy()
+        feet = self._feet_at(p.foot_position, t)
+        feet_velocity = np.zeros((4, 3)) if after else self._feet_at(p.foot_velocity, t)
+        feet_acceleration = (np.zeros((4, 3)) if after else p.foot_acceleration[
+            min(k + self.foot_lead, len(p.foot_acceleration) - 1)].copy())
         if self.clearance > 0 and not after:
             swing = ~self.stance[k]
             duration = self.swing_end[k, swing] - self.swing_start[k, swing]
@@ -318,7 +345,11 @@ class WholeBodyController:
         self.last_forces = np.zeros((4, 3))
         self.lifting = np.zeros(4, bool)
         kp_st, kd_st = np.tile(settings.kp_stance, 4), np.tile(settings.kd_stance, 4)
-        kp_sw, kd_sw = np.tile(settings.kp_swing, 4), np.tile(settings.kd_swing, 4)
+        # swing legs on uneven terrain: stiffer (their feet must land where planned, in front of
+        # and behind step edges; benchmarks/results/terrain_tracking.md)
+        level = self.ground.level is not None
+        kp_sw = np.tile(settings.kp_swing if level else settings.kp_swing_terrain, 4)
+        kd_sw = np.tile(settings.kd_swing if level else settings.kd_swing_terrain, 4)
         self._gains = (kp_st, kd_st, kp_sw, kd_sw)
 
     def base_reference(self, ref: Reference) -> tuple[np.ndarray, np.ndarray]:

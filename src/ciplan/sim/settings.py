@@ -38,6 +38,11 @@ class SimSettings:
     Joint PD (toward the inverse-kinematics references), per joint HAA, HFE, KFE
         kp_stance / kd_stance: stance legs, N m/rad and N m s/rad.
         kp_swing / kd_swing: swing legs, N m/rad and N m s/rad.
+        kp_swing_terrain / kd_swing_terrain: swing legs on uneven terrain (a plan whose
+            terrain is not level), N m/rad and N m s/rad: stiffer, so that the feet land on
+            their footholds, not against a step edge short of them (measured on 40 plans in
+            benchmarks/results/terrain_tracking.md; on level ground the same gains tracked
+            one flat plan fewer).
         kp_stance_polished / kd_stance_polished / kp_swing_polished / kd_swing_polished:
             the same for a polished (full-robot) plan, whose joint references and torques
             are consistent with each other, so that stiffer joint feedback only corrects the
@@ -100,6 +105,8 @@ class SimSettings:
     kd_stance: tuple[float, float, float] = (2.0, 2.0, 2.0)
     kp_swing: tuple[float, float, float] = (150.0, 150.0, 150.0)
     kd_swing: tuple[float, float, float] = (4.0, 4.0, 4.0)
+    kp_swing_terrain: tuple[float, float, float] = (300.0, 300.0, 300.0)
+    kd_swing_terrain: tuple[float, float, float] = (6.0, 6.0, 6.0)
     kp_stance_polished: tuple[float, float, float] = (200.0, 200.0, 200.0)
     kd_stance_polished: tuple[float, float, float] = (6.0, 6.0, 6.0)
     kp_swing_polished: tuple[float, float, float] = (400.0, 400.0, 400.0)
