@@ -21,7 +21,10 @@ time, IPOPT iterations, milliseconds per iteration and total (build + solve); pe
 wall time of the whole plan (failed attempts of the retry policy included) and the process
 CPU time it took, the verifier's verdict and where the plan came from; and the ratio
 baseline / candidate of the wall times. Wall times depend on the load of the machine; CPU
-times and iterations much less so.
+times and iterations much less so. For the pipeline a second table lists each solve (the
+sub-stages: MD preliminary, each weight of MD main's contact-weight continuation, each ε of
+MR's relaxed solves, the fixed-mode re-solve) with its build time, iterations and process CPU
+time, and the sub-stages summed over the goals.
 
 A change of code rather than of settings is measured with ``--baseline-tree DIR``: the
 baseline plans with the ciplan of ``DIR/src`` (e.g. an export of the main branch,
@@ -93,15 +96,18 @@ def run(spec: str, mode: str, settings: PlannerSettings, planner: Planner) -> di
     plan = planner.plan((x, y, yaw), horizon=horizon, config=settings,
                         gait="trot" if mode == "trot" else "discover")
     wall, cpu = time.perf_counter() - started, time.process_time() - cpu_started
-    stages = {}
+    stages, solves = {}, []
     for stage in plan.stages:
+        solves.append({"name": stage["name"], "build": stage["build_time"],
+                       "cpu": stage.get("solve_cpu_time", 0.0), "iterations": stage["iterations"],
+                       "converged": bool(stage["success"])})
         entry = stages.setdefault(stage_group(stage), {"build": 0.0, "solve": 0.0,
                                                         "iterations": 0, "converged": True})
         entry["build"] += stage["build_time"]
         entry["solve"] += stage["solve_time"]
         entry["iterations"] += stage["iterations"]
         entry["converged"] &= bool(stage["success"]) or "preliminary" in stage["name"]
-    return {"wall": wall, "cpu": cpu, "stages": stages, "status": plan.status,
+    return {"wall": wall, "cpu": cpu, "stages": stages, "solves": solves, "status": plan.status,
             "start": plan.settings.get("start", "?"), "attempt": plan.settings.get("attempt", 0)}
 
 
@@ -184,6 +190,47 @@ def table(rows: list[dict], mode: str) -> list[str]:
                          f"{max(ratios):.2f})")
     lines.append("")
     return lines
+
+
+def sub_stage_table(rows: list[dict]) -> list[str]:
+    """Each solve of the attempt that gave each plan (the sub-stages: MD's contact-weight
+    continuation, MR's ε continuation, the fixed-mode re-solve), baseline and candidate side
+    by side: build time, iterations, process CPU time of the solve and per iteration; then the
+    sub-stages summed over the goals."""
+    lines = ["#### per sub-stage (cold plans; CPU of each solve, builds apart)", "",
+             ("| goal x,y,yaw,T | sub-stage | base build s | base it | base CPU s | base ms/it "
+              "| cand build s | cand it | cand CPU s | cand ms/it |"),
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    totals: dict[str, dict[str, list[float]]] = {}
+
+    def cells(entry: dict | None) -> str:
+        if entry is None:
+            return "– | – | – | –"
+        mark = "" if entry["converged"] else " (not converged)"
+        return (f"{entry['build']:.2f} | {entry['iterations']}{mark} | {entry['cpu']:.2f} | "
+                f"{1000 * entry['cpu'] / max(entry['iterations'], 1):.0f}")
+
+    for row in rows:
+        by_name = {key: {solve["name"]: solve for solve in row[key].get("solves", [])}
+                   for key in ("baseline", "candidate")}
+        names = list(dict.fromkeys([*by_name["baseline"], *by_name["candidate"]]))
+        for name in names:
+            b, c = by_name["baseline"].get(name), by_name["candidate"].get(name)
+            lines.append(f"| {row['goal']} | {name} | {cells(b)} | {cells(c)} |")
+            total = totals.setdefault(name, {"baseline": [0, 0.0, 0.0], "candidate": [0, 0.0, 0.0]})
+            for key, entry in (("baseline", b), ("candidate", c)):
+                if entry is not None:
+                    total[key][0] += entry["iterations"]
+                    total[key][1] += entry["cpu"]
+                    total[key][2] += entry["build"]
+    lines += ["", ("| sub-stage, all goals | base build s | base it | base CPU s | base ms/it "
+                   "| cand build s | cand it | cand CPU s | cand ms/it |"),
+              "|---|---|---|---|---|---|---|---|---|"]
+    for name, total in totals.items():
+        parts = [f"{t[2]:.1f} | {t[0]} | {t[1]:.1f} | {1000 * t[1] / max(t[0], 1):.0f}"
+                 for t in (total["baseline"], total["candidate"])]
+        lines.append(f"| {name} | {parts[0]} | {parts[1]} |")
+    return [*lines, ""]
 
 
 def main() -> None:
@@ -271,6 +318,8 @@ def main() -> None:
         "ratio = baseline / candidate (wall).", ""]
     for mode in args.modes:
         lines += table(results[mode], mode)
+        if mode == "pipeline":
+            lines += sub_stage_table(results[mode])
     text = "\n".join(lines)
     print(text)
     write_text_atomic(args.out, text)

@@ -109,6 +109,9 @@ class DiscoverySettings(BaseModel):
     # a 10° rise, one solve at 3000 / 1000, the next converged to the same objective (817.8)
     # in 219 / 62 iterations, both verified by MD → MR, CPU 214 / 151 s; a 5 cm step, one
     # solve at the 300 s wall limit (2060 iterations) / at 1000, both verified, CPU 190 / 163 s.
+    warm_start_mu: float = Field(
+        1e-4, gt=0, description="IPOPT mu_init of MD main's warm-started solves (each contact "
+        "weight after the first, from the last one's primal-dual solution)")
     main_max_iterations_off_level: int = Field(
         1000, gt=0, description="IPOPT iteration cap of each main sub-stage solve off level "
         "ground (the next, sharper solve continues from where a capped one stopped)")
@@ -251,6 +254,12 @@ class SolverSettings(BaseModel):
         "fixed_modes", description="let IPOPT refine the solution of a KKT system only when "
         "its residual is too large (min_refinement_steps = 0) instead of at least once: "
         "'fixed_modes' in MR's problem with fixed modes, 'always' in every problem, 'never'")
+    intermediate_tolerance: Literal["loose", "final"] = Field(
+        "final", description="IPOPT tolerances of the solves whose solution only starts the "
+        "next solve (MD preliminary, MD main's contact weights before the last, MR's ε before "
+        "the last): 'loose' (tol 1e-3, constr_viol_tol 1e-4, compl_inf_tol 1e-3, "
+        "solver.INTERMEDIATE_TOLERANCES) or 'final' (tolerance and constraint_tolerance, as "
+        "every last solve of a stage has)")
     # Measured on the fixed trot of 2 s (docs/speed.md): reading the derivatives 0.32-0.36 s
     # of CPU against 0.64-0.87 s to derive them (34 MB). Off by default: it writes tens of MB
     # per problem into a folder of the user's.

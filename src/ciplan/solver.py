@@ -21,6 +21,18 @@ IPOPT iterations in all (docs/speed.md), 3e-7 took 244 and IPOPT's default 1e-8 
 without perturb_always_cd)."""
 
 
+INTERMEDIATE_TOLERANCES = {"tol": 1e-3, "constr_viol_tol": 1e-4, "compl_inf_tol": 1e-3}
+"""IPOPT tolerances of a solve whose solution only starts the next solve of a continuation
+(``solver.intermediate_tolerance = "loose"``); the last solve of each stage keeps the final
+ones, and the verifier judges only the plan."""
+
+
+def intermediate_options(solver: SolverSettings) -> dict:
+    """IPOPT overrides of a solve whose solution only starts the next one (empty: the final
+    tolerances), see ``solver.intermediate_tolerance``."""
+    return dict(INTERMEDIATE_TOLERANCES) if solver.intermediate_tolerance == "loose" else {}
+
+
 def ipopt_options(solver: SolverSettings, modes_fixed: bool = False, **overrides) -> dict:
     """The build options of a problem solved with ``solver`` (``NLPBuilder.build``: nlpsol
     options, ``row_bounds``, ``derivative_cache`` and ``derivative_compiler``), IPOPT options

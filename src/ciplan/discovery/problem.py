@@ -33,7 +33,13 @@ from ciplan.discovery.initialization import knot_count, periodic_initial_guess
 from ciplan.goal import Goal
 from ciplan.model.srb import INPUT_LABELS, LAYOUT, STATE_LABELS, SRBModel
 from ciplan.settings import CostSettings, DiscoverySettings, SolverSettings
-from ciplan.solver import MUMPS_PERMUTING_SCALING, MUMPS_SCALING, ipopt_options, warm_start_options
+from ciplan.solver import (
+    MUMPS_PERMUTING_SCALING,
+    MUMPS_SCALING,
+    intermediate_options,
+    ipopt_options,
+    warm_start_options,
+)
 from ciplan.task import TaskParameters
 from ciplan.terrain import Terrain
 from ciplan.transcription.hermite_simpson import HermiteSimpson
@@ -71,6 +77,7 @@ class DiscoveryProblem:
                  preliminary: bool, smoothing: float = 0.0):
         start = time.perf_counter()
         self.model, self.terrain, self.settings, self.costs = model, terrain, settings, costs
+        self.solver_settings = solver
         self.horizon, self.preliminary = horizon, preliminary
         robot = model.robot
         self.n_intervals = knot_count(horizon, settings)
@@ -115,7 +122,8 @@ class DiscoveryProblem:
         builder.cost("contact_physics", self.contact_weight * hs.integral(contact_cost))
         builder.cost("ground_clearance", settings.w_clearance * hs.integral(clearance_cost))
         builder.cost("terminal", terminal(model, costs, hs.X[:, -1], self.task.goal, contact.gap))
-        overrides = ({"max_iter": settings.preliminary_max_iterations} if preliminary
+        overrides = ({"max_iter": settings.preliminary_max_iterations,
+                      **intermediate_options(solver)} if preliminary
                      else {} if terrain.is_level
                      else {"max_iter": min(settings.main_max_iterations_off_level,
                                            solver.max_iterations)})
@@ -162,12 +170,17 @@ class DiscoveryProblem:
         return self.transcription.initial_guess(trajectory)
 
     def solve(self, name: str, initial: dict, contact_weight: float,
-              multipliers: dict | None = None, warm: bool = False,
+              multipliers: dict | None = None, warm: bool = False, intermediate: bool = False,
               monitor: SolveMonitor | None = None):
+        """One solve at ``contact_weight``; ``warm``: from ``multipliers`` (the last solve's
+        duals) with ``discovery.warm_start_mu``; ``intermediate``: its solution only starts
+        the next solve (``solver.intermediate_tolerance``)."""
         self.builder.set_parameter("contact_weight", contact_weight)
-        overrides = warm_start_options(mu_init=1e-4) if warm else None
+        overrides = {**(warm_start_options(mu_init=self.settings.warm_start_mu) if warm else {}),
+                     **(intermediate_options(self.solver_settings) if intermediate else {})}
         values, stats, lam = self.builder.solve(name, initial, multipliers if warm else None,
-                                                ipopt_overrides=overrides, monitor=monitor)
+                                                ipopt_overrides=overrides or None,
+                                                monitor=monitor)
         return values, stats, lam
 
 
@@ -240,6 +253,7 @@ def discover(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
         sharpness = "" if terrain.is_level else f", σ={main.stage_terrain.smoothing:g}"
         values, stats, multipliers = main.solve(f"MD main (w_CP={weight:g}{sharpness})", values,
                                                 weight, multipliers, warm=j > 0,
+                                                intermediate=j < len(settings.w_contact) - 1,
                                                 monitor=monitor)
         stats.build_time = main.fresh_build_time
         stages.append(stats)

@@ -51,7 +51,7 @@ from ciplan.refinement.modes import (
 from ciplan.refinement.swing_paths import add_edge_cuts, cut_parameters, edge_dips
 from ciplan.robots import FOOT_NAMES
 from ciplan.settings import CostSettings, RefinementSettings, SolverSettings
-from ciplan.solver import ipopt_options, warm_start_options
+from ciplan.solver import intermediate_options, ipopt_options, warm_start_options
 from ciplan.task import TaskParameters
 from ciplan.terrain import Terrain
 from ciplan.transcription.forward_euler import ForwardEuler
@@ -569,6 +569,8 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
                 progress(f"MR: ε = {epsilon:g}")
             relaxed.builder.set_parameter("epsilon", epsilon)
             overrides = warm_start_options(mu_init=1e-5) if j > 0 else {}
+            if j < len(settings.epsilons) - 1:  # only starts the next ε
+                overrides |= intermediate_options(solver)
             if not terrain.is_level:
                 overrides["max_iter"] = unheld_cap
             values, stats, multipliers = relaxed.builder.solve(

@@ -87,6 +87,7 @@ class SolveStats:
     costs: dict = field(default_factory=dict)
     violations: dict = field(default_factory=dict)
     rows_as_bounds: int = 0  # constraint rows handed to IPOPT as variable bounds
+    solve_cpu_time: float = 0.0  # process CPU time of the solve, s (as solve_time)
 
     @property
     def max_violation(self) -> float:
@@ -100,7 +101,7 @@ class SolveStats:
             "build_time": self.build_time, "solve_time": self.solve_time,
             "function_time": self.function_time, "costs": self.costs,
             "violations": self.violations, "rows_as_bounds": self.rows_as_bounds,
-            "max_violation": self.max_violation,
+            "max_violation": self.max_violation, "solve_cpu_time": self.solve_cpu_time,
         }
 
 
@@ -411,6 +412,7 @@ class NLPBuilder:
         if self._solver is None:
             raise RuntimeError("build() first")
         start = time.perf_counter()  # the solve time includes choosing (or building) the solver
+        cpu_start = time.process_time()
         p = self._parameter_vector()
         lbx, ubx = self._pack(None, "lb"), self._pack(None, "ub")
         x0 = np.clip(self._pack(initial, "init"), lbx, ubx)
@@ -431,7 +433,7 @@ class NLPBuilder:
         callback.solve_name, callback.iteration = name, 0
         callback.listener = monitor.listener if monitor else None
         result = solver(p=p, **args)
-        solve_time = time.perf_counter() - start
+        solve_time, solve_cpu_time = time.perf_counter() - start, time.process_time() - cpu_start
         stats = solver.stats()
         if monitor is not None and monitor.interrupted.is_set():
             raise KeyboardInterrupt  # CasADi swallows Ctrl-C inside IPOPT: raise it again
@@ -446,7 +448,8 @@ class NLPBuilder:
             iterations=int(stats.get("iter_count", 0)), objective=float(result["f"]),
             build_time=0.0, solve_time=solve_time, function_time=float(function_time),
             costs=costs, violations=self.violations(w, p, lbx, ubx),
-            rows_as_bounds=reduction.removed if reduction is not None else 0)
+            rows_as_bounds=reduction.removed if reduction is not None else 0,
+            solve_cpu_time=solve_cpu_time)
         lam_x, lam_g = np.asarray(result["lam_x"]).ravel(), np.asarray(result["lam_g"]).ravel()
         if reduction is not None:
             lam_x, lam_g = reduction.full_multipliers(
