@@ -6,14 +6,17 @@
 Each lever of ``LEVERS`` is a set of IPOPT overrides for the solves whose name matches a
 pattern (the sub-stages: "MD preliminary", "MD main (w_CP=…)", "MR (ε=…)", "MR (modes
 fixed)"; on top of the options the planner gives them, warm starts included) and settings
-overrides (``TABLE.KEY=VALUE``, e.g. a shorter contact-weight continuation). For each goal
-the plan MD → MR is made with the defaults and with each lever, one planner sharing the
-built problems (so the first plan of a horizon pays the builds: compare solve CPU, not plan
-CPU). Per lever and goal: the IPOPT iterations of each sub-stage, the verifier's verdict and
-where the plan came from (MD → MR itself, or an attempt of the retry policy), and the process
-CPU time of the solves (IPOPT and its function evaluations; not the builds, the verifier or
-the start). Iterations do not depend on the machine's load; CPU times little. The wall time
-of whole plans, builds included, is measured by ``benchmarks.speed``.
+overrides (``TABLE.KEY=VALUE``, e.g. a shorter contact-weight continuation). The defaults'
+intermediate tolerances and MD main's warm barrier parameter
+(``solver.intermediate_tolerance``, ``discovery.warm_start_mu``) came out of these levers;
+"before" is the defaults without them. For each goal the plan MD → MR is made with the
+defaults and with each lever, one planner sharing the built problems (so the first plan of a
+horizon pays the builds: compare solve CPU, not plan CPU). Per lever and goal: the IPOPT
+iterations of each sub-stage, the verifier's verdict and where the plan came from (MD → MR
+itself, or an attempt of the retry policy), and the process CPU time of the solves (IPOPT and
+its function evaluations; not the builds, the verifier or the start). Iterations do not depend
+on the machine's load; CPU times little. The wall time of whole plans, builds included, is
+measured by ``benchmarks.speed``.
 """
 
 from __future__ import annotations
@@ -33,11 +36,8 @@ from ciplan._atomic import write_text_atomic
 from ciplan.pipeline import Planner
 from ciplan.transcription.nlp import NLPBuilder
 
-LOOSE = {"tol": 1e-3, "constr_viol_tol": 1e-4, "compl_inf_tol": 1e-3}
-"""IPOPT tolerances of a sub-stage whose solution only starts the next one."""
-
 LOOSER = {"tol": 1e-2, "constr_viol_tol": 1e-3, "compl_inf_tol": 1e-2}
-"""Looser still."""
+"""Looser intermediate tolerances than ``solver.INTERMEDIATE_TOLERANCES``."""
 
 ACCEPTABLE = {"acceptable_tol": 1e-3, "acceptable_constr_viol_tol": 1e-4,
               "acceptable_compl_inf_tol": 1e-3, "acceptable_iter": 2}
@@ -45,35 +45,32 @@ ACCEPTABLE = {"acceptable_tol": 1e-3, "acceptable_constr_viol_tol": 1e-4,
 the same as with the final tolerances until then)."""
 
 INTERMEDIATE = r"MD preliminary|MD main \(w_CP=1000\)|MD main \(w_CP=10000\)|MR \(ε=0\.001\)"
-"""The sub-stages of the default continuations that only start the next one."""
+"""The sub-stages of the default continuations whose solution only starts the next one."""
 
-WARM_MD_MAIN = r"MD main \(w_CP=1000\d+\)"
-"""MD main's warm-started solves (every weight after the first of the defaults)."""
+BEFORE = ["solver.intermediate_tolerance=\"final\"", "discovery.warm_start_mu=1e-4"]
+"""The defaults before the intermediate tolerances and MD main's warm barrier parameter."""
 
 LEVERS: dict[str, tuple[dict[str, dict], list[str]]] = {
     "defaults": ({}, []),
-    "MD main warm: mu_init 1e-2": ({WARM_MD_MAIN: {"mu_init": 1e-2}}, []),
-    "MD main warm: mu_init 1e-3": ({WARM_MD_MAIN: {"mu_init": 1e-3}}, []),
-    "intermediate sub-stages loose": ({INTERMEDIATE: LOOSE}, []),
-    "intermediate loose + MD main warm mu_init 1e-2": (
-        {INTERMEDIATE: LOOSE, WARM_MD_MAIN: {"mu_init": 1e-2}}, []),
-    "w_CP (1e3, 1e5)": ({}, ["discovery.w_contact=[1e3, 1e5]"]),
-    "w_CP (1e4, 1e5)": ({}, ["discovery.w_contact=[1e4, 1e5]"]),
-    "MR ε=1e-3: mu_init 1e-2": ({r"MR \(ε=0\.001\)": {"mu_init": 1e-2}}, []),
-    "MR ε=1e-6: mu_init 1e-4": ({r"MR \(ε=1e-06\)": {"mu_init": 1e-4}}, []),
-    "MD main w_CP=1e3: mu_init 1e-2": ({r"MD main \(w_CP=1000\)": {"mu_init": 1e-2}}, []),
-    "MD preliminary: mu_strategy adaptive": ({"MD preliminary": {"mu_strategy": "adaptive"}},
-                                             []),
-    "intermediate loose + MD main warm mu_init 1e-2 + MD's last weight loose": (
-        {INTERMEDIATE: LOOSE, WARM_MD_MAIN: {"mu_init": 1e-2}, r"MD main \(w_CP=100000\)": LOOSE},
-        []),
-    "intermediate loose + MD main warm mu_init 1e-2, preliminary capped at 100": (
-        {INTERMEDIATE: LOOSE, WARM_MD_MAIN: {"mu_init": 1e-2}},
-        ["discovery.preliminary_max_iterations=100"]),
-    "intermediate acceptable (2 iterations) + MD main warm mu_init 1e-2": (
-        {INTERMEDIATE: ACCEPTABLE, WARM_MD_MAIN: {"mu_init": 1e-2}}, []),
-    "intermediate loose (1e-2) + MD main warm mu_init 1e-2": (
-        {INTERMEDIATE: LOOSER, WARM_MD_MAIN: {"mu_init": 1e-2}}, []),
+    "before: final tolerances everywhere, MD main warm mu_init 1e-4": ({}, BEFORE),
+    "before, MD main warm mu_init 1e-2": ({}, BEFORE[:1]),
+    "before, MD main warm mu_init 1e-3": ({}, [BEFORE[0], "discovery.warm_start_mu=1e-3"]),
+    "before, intermediate sub-stages loose": ({}, BEFORE[1:]),
+    "before, w_CP (1e3, 1e5)": ({}, [*BEFORE, "discovery.w_contact=[1e3, 1e5]"]),
+    "before, w_CP (1e4, 1e5)": ({}, [*BEFORE, "discovery.w_contact=[1e4, 1e5]"]),
+    "before, MR ε=1e-3: mu_init 1e-2": ({r"MR \(ε=0\.001\)": {"mu_init": 1e-2}}, BEFORE),
+    "before, MR ε=1e-6: mu_init 1e-4": ({r"MR \(ε=1e-06\)": {"mu_init": 1e-4}}, BEFORE),
+    "before, MD main w_CP=1e3: mu_init 1e-2": ({r"MD main \(w_CP=1000\)": {"mu_init": 1e-2}},
+                                               BEFORE),
+    "before, MD preliminary: mu_strategy adaptive": (
+        {"MD preliminary": {"mu_strategy": "adaptive"}}, BEFORE),
+    "MD's last weight loose too": (
+        {r"MD main \(w_CP=100000\)": {"tol": 1e-3, "constr_viol_tol": 1e-4,
+                                       "compl_inf_tol": 1e-3}}, []),
+    "preliminary capped at 100 iterations": ({}, ["discovery.preliminary_max_iterations=100"]),
+    "acceptable-level stop (2 iterations) instead of loose tolerances": (
+        {INTERMEDIATE: ACCEPTABLE}, BEFORE[:1]),
+    "intermediate tolerances 1e-2": ({INTERMEDIATE: LOOSER}, []),
 }
 """Lever name → (IPOPT overrides by solve-name pattern, settings overrides)."""
 
@@ -138,10 +135,10 @@ def main() -> None:
              "|---|" + "---|" * (len(args.goals) + 4)]
     for name in names:
         rows = results[name]
-        cells = [" ".join(f"{s[1]}" + ("" if s[2] else "!") for s in r["solves"])
-                 + f" ({sum(s[3] for s in r['solves']):.1f} s{'' if strict(r) else ', ' + verdict(r)})"
-                 for r in rows]
         cpu = [sum(s[3] for s in r["solves"]) for r in rows]
+        cells = [" ".join(f"{s[1]}" + ("" if s[2] else "!") for s in r["solves"])
+                 + f" ({seconds:.1f} s{'' if strict(r) else ', ' + verdict(r)})"
+                 for r, seconds in zip(rows, cpu)]
         lines.append(f"| {name} | " + " | ".join(cells)
                      + f" | {sum(s[1] for r in rows for s in r['solves'])} | {sum(cpu):.1f} | "
                      f"{statistics.median(cpu):.2f} | {sum(strict(r) for r in rows)}/{len(rows)} |")
