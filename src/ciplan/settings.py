@@ -109,8 +109,11 @@ class DiscoverySettings(BaseModel):
     # a 10° rise, one solve at 3000 / 1000, the next converged to the same objective (817.8)
     # in 219 / 62 iterations, both verified by MD → MR, CPU 214 / 151 s; a 5 cm step, one
     # solve at the 300 s wall limit (2060 iterations) / at 1000, both verified, CPU 190 / 163 s.
+    # The same five goals, MD main's warm solves alone: mu_init 1e-4 (before) 2370 IPOPT
+    # iterations in all, 1e-3 2038, 1e-2 1954 (the largest weight's solve 146 -> 56 on
+    # (1, 0, 0)): from 1e-4 the first steps are cut short by the fraction to the boundary.
     warm_start_mu: float = Field(
-        1e-4, gt=0, description="IPOPT mu_init of MD main's warm-started solves (each contact "
+        1e-2, gt=0, description="IPOPT mu_init of MD main's warm-started solves (each contact "
         "weight after the first, from the last one's primal-dual solution)")
     main_max_iterations_off_level: int = Field(
         1000, gt=0, description="IPOPT iteration cap of each main sub-stage solve off level "
@@ -254,8 +257,14 @@ class SolverSettings(BaseModel):
         "fixed_modes", description="let IPOPT refine the solution of a KKT system only when "
         "its residual is too large (min_refinement_steps = 0) instead of at least once: "
         "'fixed_modes' in MR's problem with fixed modes, 'always' in every problem, 'never'")
+    # MD → MR on five goals of benchmarks/speed.py, each sub-stage's iterations
+    # (benchmarks/results/pipeline_levers_screen*.md): with discovery.warm_start_mu 1e-2
+    # 2370 -> 1557 IPOPT iterations, solve CPU 55.8 -> 35.9 s, 5/5 strict by MD -> MR; alone
+    # 2370 -> 1811. Loose also on MD's last weight (its solution only starts MR) went both
+    # ways; IPOPT's acceptable-level stop (acceptable_iter 2) saved less; tol 1e-2 saved more
+    # on four goals but moves MD's solution further (docs/speed.md).
     intermediate_tolerance: Literal["loose", "final"] = Field(
-        "final", description="IPOPT tolerances of the solves whose solution only starts the "
+        "loose", description="IPOPT tolerances of the solves whose solution only starts the "
         "next solve (MD preliminary, MD main's contact weights before the last, MR's ε before "
         "the last): 'loose' (tol 1e-3, constr_viol_tol 1e-4, compl_inf_tol 1e-3, "
         "solver.INTERMEDIATE_TOLERANCES) or 'final' (tolerance and constraint_tolerance, as "
