@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from ciplan.settings import SolverSettings
-from ciplan.solver import CONSTRAINT_REGULARIZATION, ipopt_options
+from ciplan.solver import CONSTRAINT_REGULARIZATION, intermediate_options, ipopt_options
 from ciplan.transcription.nlp import NLPBuilder
 
 
@@ -47,3 +47,68 @@ def test_a_regularized_solve_of_dependent_rows_meets_the_strict_tolerances():
 def test_refinement_on_demand_acts_where_its_setting_says(scope, modes_fixed, on_demand):
     options = ipopt_options(SolverSettings(refinement_on_demand=scope), modes_fixed)["ipopt"]
     assert (options.get("min_refinement_steps") == 0) is on_demand
+
+
+def _recorded_solves(monkeypatch) -> list[tuple[str, dict]]:
+    """Replace IPOPT by a stand-in that records each solve's name and overrides and returns
+    its start as the solution (converged), so a continuation runs without solving."""
+    from ciplan.transcription.nlp import SolveStats
+
+    solves = []
+
+    def solve(builder, name, initial, multipliers=None, ipopt_overrides=None, monitor=None):
+        solves.append((name, dict(ipopt_overrides or {})))
+        stats = SolveStats(name=name, status="Solve_Succeeded", success=True, iterations=1,
+                           objective=0.0, build_time=0.0, solve_time=0.0, function_time=0.0)
+        values = {key: np.asarray(value, dtype=float) for key, value in initial.items()}
+        return values, stats, {"lam_x": np.zeros(builder.n_variables),
+                               "lam_g": np.zeros(builder.n_constraints)}
+
+    monkeypatch.setattr(NLPBuilder, "solve", solve)
+    return solves
+
+
+def test_final_intermediate_tolerances_override_nothing():
+    assert intermediate_options(SolverSettings(intermediate_tolerance="final")) == {}
+
+
+def test_only_the_solves_that_start_another_are_loose(monkeypatch):
+    """MD preliminary, MD main before its last weight and MR before its last ε get the
+    intermediate tolerances (the default 'loose'); the last solve of each stage keeps the
+    final ones; MD main's warm solves start at discovery.warm_start_mu."""
+    from ciplan.discovery import discover
+    from ciplan.goal import make_goal
+    from ciplan.model import SRBModel
+    from ciplan.refinement import refine
+    from ciplan.robots import load_robot
+    from ciplan.settings import PlannerSettings
+    from ciplan.solver import INTERMEDIATE_TOLERANCES
+    from ciplan.terrain import FlatGround
+
+    solves = _recorded_solves(monkeypatch)
+    settings = PlannerSettings()
+    assert settings.solver.intermediate_tolerance == "loose"
+    model, terrain, goal = SRBModel(load_robot("anymal_c")), FlatGround(), make_goal(0.2, 0, 0, 0.6)
+    x0 = model.nominal_state()
+    problems: dict = {}
+    md = discover(model, terrain, x0, goal, settings.discovery, settings.costs, settings.solver,
+                  problems=problems)
+    refine(model, terrain, x0, goal, md.trajectory, settings.refinement, settings.costs,
+           settings.solver)
+    names = [name for name, _ in solves]
+    weights, epsilons = settings.discovery.w_contact, settings.refinement.epsilons
+    assert len(names) == 1 + len(weights) + len(epsilons)
+    last = {len(weights), len(names) - 1}  # MD main's last weight, MR's last ε
+    (preliminary,) = [problem for key, problem in problems.items() if key[1]]
+    options = [preliminary.builder._options["ipopt"] | solves[0][1],
+               *(overrides for _, overrides in solves[1:])]
+    for index, (name, overrides) in enumerate(zip(names, options)):
+        loose = all(overrides.get(key) == value for key, value in INTERMEDIATE_TOLERANCES.items())
+        final = (overrides.get("tol", settings.solver.tolerance) == settings.solver.tolerance
+                 and "compl_inf_tol" not in overrides
+                 and overrides.get("constr_viol_tol", settings.solver.constraint_tolerance)
+                 == settings.solver.constraint_tolerance)
+        assert loose or final, name
+        assert loose is (index not in last), name
+        if 1 < index <= len(weights):
+            assert overrides["mu_init"] == settings.discovery.warm_start_mu, name
