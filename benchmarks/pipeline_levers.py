@@ -6,17 +6,16 @@
 Each lever of ``LEVERS`` is a set of IPOPT overrides for the solves whose name matches a
 pattern (the sub-stages: "MD preliminary", "MD main (w_CP=…)", "MR (ε=…)", "MR (modes
 fixed)"; on top of the options the planner gives them, warm starts included) and settings
-overrides (``TABLE.KEY=VALUE``, e.g. a shorter contact-weight continuation). The defaults'
-intermediate tolerances and MD main's warm barrier parameter
-(``solver.intermediate_tolerance``, ``discovery.warm_start_mu``) came out of these levers;
-"before" is the defaults without them. For each goal the plan MD → MR is made with the
-defaults and with each lever, one planner sharing the built problems (so the first plan of a
-horizon pays the builds: compare solve CPU, not plan CPU). Per lever and goal: the IPOPT
-iterations of each sub-stage, the verifier's verdict and where the plan came from (MD → MR
-itself, or an attempt of the retry policy), and the process CPU time of the solves (IPOPT and
-its function evaluations; not the builds, the verifier or the start). Iterations do not depend
-on the machine's load; CPU times little. The wall time of whole plans, builds included, is
-measured by ``benchmarks.speed``.
+overrides (``TABLE.KEY=VALUE``, e.g. a shorter contact-weight continuation). The settings
+for intermediate tolerances and MD main's warm barrier parameter
+(``solver.intermediate_tolerance``, ``discovery.warm_start_mu``, opt-in) came out of these
+levers. For each goal the plan MD → MR is made with the defaults and with each lever, one
+planner sharing the built problems (so the first plan of a horizon pays the builds: compare
+solve CPU, not plan CPU). Per lever and goal: the IPOPT iterations of each sub-stage, the
+verifier's verdict and where the plan came from (MD → MR itself, or an attempt of the retry
+policy), and the process CPU time of the solves (IPOPT and its function evaluations; not the
+builds, the verifier or the start). Iterations do not depend on the machine's load; CPU times
+little. The wall time of whole plans, builds included, is measured by ``benchmarks.speed``.
 """
 
 from __future__ import annotations
@@ -47,30 +46,32 @@ the same as with the final tolerances until then)."""
 INTERMEDIATE = r"MD preliminary|MD main \(w_CP=1000\)|MD main \(w_CP=10000\)|MR \(ε=0\.001\)"
 """The sub-stages of the default continuations whose solution only starts the next one."""
 
-BEFORE = ["solver.intermediate_tolerance=\"final\"", "discovery.warm_start_mu=1e-4"]
-"""The defaults before the intermediate tolerances and MD main's warm barrier parameter."""
+OPT_IN = ["solver.intermediate_tolerance=\"loose\"", "discovery.warm_start_mu=1e-2"]
+"""The opt-in pair: intermediate tolerances loose and MD main's warm barrier parameter 1e-2."""
+
+LOOSE_TOLERANCES = {"tol": 1e-3, "constr_viol_tol": 1e-4, "compl_inf_tol": 1e-3}
+"""``solver.INTERMEDIATE_TOLERANCES``, for a solve the setting does not reach."""
 
 LEVERS: dict[str, tuple[dict[str, dict], list[str]]] = {
     "defaults": ({}, []),
-    "before: final tolerances everywhere, MD main warm mu_init 1e-4": ({}, BEFORE),
-    "before, MD main warm mu_init 1e-2": ({}, BEFORE[:1]),
-    "before, MD main warm mu_init 1e-3": ({}, [BEFORE[0], "discovery.warm_start_mu=1e-3"]),
-    "before, intermediate sub-stages loose": ({}, BEFORE[1:]),
-    "before, w_CP (1e3, 1e5)": ({}, [*BEFORE, "discovery.w_contact=[1e3, 1e5]"]),
-    "before, w_CP (1e4, 1e5)": ({}, [*BEFORE, "discovery.w_contact=[1e4, 1e5]"]),
-    "before, MR ε=1e-3: mu_init 1e-2": ({r"MR \(ε=0\.001\)": {"mu_init": 1e-2}}, BEFORE),
-    "before, MR ε=1e-6: mu_init 1e-4": ({r"MR \(ε=1e-06\)": {"mu_init": 1e-4}}, BEFORE),
-    "before, MD main w_CP=1e3: mu_init 1e-2": ({r"MD main \(w_CP=1000\)": {"mu_init": 1e-2}},
-                                               BEFORE),
-    "before, MD preliminary: mu_strategy adaptive": (
-        {"MD preliminary": {"mu_strategy": "adaptive"}}, BEFORE),
-    "MD's last weight loose too": (
-        {r"MD main \(w_CP=100000\)": {"tol": 1e-3, "constr_viol_tol": 1e-4,
-                                       "compl_inf_tol": 1e-3}}, []),
-    "preliminary capped at 100 iterations": ({}, ["discovery.preliminary_max_iterations=100"]),
-    "acceptable-level stop (2 iterations) instead of loose tolerances": (
-        {INTERMEDIATE: ACCEPTABLE}, BEFORE[:1]),
-    "intermediate tolerances 1e-2": ({INTERMEDIATE: LOOSER}, []),
+    "MD main warm mu_init 1e-2": ({}, OPT_IN[1:]),
+    "MD main warm mu_init 1e-3": ({}, ["discovery.warm_start_mu=1e-3"]),
+    "intermediate sub-stages loose": ({}, OPT_IN[:1]),
+    "opt-in: intermediate loose, MD main warm mu_init 1e-2": ({}, OPT_IN),
+    "w_CP (1e3, 1e5)": ({}, ["discovery.w_contact=[1e3, 1e5]"]),
+    "w_CP (1e4, 1e5)": ({}, ["discovery.w_contact=[1e4, 1e5]"]),
+    "MR ε=1e-3: mu_init 1e-2": ({r"MR \(ε=0\.001\)": {"mu_init": 1e-2}}, []),
+    "MR ε=1e-6: mu_init 1e-4": ({r"MR \(ε=1e-06\)": {"mu_init": 1e-4}}, []),
+    "MD main w_CP=1e3: mu_init 1e-2": ({r"MD main \(w_CP=1000\)": {"mu_init": 1e-2}}, []),
+    "MD preliminary: mu_strategy adaptive": ({"MD preliminary": {"mu_strategy": "adaptive"}},
+                                             []),
+    "opt-in, and MD's last weight loose too": (
+        {r"MD main \(w_CP=100000\)": LOOSE_TOLERANCES}, OPT_IN),
+    "opt-in, preliminary capped at 100 iterations": (
+        {}, [*OPT_IN, "discovery.preliminary_max_iterations=100"]),
+    "acceptable-level stop (2 iterations), MD main warm mu_init 1e-2": (
+        {INTERMEDIATE: ACCEPTABLE}, OPT_IN[1:]),
+    "opt-in with intermediate tolerances 1e-2": ({INTERMEDIATE: LOOSER}, OPT_IN),
 }
 """Lever name → (IPOPT overrides by solve-name pattern, settings overrides)."""
 

@@ -69,25 +69,26 @@ def _recorded_solves(monkeypatch) -> list[tuple[str, dict]]:
 
 
 def test_final_intermediate_tolerances_override_nothing():
-    assert intermediate_options(SolverSettings(intermediate_tolerance="final")) == {}
+    assert SolverSettings().intermediate_tolerance == "final"
+    assert intermediate_options(SolverSettings()) == {}
 
 
 def test_only_the_solves_that_start_another_are_loose(monkeypatch):
-    """MD preliminary, MD main before its last weight and MR before its last ε get the
-    intermediate tolerances (the default 'loose'); the last solve of each stage keeps the
-    final ones; MD main's warm solves start at discovery.warm_start_mu."""
+    """With 'loose', MD preliminary, MD main before its last weight and MR before its last ε
+    get the intermediate tolerances; the last solve of each stage keeps the final ones; MD
+    main's warm solves start at discovery.warm_start_mu."""
     from ciplan.discovery import discover
     from ciplan.goal import make_goal
     from ciplan.model import SRBModel
     from ciplan.refinement import refine
     from ciplan.robots import load_robot
-    from ciplan.settings import PlannerSettings
+    from ciplan.settings import settings_from_dict
     from ciplan.solver import INTERMEDIATE_TOLERANCES
     from ciplan.terrain import FlatGround
 
     solves = _recorded_solves(monkeypatch)
-    settings = PlannerSettings()
-    assert settings.solver.intermediate_tolerance == "loose"
+    settings = settings_from_dict({"solver": {"intermediate_tolerance": "loose"},
+                                   "discovery": {"warm_start_mu": 1e-2}}, "test")
     model, terrain, goal = SRBModel(load_robot("anymal_c")), FlatGround(), make_goal(0.2, 0, 0, 0.6)
     x0 = model.nominal_state()
     problems: dict = {}

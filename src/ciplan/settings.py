@@ -102,6 +102,15 @@ class DiscoverySettings(BaseModel):
     preliminary_soft_dynamics: bool = Field(
         True, description="also soften the collocation constraints in the preliminary sub-stage")
     preliminary_max_iterations: int = Field(500, gt=0, description="IPOPT iteration cap of the preliminary sub-stage")
+    # Five goals of benchmarks/speed.py (benchmarks/results/pipeline_levers_screen1.md), MD
+    # main's warm solves alone: mu_init 1e-4 2370 IPOPT iterations in all, 1e-3 2038, 1e-2
+    # 1954 (the largest weight's solve 146 -> 56 on (1, 0, 0)): from 1e-4 the first steps are
+    # cut short by the fraction to the boundary. 1e-2 with solver.intermediate_tolerance
+    # 'loose' is the opt-in pair measured there (see that setting for why it is not the default).
+    warm_start_mu: float = Field(
+        1e-4, gt=0, description="IPOPT mu_init of MD main's warm-started solves (each contact "
+        "weight after the first, from the last one's primal-dual solution); 1e-2 with "
+        "solver.intermediate_tolerance = 'loose' is faster (docs/speed.md)")
     # Off level ground every main sub-stage solve measured past 1000 iterations ended at the
     # iteration or wall-time cap without converging (two maps below, the V trough at 1674 and
     # 2083), and on the maps the next, sharper one converged from where it stopped. Over two
@@ -109,12 +118,6 @@ class DiscoverySettings(BaseModel):
     # a 10° rise, one solve at 3000 / 1000, the next converged to the same objective (817.8)
     # in 219 / 62 iterations, both verified by MD → MR, CPU 214 / 151 s; a 5 cm step, one
     # solve at the 300 s wall limit (2060 iterations) / at 1000, both verified, CPU 190 / 163 s.
-    # The same five goals, MD main's warm solves alone: mu_init 1e-4 (before) 2370 IPOPT
-    # iterations in all, 1e-3 2038, 1e-2 1954 (the largest weight's solve 146 -> 56 on
-    # (1, 0, 0)): from 1e-4 the first steps are cut short by the fraction to the boundary.
-    warm_start_mu: float = Field(
-        1e-2, gt=0, description="IPOPT mu_init of MD main's warm-started solves (each contact "
-        "weight after the first, from the last one's primal-dual solution)")
     main_max_iterations_off_level: int = Field(
         1000, gt=0, description="IPOPT iteration cap of each main sub-stage solve off level "
         "ground (the next, sharper solve continues from where a capped one stopped)")
@@ -260,15 +263,17 @@ class SolverSettings(BaseModel):
     # MD → MR on five goals of benchmarks/speed.py, each sub-stage's iterations
     # (benchmarks/results/pipeline_levers_screen*.md): with discovery.warm_start_mu 1e-2
     # 2370 -> 1557 IPOPT iterations, solve CPU 55.8 -> 35.9 s, 5/5 strict by MD -> MR; alone
-    # 2370 -> 1811. Loose also on MD's last weight (its solution only starts MR) went both
-    # ways; IPOPT's acceptable-level stop (acceptable_iter 2) saved less; tol 1e-2 saved more
-    # on four goals but moves MD's solution further (docs/speed.md).
+    # 2370 -> 1811. On the seven goals the median CPU of a plan 13.21 -> 8.97 s, on the 19 of
+    # goals.toml 19/19 strict, 18/19 by MD -> MR, the slow terrain tests as before. Opt-in:
+    # the default goal's plan changes, and that plan polished (tests/test_polish.py) then ends
+    # 0.10008 m from the goal in MuJoCo against a bound of 0.1 m (0.059 m with 'final').
     intermediate_tolerance: Literal["loose", "final"] = Field(
-        "loose", description="IPOPT tolerances of the solves whose solution only starts the "
+        "final", description="IPOPT tolerances of the solves whose solution only starts the "
         "next solve (MD preliminary, MD main's contact weights before the last, MR's ε before "
         "the last): 'loose' (tol 1e-3, constr_viol_tol 1e-4, compl_inf_tol 1e-3, "
         "solver.INTERMEDIATE_TOLERANCES) or 'final' (tolerance and constraint_tolerance, as "
-        "every last solve of a stage has)")
+        "every last solve of a stage has); 'loose' with discovery.warm_start_mu = 1e-2 is "
+        "faster (docs/speed.md)")
     # Measured on the fixed trot of 2 s (docs/speed.md): reading the derivatives 0.32-0.36 s
     # of CPU against 0.64-0.87 s to derive them (34 MB). Off by default: it writes tens of MB
     # per problem into a folder of the user's.
