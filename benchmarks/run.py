@@ -55,7 +55,6 @@ from ciplan.settings import PlannerSettings, load_settings
 from ciplan.verify import verify
 
 HERE = Path(__file__).resolve().parent
-SIM_ROBOTS = ("anymal_c",)
 STAGE_GROUPS = ("MD prelim", "MD main", "MR relaxed", "MR fixed", "Posa")
 CHECKS = ("dynamics", "contact_gap", "contact_slip", "friction_cone", "unilateral_force",
           "normal_force_limit", "penetration", "foot_velocity_limit", "kinematic_box",
@@ -104,8 +103,7 @@ def machine_stamp() -> dict:
 
 
 def simulate_plan(plan, robot_name: str) -> dict:
-    if robot_name not in SIM_ROBOTS:
-        return {"sim": "n/a (no MuJoCo model)"}
+    """Track a plan in MuJoCo on its robot (every shipped robot has a MuJoCo model)."""
     try:
         from ciplan.sim import simulate
 
