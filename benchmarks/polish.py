@@ -5,8 +5,9 @@
 
 For each goal of benchmarks/goals.toml: plan (MD → MR), polish, verify both, track both in
 MuJoCo. Prints a Markdown table (and writes it to FILE row by row): polish status,
-iterations, wall and CPU time (one thread; the CPU time is the one that does not depend on
-the other jobs of a shared machine), the C compiler's CPU time when the polish compiled the
+iterations (of every solve), the RK4 substeps of each solve ("4→6": solved again with six
+for accuracy, docs/polish.md), wall and CPU time (one thread; the CPU time is the one that
+does not depend on the other jobs of a shared machine), the C compiler's CPU time when the polish compiled the
 robot's derivatives (once per robot, then cached: 0), verifier verdict of
 the polished plan, and for each plan the tracking verdict, largest CoM tracking error,
 time in torque saturation and the lowest mid-swing foot height in the simulation. With
@@ -92,8 +93,10 @@ def rows(goal: dict, plans_dir: Path | None, variants: list[str]):
             srb.save(plans_dir / f"{goal['name']}_srb.npz")
             polished.save(plans_dir / f"{stem}_polished.npz")
         verdict = verify(polished)
-        out = {"goal": label, "polish_status": polished.stages[-1]["return_status"],
-               "iterations": polished.stages[-1]["iterations"], "polish_s": polish_time,
+        stage = polished.stages[-1]
+        substeps = "→".join(str(entry["rk4_substeps"]) for entry in stage["solves"])
+        out = {"goal": label, "polish_status": stage["return_status"],
+               "iterations": stage["iterations"], "substeps": substeps, "polish_s": polish_time,
                "polish_cpu_s": polish_cpu, "compile_cpu_s": compile_cpu,
                "polished_verified": verdict.passed,
                "failed": ", ".join(c.name for c in verdict.failed())}
@@ -114,9 +117,9 @@ def main() -> None:
     if args.plans_dir:
         args.plans_dir.mkdir(parents=True, exist_ok=True)
     goals = {g["name"]: g for g in load_goals(GOALS)[0]}
-    header = ("| goal | polish | iter | polish s | polish CPU s | compile CPU s | verified | "
-              "SRB tracked | SRB CoM err m | SRB sat ms | SRB mid-swing m | pol. tracked | "
-              "pol. CoM err m | pol. sat ms | pol. mid-swing m |\n|" + "---|" * 15)
+    header = ("| goal | polish | iter | RK4 substeps | polish s | polish CPU s | compile CPU s | "
+              "verified | SRB tracked | SRB CoM err m | SRB sat ms | SRB mid-swing m | "
+              "pol. tracked | pol. CoM err m | pol. sat ms | pol. mid-swing m |\n|" + "---|" * 16)
     stamp = (f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC · {platform.node()} · "
              f"{os.cpu_count()} cores · load average {os.getloadavg()[0]:.1f} at the start · "
              f"Python {platform.python_version()} · CasADi {casadi.__version__} · "
@@ -128,7 +131,7 @@ def main() -> None:
         parse_variant(variant)  # a bad variant stops the run before the first plan
     for r in (r for name in args.goals for r in rows(goals[name], args.plans_dir,
                                                       args.variants)):
-        line = (f"| {r['goal']} | {r['polish_status']} | {r['iterations']} | "
+        line = (f"| {r['goal']} | {r['polish_status']} | {r['iterations']} | {r['substeps']} | "
                 f"{r['polish_s']:.0f} | {r['polish_cpu_s']:.0f} | {r['compile_cpu_s']:.0f} | "
                 f"{r['polished_verified']} {r['failed']} | "
                 f"{r['srb_tracked']} | {r['srb_com_error']:.3f} | {r['srb_saturation_ms']:.0f} | "

@@ -33,7 +33,7 @@ def polish_and_verify(plan, swing_clearance: float | None = None, show: bool = T
     if show:
         stats = polished.stages[-1]
         console.print(f"polish: {stats['return_status']}, {stats['iterations']} iterations, "
-                      f"{stats['wall_time']:.1f} s")
+                      f"{stats['rk4_substeps']} RK4 substeps, {stats['wall_time']:.1f} s")
         console.print(report.table())
     return polished
 

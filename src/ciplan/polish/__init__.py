@@ -60,12 +60,50 @@ def polish_plan(plan, settings: PolishSettings | None = None):
     schedule = Schedule.from_plan(stance, plan.foot_position)
     seed = seed_from_plan(plan, models, symbolic, schedule, settings.swing_clearance)
     terrain = terrain_from_description(plan.terrain)
-    problem = PolishProblem(symbolic, seed, schedule, float(plan.dt[0]),
-                            float(plan.robot["mu"]), terrain, plan.goal or {}, settings)
-    solution = problem.solve()
-    stats = solution.stats | {"stage": "polish", "wall_time": time.perf_counter() - start,
-                              "settings": settings.to_dict()}
+    def problem(substeps: int) -> PolishProblem:
+        return PolishProblem(symbolic, seed, schedule, float(plan.dt[0]),
+                             float(plan.robot["mu"]), terrain, plan.goal or {},
+                             replace(settings, rk4_substeps=substeps))
+
+    solution, substeps, solves = solve_to_integration_tolerance(
+        problem, symbolic, float(plan.dt[0]), settings)
+    stats = solution.stats | {
+        "stage": "polish", "wall_time": time.perf_counter() - start,
+        "settings": settings.to_dict(), "rk4_substeps": substeps, "solves": solves,
+        "iterations": sum(entry["iterations"] for entry in solves)}
     return polished_plan(plan, symbolic, solution, stance, stats)
+
+
+def solve_to_integration_tolerance(problem, symbolic, dt: float, settings: PolishSettings):
+    """(solution, its substeps, solves): the polish solved with ``settings.rk4_substeps``,
+    then again, from the solution, with more substeps while its integration error exceeds
+    the settings' tolerance (:mod:`ciplan.polish.accuracy`). ``problem(substeps)`` builds
+    the problem. A re-solve that does not succeed leaves the solution before it. Each
+    solve's entry: substeps, status, iterations and the largest integration error
+    (positions m or rad, velocities m/s or rad/s).
+    """
+    from ciplan.polish.accuracy import ForwardDynamics, integration_error, substeps_for
+
+    dynamics = ForwardDynamics(symbolic)
+    tolerance = np.array([settings.integration_tolerance_position,
+                          settings.integration_tolerance_velocity])
+    substeps, solves, best = settings.rk4_substeps, [], None
+    while True:
+        current = problem(substeps)
+        solution = current.solve(initial=None if best is None else
+                                 current.guess_from(best[0], dynamics))
+        error = integration_error(dynamics, solution.q, solution.qd, solution.torque,
+                                  solution.force, dt, substeps).max(axis=0)
+        solves.append({"rk4_substeps": substeps,
+                       "return_status": solution.stats["return_status"],
+                       "iterations": solution.stats["iterations"],
+                       "integration_error": error.tolist()})
+        if not solution.stats["success"]:
+            return (*(best or (solution, substeps)), solves)
+        best = solution, substeps
+        if np.all(error <= tolerance) or substeps >= settings.max_rk4_substeps:
+            return (*best, solves)
+        substeps = min(substeps_for(error, tolerance, substeps), settings.max_rk4_substeps)
 
 
 def polished_plan(plan, symbolic, solution, stance: np.ndarray, stats: dict):

@@ -59,7 +59,7 @@ def compiled_functions(functions: list[ca.Function], name: str, compiler: str,
     for function in functions:
         generator.add(function)
     source = generator.dump()
-    key = hashlib.sha256("\n".join([source, executable, OPTIMIZATION, ca.__version__])
+    key = hashlib.sha256(f"{source}\n{executable}\n{OPTIMIZATION}\n{ca.__version__}"
                          .encode()).hexdigest()[:16]
     directory = Path(cache_directory) if cache_directory else default_cache_directory()
     library = directory / f"{name}_{key}.so"

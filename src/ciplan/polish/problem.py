@@ -53,8 +53,17 @@ class PolishSettings:
 
     Attributes:
         swing_clearance: least height of a foot above the terrain under it at mid-swing, m.
-        rk4_substeps: RK4 steps per interval of the plan's grid (torques and forces held over
-            the interval, as the full-robot verifier re-integrates it).
+        rk4_substeps: RK4 steps per interval of the plan's grid in the first solve (torques
+            and forces held over the interval, as the full-robot verifier re-integrates it).
+        integration_tolerance_position, integration_tolerance_velocity: the largest
+            integration error of a polished plan, positions (m, rad) and velocities (m/s,
+            rad/s), estimated by re-integrating each interval with twice the substeps; a
+            plan above either is polished again, from its solution, with the substeps RK4's
+            fourth order asks for (:mod:`ciplan.polish.accuracy`). Default: the tolerances
+            of the full-robot verifier's re-integration (1e-3, 2e-2), so that the plan is
+            within them of the robot's dynamics, not only of its own RK4 (``inf``: never
+            re-solve).
+        max_rk4_substeps: the most substeps a re-solve uses.
         foothold_tolerance: a stance foot's largest offset from its foothold along the
             terrain, m (see the module docstring for why it is not zero).
         liftoff_force_fraction: a foot's normal force on its last stance interval before a
@@ -104,6 +113,9 @@ class PolishSettings:
 
     swing_clearance: float = 0.05
     rk4_substeps: int = 4
+    integration_tolerance_position: float = 1e-3
+    integration_tolerance_velocity: float = 2e-2
+    max_rk4_substeps: int = 8
     foothold_tolerance: float = 0.01
     liftoff_force_fraction: float = 0.1
     friction_faces: int = 4
@@ -323,7 +335,7 @@ class PolishProblem:
         self.sym, self.seed, self.schedule, self.settings = symbolic, seed, schedule, settings
         robot = symbolic.robot
         n = len(schedule.stance)
-        self.n = n
+        self.n, self.dt = n, dt
         m = settings.rk4_substeps
         self.substeps = m
         goal_rows, goal_lower, goal_upper = final_function(symbolic, seed, goal, settings)
@@ -419,16 +431,40 @@ class PolishProblem:
 
     def initial_guess(self) -> np.ndarray:
         """The seed, its substep states interpolated linearly between the nodes."""
-        seed, n, m, layout = self.seed, self.n, self.substeps, self.layout
+        seed, n, m = self.seed, self.n, self.substeps
         x = np.concatenate([seed.q, seed.qd], axis=1)
         fraction = (np.arange(n * m + 1) % m / m)[:, None]
         node = np.minimum(np.arange(n * m + 1) // m, n)
-        z = (1 - fraction) * x[node] + fraction * x[np.minimum(node + 1, n)]
+        states = (1 - fraction) * x[node] + fraction * x[np.minimum(node + 1, n)]
+        return self.pack(states, seed.torque, seed.force,
+                         np.repeat(np.tile(seed.qdd, 4), m, axis=0))
+
+    def guess_from(self, solution: Solution, dynamics) -> np.ndarray:
+        """A start from another solution (of other substeps): its nodes and inputs, the
+        substep states and stage accelerations of RK4 from each node with this problem's
+        substeps (``dynamics``: :class:`ciplan.polish.accuracy.ForwardDynamics`)."""
+        from ciplan.polish.accuracy import integrate
+
+        n, m = self.n, self.substeps
+        nodes = np.concatenate([solution.q, solution.qd], axis=1)
+        integration = integrate(dynamics, nodes[:-1], solution.torque,
+                                solution.force.reshape(n, 12), self.dt, m)
+        states = np.concatenate([integration.states[:, :-1].reshape(n * m, 36), nodes[-1:]])
+        states[::m] = nodes  # the nodes are the solution's (RK4 ends near, not on, them)
+        return self.pack(states, solution.torque, solution.force,
+                         integration.accelerations.reshape(n * m, 72))
+
+    def pack(self, states: np.ndarray, torque: np.ndarray, force: np.ndarray,
+             accelerations: np.ndarray) -> np.ndarray:
+        """The NLP's variables of the states after every substep (N m + 1, 36), the
+        intervals' torques (N, 12) and forces (N, 4, 3), the substeps' stage accelerations
+        (N m, 72)."""
+        n, m, layout = self.n, self.substeps, self.layout
         w = np.zeros(layout.n_w)
-        w[layout.state(np.arange(n * m + 1))] = z.T
-        w[layout.torque(np.arange(n))] = seed.torque.T
-        w[layout.force(np.arange(n))] = seed.force.reshape(n, 12).T
-        w[layout.acceleration(np.arange(n * m))] = np.repeat(np.tile(seed.qdd, 4), m, axis=0).T
+        w[layout.state(np.arange(n * m + 1))] = states.T
+        w[layout.torque(np.arange(n))] = torque.T
+        w[layout.force(np.arange(n))] = force.reshape(n, 12).T
+        w[layout.acceleration(np.arange(n * m))] = accelerations.T
         return w
 
     def unpack(self, w: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -439,9 +475,10 @@ class PolishProblem:
         return (x[:, :18], x[:, 18:], w[layout.torque(np.arange(n))].T,
                 w[layout.force(np.arange(n))].T.reshape(n, 4, 3))
 
-    def solve(self, options: dict | None = None) -> Solution:
+    def solve(self, options: dict | None = None, initial: np.ndarray | None = None) -> Solution:
         """Solve with ``settings.solver`` (see docs/polish.md for the choice); `options` are
-        nlpsol options that replace the defaults."""
+        nlpsol options that replace the defaults, `initial` the start (default: the seed's,
+        :meth:`initial_guess`)."""
         import time
 
         s = self.settings
@@ -450,8 +487,8 @@ class PolishProblem:
         opts.update(self.structured.derivative_functions(s.solver))
         nlp = ca.nlpsol("polish", s.solver, self.nlp, opts)
         built = time.perf_counter() - start
-        result = nlp(x0=self.initial_guess(), lbx=self.lbw, ubx=self.ubw, lbg=self.lbg,
-                     ubg=self.ubg)
+        start_point = self.initial_guess() if initial is None else initial
+        result = nlp(x0=start_point, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
         stats = nlp.stats()
         w = np.asarray(result["x"]).ravel()
         g = np.asarray(result["g"]).ravel()
