@@ -60,8 +60,8 @@ def test_rk4s_error_falls_with_its_fourth_order(anymal):
 
 
 def test_integration_error_of_an_exact_plan_is_rk4s(anymal):
-    """`integration_error` of nodes made by RK4 with m substeps equals the difference to RK4
-    with 2m substeps, interval by interval; zero inputs on a resting state give zero."""
+    """`integration_error` of nodes made by RK4 with m substeps is 16/15 of their difference
+    to RK4 with 2m substeps (step doubling)."""
     symbolic, dynamics = anymal
     q, qd, torque, force = _motion(symbolic, 1, seed=2)
     nodes = np.concatenate([q, qd], axis=1)
@@ -70,8 +70,9 @@ def test_integration_error_of_an_exact_plan_is_rk4s(anymal):
     plan_q, plan_qd = np.stack([q[0], coarse[:18]]), np.stack([qd[0], coarse[18:]])
     error = integration_error(dynamics, plan_q, plan_qd, torque, force.reshape(1, 4, 3),
                               0.04, 4)
-    np.testing.assert_allclose(error[0], [np.abs(fine - coarse)[:18].max(),
-                                          np.abs(fine - coarse)[18:].max()], rtol=1e-12)
+    np.testing.assert_allclose(error[0], [16 / 15 * np.abs(fine - coarse)[:18].max(),
+                                          16 / 15 * np.abs(fine - coarse)[18:].max()],
+                               rtol=1e-12)
 
 
 @pytest.mark.parametrize("error, substeps, expected", [
@@ -79,6 +80,7 @@ def test_integration_error_of_an_exact_plan_is_rk4s(anymal):
     ((1e-3, 2e-2 * 1.01), 4, 5),   # just above: one more
     ((1e-3, 2e-2 * 16), 4, 8),     # 16 × the tolerance: twice the substeps
     ((1e-3 * 16.5, 0.0), 4, 9),    # a little more than 16 ×: rounded up
+    ((1e-3 * 1.9, 0.0), 4, 5),     # 1.9 × needs 4.70: five
 ])
 def test_substeps_follow_rk4s_fourth_order(error, substeps, expected):
     assert substeps_for(np.array(error), (1e-3, 2e-2), substeps) == expected

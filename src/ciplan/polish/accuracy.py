@@ -4,11 +4,11 @@ A polished plan is exact under its own RK4 (``rk4_substeps`` steps per interval,
 forces held). How far that is from the robot's dynamics depends on the motion: a fast swing
 needs finer steps than a slow stance. After each solve the polish re-integrates every
 interval from its start node with twice the substeps (the forward dynamics of the same
-model, NumPy) and takes the largest difference to the next node as the plan's integration
-error (step doubling: RK4's error falls 16-fold when its step halves, so the difference is
-15/16 of the coarser integration's error). When it exceeds ``integration_tolerance``, the
-polish solves again, started from its solution, with the substeps RK4's fourth order asks
-for (:func:`substeps_for`). The verifier judges the result with its own code.
+model, NumPy); by step doubling (RK4's error falls 16-fold when its step halves) the plan's
+integration error is 16/15 of the largest difference to the next node. When it exceeds
+``integration_tolerance``, the polish solves again, started from its solution, with the
+substeps RK4's fourth order asks for (:func:`substeps_for`). The verifier judges the result
+with its own code.
 """
 
 from __future__ import annotations
@@ -21,6 +21,8 @@ import numpy as np
 from ciplan.polish.model import SymbolicRobot
 from ciplan.polish.problem import RK4_WEIGHTS
 
+STEP_DOUBLING = 16 / 15
+"""RK4 with m steps errs by this times its difference to RK4 with 2m steps (fourth order)."""
 RK4_STAGE_FRACTIONS = (0.0, 0.5, 0.5, 1.0)
 """Where RK4's stages sit in a step (as a fraction of it)."""
 
@@ -83,12 +85,12 @@ def integration_error(dynamics: ForwardDynamics, q: np.ndarray, qd: np.ndarray,
                       torque: np.ndarray, force: np.ndarray, dt: float,
                       substeps: int) -> np.ndarray:
     """(N, 2) the plan's integration error per interval, positions (m, rad) and velocities
-    (m/s, rad/s): the largest difference of node k+1 to RK4 with ``2 · substeps`` steps
-    from node k (see the module docstring)."""
+    (m/s, rad/s): 16/15 of the largest difference of node k+1 to RK4 with ``2 · substeps``
+    steps from node k (step doubling, see the module docstring)."""
     nodes = np.concatenate([q, qd], axis=1)
     finer = integrate(dynamics, nodes[:-1], torque, force.reshape(len(torque), 12), dt,
                       2 * substeps).states[:, -1]
-    difference = np.abs(finer - nodes[1:])
+    difference = STEP_DOUBLING * np.abs(finer - nodes[1:])
     return np.stack([difference[:, :18].max(axis=1), difference[:, 18:].max(axis=1)], axis=1)
 
 

@@ -59,10 +59,10 @@ class PolishSettings:
             integration error of a polished plan, positions (m, rad) and velocities (m/s,
             rad/s), estimated by re-integrating each interval with twice the substeps; a
             plan above either is polished again, from its solution, with the substeps RK4's
-            fourth order asks for (:mod:`ciplan.polish.accuracy`). Default: the tolerances
-            of the full-robot verifier's re-integration (1e-3, 2e-2), so that the plan is
-            within them of the robot's dynamics, not only of its own RK4 (``inf``: never
-            re-solve).
+            fourth order asks for (:mod:`ciplan.polish.accuracy`). Default: 0.75 of the
+            full-robot verifier's tolerances (1e-3, 2e-2), which it checks against its own
+            converged RK4; the estimate agreed with that to 6 % on the plans measured
+            (docs/polish.md), the rest is margin. ``inf``: never re-solve.
         max_rk4_substeps: the most substeps a re-solve uses.
         foothold_tolerance: a stance foot's largest offset from its foothold along the
             terrain, m (see the module docstring for why it is not zero).
@@ -113,8 +113,8 @@ class PolishSettings:
 
     swing_clearance: float = 0.05
     rk4_substeps: int = 4
-    integration_tolerance_position: float = 1e-3
-    integration_tolerance_velocity: float = 2e-2
+    integration_tolerance_position: float = 7.5e-4
+    integration_tolerance_velocity: float = 1.5e-2
     max_rk4_substeps: int = 8
     foothold_tolerance: float = 0.01
     liftoff_force_fraction: float = 0.1

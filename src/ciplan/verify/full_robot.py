@@ -13,9 +13,13 @@ the CoM Jacobian. Checks (strict, each ``value ≤ tolerance``):
 * ``fk_feet``: the plan's feet against the contact points (foot-sphere centre − radius ·
   e_z) of the joint angles, m;
 * ``rk4_dynamics``: from each node, the plan's torques and forces held over the interval,
-  the forward dynamics integrated by RK4 (``rk4_substeps`` steps on the configuration
-  manifold) to the next node: the largest difference to the plan's next node, in position
-  (m, rad) and velocity (m/s, rad/s) separately;
+  the forward dynamics integrated by RK4 (on the configuration manifold) to the next node:
+  the largest difference to the plan's next node, in position (m, rad) and velocity (m/s,
+  rad/s) separately. The substeps double from ``rk4_substeps`` until the integration itself
+  has converged (two successive results within ``rk4_convergence`` of the tolerances), so
+  the check measures the plan against the robot's dynamics, not against a coarse RK4: with
+  four substeps of 0.01 s alone, a fast swing's interval was judged 0.0043 rad/s off where
+  it is 0.021 off, and another 0.021 off where it is 0.014 off (docs/polish.md);
 * ``joint_torque_limit``, ``joint_position_limit``, ``joint_velocity_limit``: excess over
   the URDF limits (N·m, rad, rad/s);
 * ``swing_clearance``: the lowest mid-swing foot height above the terrain under it, against
@@ -41,7 +45,12 @@ class FullRobotTolerances:
             rad (1e-3: one millimetre, well below a foot's contact tolerance).
         rk4_velocity: the same for velocities, m/s or rad/s (2e-2; the SRB plans' defect
             under the same test is 0.07-0.2 rad/s).
-        rk4_substeps: RK4 steps per interval of the re-integration (4).
+        rk4_substeps: RK4 steps per interval the re-integration starts with (4); doubled
+            until two successive results differ by at most ``rk4_convergence`` times the
+            position and velocity tolerances, up to ``rk4_max_substeps``.
+        rk4_convergence: see ``rk4_substeps`` (0.05: the integration's own error is a
+            twentieth of what the check allows).
+        rk4_max_substeps: the most substeps per interval (256).
         limit_margin: allowed excess over a URDF limit (1e-6 in its unit).
         clearance_margin: allowed shortfall of the mid-swing clearance, m (1e-4).
     """
@@ -50,6 +59,8 @@ class FullRobotTolerances:
     rk4_position: float = 1e-3
     rk4_velocity: float = 2e-2
     rk4_substeps: int = 4
+    rk4_convergence: float = 0.05
+    rk4_max_substeps: int = 256
     limit_margin: float = 1e-6
     clearance_margin: float = 1e-4
 
@@ -209,24 +220,17 @@ def full_robot_checks(plan, terrain, tolerances: FullRobotTolerances | None = No
     checks.append(("fk_feet", fk_error[k], tol.fk_feet, "m", f"k={k}"))
 
     position_defect, velocity_defect = np.zeros(n), np.zeros(n)
+    substeps_used = np.zeros(n, int)
     for k in range(n):
-        q1, v1 = robot.rk4(qs[k], vs[k], plan.joint_torque[k], plan.foot_force[k],
-                           float(plan.dt[k]), int(tol.rk4_substeps))
-        com, e, joints, com_velocity, omega, joint_velocity = robot.plan_coordinates(q1, v1)
-        yaw_pitch_roll = np.angle(np.exp(1j * (e - euler[k + 1])))
-        position_defect[k] = max(np.abs(com - plan.base_position[k + 1]).max(),
-                                 np.abs(yaw_pitch_roll).max(),
-                                 np.abs(joints - plan.joint_position[k + 1]).max())
-        velocity_defect[k] = max(np.abs(com_velocity - plan.base_linear_velocity[k + 1]).max(),
-                                 np.abs(omega - plan.base_angular_velocity[k + 1]).max(),
-                                 np.abs(joint_velocity - plan.joint_velocity[k + 1]).max())
+        (position_defect[k], velocity_defect[k]), substeps_used[k] = _converged_defect(
+            robot, plan, k, qs[k], vs[k], tol)
     k = int(np.argmax(position_defect))
     checks.append(("rk4_dynamics_position", position_defect[k], tol.rk4_position, "m, rad",
                    f"k={k}"))
     k = int(np.argmax(velocity_defect))
     checks.append(("rk4_dynamics_velocity", velocity_defect[k], tol.rk4_velocity,
                    "m/s, rad/s", f"k={k}"))
-    info["rk4_substeps"] = int(tol.rk4_substeps)
+    info["rk4_substeps_max"] = int(substeps_used.max())
 
     for name, values, lower, upper, unit in (
             ("joint_torque_limit", plan.joint_torque, -robot.effort, robot.effort, "N·m"),
@@ -251,6 +255,37 @@ def full_robot_checks(plan, terrain, tolerances: FullRobotTolerances | None = No
         checks.append(("swing_clearance", clearance - heights[worst], tol.clearance_margin,
                        "m short", f"k={mid[worst][0]}, foot {mid[worst][1]}"))
     return checks, info
+
+
+def _converged_defect(robot, plan, k: int, q, v, tol: FullRobotTolerances):
+    """((position, velocity) defect, substeps) of interval k: RK4 from node k with substeps
+    doubling until two successive results agree within ``rk4_convergence`` × the
+    tolerances (or ``rk4_max_substeps``), against the plan's node k+1."""
+    euler = plan.base_euler_zyx
+
+    def defect(substeps):
+        q1, v1 = robot.rk4(q, v, plan.joint_torque[k], plan.foot_force[k], float(plan.dt[k]),
+                           substeps)
+        com, e, joints, com_velocity, omega, joint_velocity = robot.plan_coordinates(q1, v1)
+        positions = np.concatenate([com - plan.base_position[k + 1],
+                                    np.angle(np.exp(1j * (e - euler[k + 1]))),
+                                    joints - plan.joint_position[k + 1]])
+        velocities = np.concatenate([com_velocity - plan.base_linear_velocity[k + 1],
+                                     omega - plan.base_angular_velocity[k + 1],
+                                     joint_velocity - plan.joint_velocity[k + 1]])
+        return positions, velocities
+
+    bound = tol.rk4_convergence * np.array([tol.rk4_position, tol.rk4_velocity])
+    substeps = int(tol.rk4_substeps)
+    coarse = defect(substeps)
+    while 2 * substeps <= tol.rk4_max_substeps:
+        fine = defect(2 * substeps)
+        substeps *= 2
+        change = np.array([np.abs(f - c).max() for f, c in zip(fine, coarse)])
+        coarse = fine
+        if np.all(change <= bound):
+            break
+    return np.array([np.abs(part).max() for part in coarse]), substeps
 
 
 def _polished_clearance(plan) -> float:
