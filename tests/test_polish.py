@@ -333,9 +333,7 @@ def test_default_plan_polished_meets_the_tracking_targets(default_tracking):
 @pytest.mark.slow
 @pytest.mark.parametrize("robot, goal", [
     ("anymal_b", (1.0, 0.0, 0.0)), ("go1", (0.0, 0.0, 1.5708)), ("go1", (0.5, 0.0, 0.0)),
-    pytest.param("hyq", (1.0, 0.0, 0.0), marks=pytest.mark.xfail(
-        strict=True, reason="polished and verified, but not tracked in MuJoCo (measured; "
-                            "docs/polish.md)"))])
+    ("hyq", (1.0, 0.0, 0.0))])
 def test_other_robots_polished_plans_are_verified_and_tracked(robot, goal):
     """The other robots' 2 s goals of the benchmark suite, polished, verified and tracked."""
     import ciplan
