@@ -176,24 +176,15 @@ class PlanReference:
         split = np.linalg.lstsq(a, np.concatenate([weight, np.zeros(3)]), rcond=None)[0]
         self.final_forces[final] = split.reshape(-1, 3)
 
-    def _lerp(self, array: np.ndarray, t: float) -> np.ndarray:
-        if t <= 0:
-            return array[0].copy()
-        if t >= self.end:
-            return array[-1].copy()
-        k = int(np.searchsorted(self.t, t, side="right") - 1)
-        w = (t - self.t[k]) / (self.t[k + 1] - self.t[k])
-        return (1 - w) * array[k] + w * array[k + 1]
-
-    def _feet_at(self, array: np.ndarray, t: float) -> np.ndarray:
-        """A foot array (N+1, 4, 3) at t, ``foot_lead`` samples ahead, held at its last."""
+    def _lerp(self, array: np.ndarray, t: float, lead: int = 0) -> np.ndarray:
+        """A plan array (N+1, ...) at t, linear between samples, ``lead`` samples ahead (held
+        at its last); before the start its first sample, after the end its last."""
         if t >= self.end:
             return array[-1].copy()
         k = self.interval(t)
         w = max(t - self.t[k], 0.0) / (self.t[k + 1] - self.t[k])
         last = len(array) - 1
-        return ((1 - w) * array[min(k + self.foot_lead, last)]
-                + w * array[min(k + 1 + self.foot_lead, last)])
+        return (1 - w) * array[min(k + lead, last)] + w * array[min(k + 1 + lead, last)]
 
     def interval(self, t: float) -> int:
         n = len(self.t) - 1
@@ -204,8 +195,8 @@ class PlanReference:
         k = self.interval(t)
         after = t >= self.end
         euler = self._lerp(self.euler, t)
-        feet = self._feet_at(p.foot_position, t)
-        feet_velocity = np.zeros((4, 3)) if after else self._feet_at(p.foot_velocity, t)
+        feet = self._lerp(p.foot_position, t, self.foot_lead)
+        feet_velocity = np.zeros((4, 3)) if after else self._lerp(p.foot_velocity, t, self.foot_lead)
         feet_acceleration = (np.zeros((4, 3)) if after else p.foot_acceleration[
             min(k + self.foot_lead, len(p.foot_acceleration) - 1)].copy())
         if self.clearance > 0 and not after:

@@ -459,12 +459,12 @@ class NLPBuilder:
 
     def _row_bounds(self, x0, p, lbx, ubx) -> RowBounds | None:
         """The single-variable rows of this solve as bounds (``row_bounds.py``), or None."""
+        jac_g = self._solver.get_function("nlp_jac_g")
         if self._jacobian_structure is None:
-            jac_g = self._solver.get_function("nlp_jac_g")
             self._jacobian_structure = JacobianStructure.of(
                 jac_g, self._jacobian_dependency or jac_g.jac_sparsity(1, 0))
-        return row_bounds(self._jacobian_structure, self._solver.get_function("nlp_jac_g"),
-                          x0, p, lbx, ubx, self._lbg, self._ubg)
+        return row_bounds(self._jacobian_structure, jac_g, x0, p, lbx, ubx, self._lbg,
+                          self._ubg)
 
     def _jacobian_values(self, w, p) -> np.ndarray:
         """The constraint Jacobian's nonzeros at w (in the order of JacobianStructure)."""
