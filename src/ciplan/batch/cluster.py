@@ -231,7 +231,7 @@ def _execute(client, todo: list[GoalSpec], rows: dict[str, dict], out_dir: Path,
                 record = _collect(future, spec)
                 future.release()  # before any restart, or Dask would recompute the lost result
                 if record.pop("restart_worker", False) and record.get("worker"):
-                    _restart_worker(client, record)
+                    _restart_worker(client, record, future.key)
                 path = out_dir / "plans" / f"{spec.id}.npz"
                 data = record.pop("plan_bytes", None)
                 if data is not None:
@@ -280,8 +280,22 @@ def _collect(future, spec: GoalSpec) -> dict:
     return record
 
 
-def _restart_worker(client, record: dict) -> None:
-    """Replace the worker process of a timed-out goal (its solve runs on in that process)."""
+def _restart_worker(client, record: dict, key: str, release_wait: float = 10.0) -> None:
+    """Replace the worker process of a timed-out goal (its solve runs on in that process).
+
+    The release of the goal's result travels on the client's batched stream, the restart on
+    a call of its own, so the scheduler can see the restart first; it would then find the
+    result lost with a client still wanting it and plan the goal again. The restart waits
+    (at most ``release_wait`` s) until no worker holds the result.
+    """
+    deadline = time.monotonic() + release_wait
+    while time.monotonic() < deadline:
+        try:
+            if not any(key in keys for keys in client.has_what().values()):
+                break
+        except Exception:  # noqa: BLE001 - the restart below reports a broken cluster
+            break
+        time.sleep(0.05)
     try:
         outcome = client.restart_workers([record["worker"]], raise_for_error=False)
         if outcome and any(value != "OK" for value in outcome.values()):
