@@ -538,7 +538,7 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
     times = (relaxed or fixed).times
 
     def result(values: dict, modes: np.ndarray) -> RefinementResult:
-        """The plan of the last solve (the verifier judges its modes against (33))."""
+        """The plan of the last solve kept (the verifier judges its modes against (33))."""
         return RefinementResult(times, values["X"].T, values["U"].T, modes, stages)
 
     if discovery is not None:
@@ -637,10 +637,14 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
         if hold and not stats.success and _nearly_feasible(stats):
             if progress:
                 progress("MR: the held solve stopped at its cap nearly feasible; continuing it")
-            values, stats, multipliers = fixed.builder.solve(
+            continued = fixed.builder.solve(
                 "MR (footholds held, continued)", values, multipliers,
                 ipopt_overrides=warm_start_options(mu_init=1e-5), monitor=monitor)
-            stages.append(stats)
+            stages.append(continued[1])
+            # a continuation can wander off (measured once: 8.7e-4 -> 0.31); the nearer of
+            # the two points is the one handed on to the verifier and the fallbacks
+            if continued[1].success or continued[1].max_violation < stats.max_violation:
+                values, stats, multipliers = continued
         if stats.success:
             if not terrain.is_level:
                 values = _cut_edge_dips(fixed, terrain, values, multipliers, stages, progress,
