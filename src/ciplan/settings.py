@@ -105,12 +105,17 @@ class DiscoverySettings(BaseModel):
     # Five goals of benchmarks/speed.py (benchmarks/results/pipeline_levers_screen1.md), MD
     # main's warm solves alone: mu_init 1e-4 2370 IPOPT iterations in all, 1e-3 2038, 1e-2
     # 1954 (the largest weight's solve 146 -> 56 on (1, 0, 0)): from 1e-4 the first steps are
-    # cut short by the fraction to the boundary. 1e-2 with solver.intermediate_tolerance
-    # 'loose' is the opt-in pair measured there (see that setting for why it is not the default).
+    # cut short by the fraction to the boundary. The 3 s and 4 s goals
+    # (pipeline_levers_long_goals.md): 73.3 -> 55.1 s of solve CPU with 1e-2. 1e-2 passed the
+    # 19 goals of benchmarks/goals.toml (19/19 strict, 18/19 by MD -> MR) and the slow terrain
+    # tests, but not the default test suite: the default goal's plan, polished, then tracks
+    # with 0.039 m of CoM error against the SRB plan's 0.050 m, where tests/test_polish.py asks
+    # for at most half (1e-3 fails the same check; 1e-4 passes it). Hence 1e-4 stays the
+    # default (docs/speed.md); with solver.intermediate_tolerance 'loose', 1e-2 is the opt-in pair.
     warm_start_mu: float = Field(
         1e-4, gt=0, description="IPOPT mu_init of MD main's warm-started solves (each contact "
-        "weight after the first, from the last one's primal-dual solution); 1e-2 with "
-        "solver.intermediate_tolerance = 'loose' is faster (docs/speed.md)")
+        "weight after the first, from the last one's primal-dual solution); 1e-2, with "
+        "solver.intermediate_tolerance = 'loose' or alone, is faster (docs/speed.md)")
     # Off level ground every main sub-stage solve measured past 1000 iterations ended at the
     # iteration or wall-time cap without converging (two maps below, the V trough at 1674 and
     # 2083), and on the maps the next, sharper one converged from where it stopped. Over two
