@@ -33,6 +33,7 @@ from benchmarks.pipeline import settings_from_overrides
 from benchmarks.speed import GOALS, cpu_name
 from ciplan._atomic import write_text_atomic
 from ciplan.pipeline import Planner
+from ciplan.solver import CONSTRAINT_REGULARIZATION
 from ciplan.transcription.nlp import NLPBuilder
 
 LOOSER = {"tol": 1e-2, "constr_viol_tol": 1e-3, "compl_inf_tol": 1e-2}
@@ -51,6 +52,13 @@ OPT_IN = ["solver.intermediate_tolerance=\"loose\"", "discovery.warm_start_mu=1e
 
 LOOSE_TOLERANCES = {"tol": 1e-3, "constr_viol_tol": 1e-4, "compl_inf_tol": 1e-3}
 """``solver.INTERMEDIATE_TOLERANCES``, for a solve the setting does not reach."""
+
+MD = r"^MD "
+"""Every solve of MD (the preliminary and the main sub-stage's)."""
+
+MD_REGULARIZED = {"perturb_always_cd": "yes",
+                  "jacobian_regularization_value": CONSTRAINT_REGULARIZATION}
+"""What ``solver.constraint_regularization`` sets in the problems it acts on."""
 
 LEVERS: dict[str, tuple[dict[str, dict], list[str]]] = {
     "defaults": ({}, []),
@@ -72,6 +80,13 @@ LEVERS: dict[str, tuple[dict[str, dict], list[str]]] = {
     "acceptable-level stop (2 iterations), MD main warm mu_init 1e-2": (
         {INTERMEDIATE: ACCEPTABLE}, OPT_IN[1:]),
     "opt-in with intermediate tolerances 1e-2": ({INTERMEDIATE: LOOSER}, OPT_IN),
+    "MD: constraint rows regularized (perturb_always_cd, 1e-6)": ({MD: MD_REGULARIZED}, []),
+    "MD: first_hessian_perturbation 1e-2": ({MD: {"first_hessian_perturbation": 1e-2}}, []),
+    "MD: perturb_dec_fact 0.9": ({MD: {"perturb_dec_fact": 0.9}}, []),
+    "MD: inertia-free curvature test (neg_curv_test_tol 1e-11)": (
+        {MD: {"neg_curv_test_tol": 1e-11}}, []),
+    "MD preliminary: mu_init 1e-2": ({"MD preliminary": {"mu_init": 1e-2}}, []),
+    "MD regularized, MD main warm mu_init 1e-2": ({MD: MD_REGULARIZED}, OPT_IN[1:]),
 }
 """Lever name → (IPOPT overrides by solve-name pattern, settings overrides)."""
 

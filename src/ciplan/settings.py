@@ -251,7 +251,9 @@ class SolverSettings(BaseModel):
     # Fixed trot on the seven goals of benchmarks/speed.py, each MR solve from the same start
     # (docs/speed.md): 7/7 converged either way, the same optima, 267 -> 169 IPOPT iterations
     # in all and 1.3-2.8 -> 1.0-1.1 factorizations per iteration (the rank-deficient active set
-    # no longer sends IPOPT through its inertia correction).
+    # no longer sends IPOPT through its inertia correction). In MD's problems too
+    # (benchmarks/results/pipeline_levers_inertia*.md): five 2 s goals, solve CPU 63.2 ->
+    # 52.2 s, but the 3 s and 4 s goals 77.9 -> 82.7 s, so no scope of its own for MD.
     constraint_regularization: Literal["fixed_modes", "always", "never"] = Field(
         "fixed_modes", description="regularize the constraint rows of every KKT system IPOPT "
         "solves (perturb_always_cd, delta_c = 1e-6 * mu^0.25) instead of only those it finds "
