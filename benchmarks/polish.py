@@ -6,11 +6,13 @@
 For each goal of benchmarks/goals.toml: plan (MD → MR), polish, verify both, track both in
 MuJoCo. Prints a Markdown table (and writes it to FILE row by row): polish status,
 iterations (of every solve), the RK4 substeps of each solve ("4→6": solved again with six
-for accuracy, docs/polish.md), wall and CPU time (one thread; the CPU time is the one that
+for accuracy; "°": a solve without the stance force bound, docs/polish.md), the time
+building the problems (of every solve), wall and CPU time (one thread; the CPU time is the one that
 does not depend on the other jobs of a shared machine), the C compiler's CPU time when the polish compiled the
 robot's derivatives (once per robot, then cached: 0), verifier verdict of
 the polished plan, and for each plan the tracking verdict, largest CoM tracking error,
-time in torque saturation and the lowest mid-swing foot height in the simulation. With
+time in torque saturation and the lowest mid-swing foot clearance in the simulation (the
+sole above the terrain). With
 ``--variants``, each goal's SRB plan is polished once per variant (PolishSettings fields
 changed from their defaults), one row each, in the same run.
 """
@@ -33,14 +35,20 @@ from benchmarks.run import load_goals
 from ciplan.goal import make_goal
 from ciplan.polish import PolishSettings, polish_plan
 from ciplan.sim import simulate
+from ciplan.sim.model import load_models
+from ciplan.terrain import terrain_from_description
 from ciplan.verify import verify
 
 GOALS = Path(__file__).with_name("goals.toml")
 
 
-def mid_swing_height(report) -> float:
-    """Lowest foot height (m) at the middle of the plan's swings in a recorded simulation."""
+def mid_swing_height(report, plan) -> float:
+    """Lowest foot clearance (m) at the middle of the plan's swings in a recorded simulation:
+    the foot sphere's lowest point above the terrain under it (the timeline's feet are the
+    spheres' centres; before 2026-12-17 this table reported those, a foot radius higher)."""
     timeline = report.timeline
+    radius = load_models(plan.robot).foot_radius
+    terrain = terrain_from_description(plan.terrain)
     planned = timeline["planned_stance"].astype(bool)
     lowest = np.inf
     for foot in range(planned.shape[1]):
@@ -48,8 +56,8 @@ def mid_swing_height(report) -> float:
         if len(swing) == 0:
             continue
         for run in np.split(swing, np.flatnonzero(np.diff(swing) > 1) + 1):
-            middle = run[len(run) // 2]
-            lowest = min(lowest, float(timeline["feet"][middle, foot, 2]))
+            x, y, z = timeline["feet"][run[len(run) // 2], foot]
+            lowest = min(lowest, float(z - radius - terrain.height(x, y)))
     return lowest
 
 
@@ -72,7 +80,7 @@ def track(plan) -> dict:
     report = simulate(plan, record=True)
     return {"tracked": report.success, "com_error": report.max_position_error,
             "saturation_ms": 1e3 * report.saturation_time,
-            "mid_swing_m": mid_swing_height(report)}
+            "mid_swing_m": mid_swing_height(report, plan)}
 
 
 def rows(goal: dict, plans_dir: Path | None, variants: list[str]):
@@ -94,9 +102,12 @@ def rows(goal: dict, plans_dir: Path | None, variants: list[str]):
             polished.save(plans_dir / f"{stem}_polished.npz")
         verdict = verify(polished)
         stage = polished.stages[-1]
-        substeps = "→".join(str(entry["rk4_substeps"]) for entry in stage["solves"])
+        substeps = "→".join(f"{entry['rk4_substeps']}"
+                            f"{'' if entry.get('stance_force_fraction') else '°'}"
+                            for entry in stage["solves"])
         out = {"goal": label, "polish_status": stage["return_status"],
                "iterations": stage["iterations"], "substeps": substeps, "polish_s": polish_time,
+               "build_s": sum(entry["build_time"] for entry in stage["solves"]),
                "polish_cpu_s": polish_cpu, "compile_cpu_s": compile_cpu,
                "polished_verified": verdict.passed,
                "failed": ", ".join(c.name for c in verdict.failed())}
@@ -117,9 +128,10 @@ def main() -> None:
     if args.plans_dir:
         args.plans_dir.mkdir(parents=True, exist_ok=True)
     goals = {g["name"]: g for g in load_goals(GOALS)[0]}
-    header = ("| goal | polish | iter | RK4 substeps | polish s | polish CPU s | compile CPU s | "
-              "verified | SRB tracked | SRB CoM err m | SRB sat ms | SRB mid-swing m | "
-              "pol. tracked | pol. CoM err m | pol. sat ms | pol. mid-swing m |\n|" + "---|" * 16)
+    header = ("| goal | polish | iter | RK4 substeps | build s | polish s | polish CPU s | "
+              "compile CPU s | "
+              "verified | SRB tracked | SRB CoM err m | SRB sat ms | SRB mid-swing clearance m | "
+              "pol. tracked | pol. CoM err m | pol. sat ms | pol. mid-swing clearance m |\n|" + "---|" * 17)
     stamp = (f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC · {platform.node()} · "
              f"{os.cpu_count()} cores · load average {os.getloadavg()[0]:.1f} at the start · "
              f"Python {platform.python_version()} · CasADi {casadi.__version__} · "
@@ -132,6 +144,7 @@ def main() -> None:
     for r in (r for name in args.goals for r in rows(goals[name], args.plans_dir,
                                                       args.variants)):
         line = (f"| {r['goal']} | {r['polish_status']} | {r['iterations']} | {r['substeps']} | "
+                f"{r['build_s']:.1f} | "
                 f"{r['polish_s']:.0f} | {r['polish_cpu_s']:.0f} | {r['compile_cpu_s']:.0f} | "
                 f"{r['polished_verified']} {r['failed']} | "
                 f"{r['srb_tracked']} | {r['srb_com_error']:.3f} | {r['srb_saturation_ms']:.0f} | "

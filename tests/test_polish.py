@@ -344,3 +344,45 @@ def test_other_robots_polished_plans_are_verified_and_tracked(robot, goal):
     assert report.passed, report.summary_line()
     tracking = simulate(polished)
     assert tracking.success, tracking.failed_checks
+
+
+def test_mid_swing_states_are_the_middle_of_the_swing_in_time():
+    """A swing over intervals 2..6 (five) has its middle in interval 4: with four substeps
+    the state after its second substep; with five, between two states, so both."""
+    from ciplan.polish.problem import Schedule
+
+    stance = np.ones((10, 4), bool)
+    stance[2:7, 1] = False
+    schedule = Schedule.from_plan(stance, np.zeros((11, 4, 3)))
+    assert schedule.swings == [(2, 7, 1)]
+    assert schedule.mid_swing_states(4) == [(18, 1)]
+    assert schedule.mid_swing_states(5) == [(22, 1), (23, 1)]
+
+
+def test_default_plan_polished_loads_its_stance_feet(default_plans):
+    """Every stance interval but the last before a lift-off carries at least
+    ``stance_force_fraction`` of the weight on each stance foot (flat ground: f_z)."""
+    from ciplan.polish import PolishSettings
+
+    _, polished = default_plans
+    assert all(entry["stance_force_fraction"] > 0 for entry in polished.stages[-1]["solves"])
+    stance = polished.contact > 0.5
+    loaded = stance.copy()
+    loaded[:-1] &= stance[1:]
+    bound = PolishSettings().stance_force_fraction * full_robot(polished.robot).mass * 9.81
+    forces = polished.foot_force[loaded][:, 2]
+    assert np.all(forces >= bound - 1e-4), f"{forces.min():.1f} N against {bound:.1f} N"
+
+
+def test_verifier_checks_swing_feet_between_the_nodes(default_plans):
+    """The swing feet along the re-integrated dynamics pass; a clearance the plan was not
+    polished for fails at the swings' middles."""
+    from dataclasses import replace
+
+    _, polished = default_plans
+    names = {check.name: check for check in verify(polished).checks}
+    assert "swing_path_penetration" in names and names["swing_path_penetration"].passed
+    stages = [dict(stage) for stage in polished.stages]
+    stages[-1]["settings"] = dict(stages[-1]["settings"], swing_clearance=0.2)
+    failed = {check.name for check in verify(replace(polished, stages=stages)).failed()}
+    assert failed and failed <= {"swing_clearance", "swing_clearance_between_nodes"}

@@ -60,13 +60,20 @@ def polish_plan(plan, settings: PolishSettings | None = None):
     schedule = Schedule.from_plan(stance, plan.foot_position)
     seed = seed_from_plan(plan, models, symbolic, schedule, settings.swing_clearance)
     terrain = terrain_from_description(plan.terrain)
-    def problem(substeps: int) -> PolishProblem:
+    def problem(substeps: int, settings: PolishSettings) -> PolishProblem:
         return PolishProblem(symbolic, seed, schedule, float(plan.dt[0]),
                              float(plan.robot["mu"]), terrain, plan.goal or {},
                              replace(settings, rk4_substeps=substeps))
 
     solution, substeps, solves = solve_to_integration_tolerance(
         problem, symbolic, float(plan.dt[0]), settings)
+    if not solution.stats["success"] and settings.stance_force_fraction > 0:
+        # the loaded stance feet can be out of reach within the torque limits (measured on
+        # c_backward_1m_3s, docs/polish.md): polished without that bound instead
+        settings = replace(settings, stance_force_fraction=0.0)
+        solution, substeps, more = solve_to_integration_tolerance(
+            problem, symbolic, float(plan.dt[0]), settings)
+        solves += more
     stats = solution.stats | {
         "stage": "polish", "wall_time": time.perf_counter() - start,
         "settings": settings.to_dict(), "rk4_substeps": substeps, "solves": solves,
@@ -77,8 +84,8 @@ def polish_plan(plan, settings: PolishSettings | None = None):
 def solve_to_integration_tolerance(problem, symbolic, dt: float, settings: PolishSettings):
     """(solution, its substeps, solves): the polish solved with ``settings.rk4_substeps``,
     then again, from the solution, with more substeps while its integration error exceeds
-    the settings' tolerance (:mod:`ciplan.polish.accuracy`). ``problem(substeps)`` builds
-    the problem. A re-solve that does not succeed leaves the solution before it. Each
+    the settings' tolerance (:mod:`ciplan.polish.accuracy`). ``problem(substeps, settings)``
+    builds the problem. A re-solve that does not succeed leaves the solution before it. Each
     solve's entry: substeps, status, iterations and the largest integration error
     (positions m or rad, velocities m/s or rad/s).
     """
@@ -89,14 +96,16 @@ def solve_to_integration_tolerance(problem, symbolic, dt: float, settings: Polis
                           settings.integration_tolerance_velocity])
     substeps, solves, best = settings.rk4_substeps, [], None
     while True:
-        current = problem(substeps)
+        current = problem(substeps, settings)
         solution = current.solve(initial=None if best is None else
                                  current.guess_from(best[0], dynamics))
         error = integration_error(dynamics, solution.q, solution.qd, solution.torque,
                                   solution.force, dt, substeps).max(axis=0)
         solves.append({"rk4_substeps": substeps,
+                       "stance_force_fraction": settings.stance_force_fraction,
                        "return_status": solution.stats["return_status"],
                        "iterations": solution.stats["iterations"],
+                       "build_time": solution.stats["build_time"],
                        "integration_error": error.tolist()})
         if not solution.stats["success"]:
             return (*(best or (solution, substeps)), solves)

@@ -17,14 +17,17 @@ Transcription (multiple shooting on the plan's grid, N intervals of length dt):
 Constraints (the paper's Sec. V-C list, plus limits): forces zero in swing; in stance the
 friction polygon of the terrain's contact frame (``friction_faces``, ``friction_margin``:
 by default the SRB planner's pyramid, inside the cone) and a non-negative normal force, on the last
-stance interval before a lift-off at most ``liftoff_force_fraction`` of the weight; a stance
+stance interval before a lift-off at most ``liftoff_force_fraction`` of the weight, on its
+other stance intervals at least ``stance_force_fraction`` of it; a stance
 foot on the terrain (gap zero) at every node of its stance, within ``foothold_tolerance``
 of its foothold along the terrain, and at rest at the end of every stance interval (where the
 verifier checks slip). The tangential position is not also pinned at every node: with forces
 held over an interval, position and velocity both fixed ask the held inputs to cancel the
 foot's acceleration and its rate of change (six conditions per stance leg on six inputs),
-leaving the base no control; IPOPT did not converge with it (docs/polish.md). Swing feet above the terrain, and at
-mid-swing at least ``swing_clearance`` above the terrain under them; joint positions,
+leaving the base no control; IPOPT did not converge with it (docs/polish.md). Swing feet above the terrain at
+every node and after every RK4 substep inside their intervals (the plan's own motion between
+the nodes), and at the middle of every swing in time at least ``swing_clearance`` above the
+terrain under them; joint positions,
 velocities and torques within the URDF limits (torques times ``torque_margin``, the rest
 left for the tracking controller's feedback); the CoM ends in the goal box (and the yaw in
 its tolerance); the start is the seed's (the SRB plan's initial state on the full robot).
@@ -72,6 +75,12 @@ class PolishSettings:
             interval before and swing it at 2-3 m/s the interval after; in MuJoCo the foot
             leaves the ground a little late, its leg swings while still loaded, and its
             joint feedback saturated the drives (docs/polish.md).
+        stance_force_fraction: a foot's normal force on every other stance interval, at
+            least this fraction of the robot's weight. Without it the polish unloaded stance
+            feet for up to 0.6 s (their force 0-10 N), balancing the robot on the line
+            through the other two feet; the tracking controller can then correct a tilt
+            only to one side of that line, and three plans fell or drifted in MuJoCo
+            (docs/polish.md, "Why three plans did not track"). 0: no bound.
         friction_faces, friction_margin: stance forces lie in the regular polygon of
             ``friction_faces`` faces inscribed in the friction cone of ``friction_margin``
             times the robot's friction coefficient μ, its corners on the contact frame's
@@ -118,6 +127,7 @@ class PolishSettings:
     max_rk4_substeps: int = 8
     foothold_tolerance: float = 0.01
     liftoff_force_fraction: float = 0.1
+    stance_force_fraction: float = 0.05
     friction_faces: int = 4
     friction_margin: float = 1.0
     torque_margin: float = 0.8
@@ -163,8 +173,8 @@ class Schedule:
     """(N+1, 4) bool: node on a stance interval (its start or its end)."""
     footholds: np.ndarray
     """(N+1, 4, 3): the foothold of a stance node (NaN elsewhere), m."""
-    mid_swing: list[tuple[int, int]]
-    """(node, foot) of each swing's middle node."""
+    swings: list[tuple[int, int, int]]
+    """(first interval, interval after the last, foot) of every swing."""
 
     @classmethod
     def from_plan(cls, stance: np.ndarray, feet: np.ndarray) -> Schedule:
@@ -173,7 +183,6 @@ class Schedule:
         node_stance[:-1] |= stance
         node_stance[1:] |= stance
         footholds = np.full((n + 1, 4, 3), np.nan)
-        mid_swing = []
         for foot in range(4):
             k = 0
             while k <= n:
@@ -183,10 +192,24 @@ class Schedule:
                     end += 1
                 if same:  # one foothold per stance phase: its mean planned position
                     footholds[k:end + 1, foot] = feet[k:end + 1, foot].mean(axis=0)
-                else:
-                    mid_swing.append(((k + end + 1) // 2, foot))
                 k = end + 1
-        return cls(stance, node_stance, footholds, mid_swing)
+        swings = []
+        for foot in range(4):
+            swing = np.flatnonzero(~stance[:, foot])
+            for run in np.split(swing, np.flatnonzero(np.diff(swing) > 1) + 1) if len(swing) else []:
+                swings.append((int(run[0]), int(run[-1]) + 1, foot))
+        return cls(stance, node_stance, footholds, swings)
+
+    def mid_swing_states(self, substeps: int) -> list[tuple[int, int]]:
+        """(state, foot) at the middle of every swing in time: the states after every RK4
+        substep numbered from the start (node k is state k · substeps). When the middle
+        falls between two states (an odd swing with an odd number of substeps), both."""
+        result = []
+        for first, end, foot in self.swings:
+            middle = substeps * (first + end) / 2
+            result += [(state, foot) for state in sorted({int(np.floor(middle)),
+                                                          int(np.ceil(middle))})]
+        return result
 
 
 @dataclass
@@ -220,6 +243,8 @@ references (18), its stance (4, 0/1)."""
 INPUT_PARAMETERS = 48
 """Parameters of an interval's inputs: contact frames (36), reference forces (12)."""
 NODE_ROWS, STEP_ROWS = 4 * FOOT_ROWS, 36 + 72
+SUBSTEP_ROWS = 4
+"""Rows of a state after an RK4 substep inside an interval: each foot's gap above the terrain."""
 
 
 @dataclass(frozen=True)
@@ -230,8 +255,8 @@ class StageLayout:
     m − 1 RK4 substeps of interval k, ``τ_k``, ``f_k`` and the 4 m stage accelerations; stage
     N: ``x_N``. Rows of stage k: first the 36 rows that close the gap to ``x_{k+1}`` (the last
     substep's RK4 defect), then its path rows: the other substeps' defects, every substep's
-    equations of motion, interval k's friction rows and node k's rows (k ≥ 1); stage N: node
-    N's rows and the goal rows. This is the layout of an optimal control problem that
+    equations of motion, interval k's friction rows, node k's rows (k ≥ 1) and the feet's gaps
+    at the states inside the interval; stage N: node N's rows and the goal rows. This is the layout of an optimal control problem that
     FATROP's Riccati recursion needs; IPOPT does not care.
     """
 
@@ -259,9 +284,15 @@ class StageLayout:
     def step_path_rows(self) -> int:
         return STEP_ROWS * self.m - 36
 
+    @property
+    def substep_rows(self) -> int:
+        """Gap rows of the states inside an interval."""
+        return SUBSTEP_ROWS * (self.m - 1)
+
     def stage_rows(self) -> np.ndarray:
         """(N+1,) rows of each stage."""
-        rows = np.full(self.n + 1, 36 + self.step_path_rows + self.input_row_count + NODE_ROWS)
+        rows = np.full(self.n + 1, 36 + self.step_path_rows + self.input_row_count + NODE_ROWS
+                       + self.substep_rows)
         rows[0] -= NODE_ROWS
         rows[-1] = NODE_ROWS + self.goal_rows
         return rows
@@ -311,6 +342,13 @@ class StageLayout:
                                                 + self.input_row_count, 0)
         return start[None, :] + np.arange(NODE_ROWS)[:, None]
 
+    def substep_gap_rows(self, j) -> np.ndarray:
+        """(SUBSTEP_ROWS, len(j)) rows of the state after substep j inside its interval (j not
+        a multiple of m): the last rows of its stage."""
+        k, r = np.divmod(np.asarray(j), self.m)
+        start = self._row_start()[k + 1] - self.substep_rows + SUBSTEP_ROWS * (r - 1)
+        return start[None, :] + np.arange(SUBSTEP_ROWS)[:, None]
+
     def goal_row_indices(self) -> np.ndarray:
         return (self._row_start()[self.n] + NODE_ROWS + np.arange(self.goal_rows))[:, None]
 
@@ -359,11 +397,19 @@ class PolishProblem:
                        input_parameters, layout.input_rows(intervals))
         final = Block(goal_rows, layout.state([n * m]), np.zeros((0, 1)),
                       layout.goal_row_indices())
-        self.structured = StructuredNLP([step, node, inputs, final], layout.n_w)
+        blocks = [step, node, inputs, final]
+        inside = steps[steps % m != 0]  # the states after a substep inside an interval
+        substeps = Block(substep_function(symbolic, terrain), layout.state(inside),
+                         np.zeros((0, len(inside))), layout.substep_gap_rows(inside))
+        if len(inside):
+            blocks.append(substeps)
+        self.structured = StructuredNLP(blocks, layout.n_w)
         node_lower, node_upper, input_lower, input_upper = self._row_bounds()
+        substep_lower, substep_upper = self._substep_bounds(inside)
         self.lbg, self.ubg = np.zeros(self.structured.n_g), np.zeros(self.structured.n_g)
         for block, lower, upper in ((node, node_lower, node_upper),
                                     (inputs, input_lower, input_upper),
+                                    (substeps, substep_lower, substep_upper),
                                     (final, goal_lower[:, None], goal_upper[:, None])):
             self.lbg[block.rows], self.ubg[block.rows] = lower, upper
         self.w = self.structured.w
@@ -391,22 +437,38 @@ class PolishProblem:
         foot, foot_hi = np.zeros((n, 4, FOOT_ROWS)), np.zeros((n, 4, FOOT_ROWS))
         swing = ~schedule.node_stance[1:]
         foot_hi[swing, 0] = inf  # a swing foot above the terrain
-        for k, i in schedule.mid_swing:
-            foot[k - 1, i, 0] = s.swing_clearance
+        for state, i in schedule.mid_swing_states(self.substeps):
+            if state % self.substeps == 0:
+                foot[state // self.substeps - 1, i, 0] = s.swing_clearance
         sliding = ~schedule.stance  # velocity free unless the node ends a stance interval
         foot[sliding, 1:4], foot_hi[sliding, 1:4] = -inf, inf
         foot[swing, 4:6], foot_hi[swing, 4:6] = -inf, inf
         stance = schedule.node_stance[1:]
         foot[stance, 4:6], foot_hi[stance, 4:6] = -s.foothold_tolerance, s.foothold_tolerance
-        rows = s.friction_faces + 1
-        friction = np.zeros((4 * rows, n))  # friction polygon and pushing force ≥ 0
+        rows = s.friction_faces + 1  # friction polygon (≥ 0) and the normal force
         friction_hi = np.full((n, 4, rows), inf)
         liftoff = np.zeros((n, 4), bool)  # a stance interval followed by a swing interval
         liftoff[:-1] = schedule.stance[:-1] & ~schedule.stance[1:]
         weight = self.sym.robot.mass * 9.81
         friction_hi[liftoff, rows - 1] = s.liftoff_force_fraction * weight
+        friction = np.zeros((n, 4, rows))
+        friction[schedule.stance & ~liftoff, rows - 1] = s.stance_force_fraction * weight
+        friction = friction.reshape(n, -1).T
         return (foot.reshape(n, -1).T, foot_hi.reshape(n, -1).T, friction,
                 friction_hi.reshape(n, -1).T)
+
+    def _substep_bounds(self, inside: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(SUBSTEP_ROWS, len(inside)) bounds of the feet's gaps at the states inside the
+        intervals: a foot swinging on the interval above the terrain (at the swing's middle
+        ``swing_clearance`` above it), a stance foot free (its gap is zero at the nodes)."""
+        m = self.substeps
+        swing = ~self.schedule.stance[inside // m]  # (len(inside), 4)
+        lower = np.where(swing, 0.0, -np.inf)
+        column = {int(j): c for c, j in enumerate(inside)}
+        for state, i in self.schedule.mid_swing_states(m):
+            if state in column:
+                lower[column[state], i] = self.settings.swing_clearance
+        return lower.T, np.full_like(lower.T, np.inf)
 
     def _bounds(self, robot):
         n, s, seed, m, layout = self.n, self.settings, self.seed, self.substeps, self.layout
@@ -677,6 +739,18 @@ def node_function(symbolic: SymbolicRobot, settings: PolishSettings, terrain) ->
         np.sqrt(s.w_velocity) * x[18:],
         np.sqrt(s.w_foothold) * ca.vertcat(*offsets))
     return ca.Function("node_block", [x, p], [ca.vertcat(*rows), residual])
+
+
+def substep_function(symbolic: SymbolicRobot, terrain) -> ca.Function:
+    """The feet's gaps above the terrain at a state inside an interval, ``v`` (36); no cost.
+
+    Between the nodes a swing foot moves as the RK4 substeps integrate it (the plan's own
+    motion), so its clearance is held there too, not only at the nodes."""
+    symbol = ca.MX if terrain.needs_mx else ca.SX
+    x, p = symbol.sym("v", 36), symbol.sym("p", 0)
+    feet = symbolic.feet(x[:18])
+    rows = ca.vertcat(*[terrain.gap(feet[:, i]) for i in range(4)])
+    return ca.Function("substep_block", [x, p], [rows, symbol(0, 1)])
 
 
 def input_function(symbolic: SymbolicRobot, settings: PolishSettings, mu: float) -> ca.Function:

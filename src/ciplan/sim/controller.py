@@ -620,7 +620,14 @@ class PolishedPlanController(WholeBodyController):
     def __init__(self, plan, models: RobotModels, settings: SimSettings, mu: float):
         from dataclasses import replace
 
-        super().__init__(plan, models, replace(settings, swing_clearance=0.0), mu)
+        # the wrench QP keeps the commanded support torques within the margin the plan was
+        # polished for: at the SRB plans' 0.7 the QP had to move force away from the plan
+        # wherever the plan's own torques (up to 0.8) exceeded it (docs/polish.md)
+        margin = next((float(stage["settings"]["torque_margin"]) for stage in
+                       reversed(plan.stages or []) if stage.get("stage") == "polish"),
+                      settings.torque_margin)
+        super().__init__(plan, models, replace(settings, swing_clearance=0.0,
+                                               torque_margin=margin), mu)
         self._gains = tuple(np.tile(gains, 4) for gains in (
             settings.kp_stance_polished, settings.kd_stance_polished,
             settings.kp_swing_polished, settings.kd_swing_polished))

@@ -22,7 +22,12 @@ the CoM Jacobian. Checks (strict, each ``value ≤ tolerance``):
   it is 0.021 off, and another 0.021 off where it is 0.014 off (docs/polish.md);
 * ``joint_torque_limit``, ``joint_position_limit``, ``joint_velocity_limit``: excess over
   the URDF limits (N·m, rad, rad/s);
-* ``swing_clearance``: the lowest mid-swing foot height above the terrain under it, against
+* ``swing_path_penetration``: between the nodes, where the re-integrated dynamics take a
+  swing foot (the contact point after every converged substep), its depth below the
+  terrain under it, m (the plan's motion between nodes is that integration, not a straight
+  line);
+* ``swing_clearance``, ``swing_clearance_between_nodes``: the foot at the middle of every
+  swing in time (a node, or the middle of an interval on the re-integrated path) against
   the clearance the plan was polished for (reported as the shortfall, m).
 """
 
@@ -52,7 +57,10 @@ class FullRobotTolerances:
             twentieth of what the check allows).
         rk4_max_substeps: the most substeps per interval (256).
         limit_margin: allowed excess over a URDF limit (1e-6 in its unit).
-        clearance_margin: allowed shortfall of the mid-swing clearance, m (1e-4).
+        clearance_margin: allowed shortfall of the mid-swing clearance at a node, m (1e-4).
+        path_margin: allowed penetration of a swing foot between the nodes and shortfall of
+            a mid-swing clearance between them, m (1e-3: those points come from the RK4
+            re-integration, which matches the plan's next node only to ``rk4_position``).
     """
 
     fk_feet: float = 1e-6
@@ -63,6 +71,7 @@ class FullRobotTolerances:
     rk4_max_substeps: int = 256
     limit_margin: float = 1e-6
     clearance_margin: float = 1e-4
+    path_margin: float = 1e-3
 
 
 def _euler_zyx_matrix(euler: np.ndarray) -> np.ndarray:
@@ -160,7 +169,9 @@ class _PinocchioRobot:
             generalized += jacobian.T @ force
         return pin.aba(self.model, self.data, q, v, generalized)
 
-    def rk4(self, q, v, torque, forces, dt, substeps):
+    def rk4(self, q, v, torque, forces, dt, substeps, path=None):
+        """(q, v) after `substeps` RK4 steps over dt; `path` (a list), if given, receives the
+        configuration after every substep."""
         pin = self.pin
         h = dt / substeps
         for _ in range(substeps):
@@ -173,6 +184,8 @@ class _PinocchioRobot:
             a4 = self.acceleration(q4, v4, torque, forces)
             q = pin.integrate(self.model, q, h / 6 * (v1 + 2 * v2 + 2 * v3 + v4))
             v = v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+            if path is not None:
+                path.append(q)
         return q, v
 
     def plan_coordinates(self, q, v):
@@ -185,19 +198,14 @@ class _PinocchioRobot:
                 rotation @ v[3:6], v[self.v_index])
 
 
-def _mid_swing_nodes(stance: np.ndarray) -> list[tuple[int, int]]:
-    """(node, foot) at the middle of every swing; nodes of a swing touch no stance interval."""
-    n = len(stance)
-    node_stance = np.zeros((n + 1, stance.shape[1]), bool)
-    node_stance[:-1] |= stance
-    node_stance[1:] |= stance
+def _swings(stance: np.ndarray) -> list[tuple[int, int, int]]:
+    """(first interval, interval after the last, foot) of every swing of the plan."""
     result = []
     for foot in range(stance.shape[1]):
-        swing = np.flatnonzero(~node_stance[:, foot])
-        if len(swing) == 0:
-            continue
-        runs = np.split(swing, np.flatnonzero(np.diff(swing) > 1) + 1)
-        result += [((int(run[0]) + int(run[-1]) + 1) // 2, foot) for run in runs]
+        swing = np.flatnonzero(~stance[:, foot])
+        if len(swing):
+            result += [(int(run[0]), int(run[-1]) + 1, foot)
+                       for run in np.split(swing, np.flatnonzero(np.diff(swing) > 1) + 1)]
     return result
 
 
@@ -221,9 +229,11 @@ def full_robot_checks(plan, terrain, tolerances: FullRobotTolerances | None = No
 
     position_defect, velocity_defect = np.zeros(n), np.zeros(n)
     substeps_used = np.zeros(n, int)
+    paths = []  # per interval: the feet's contact points after every converged substep
     for k in range(n):
-        (position_defect[k], velocity_defect[k]), substeps_used[k] = _converged_defect(
+        (position_defect[k], velocity_defect[k]), substeps_used[k], path = _converged_defect(
             robot, plan, k, qs[k], vs[k], tol)
+        paths.append(np.array([robot.contact_points(q) for q in path]))
     k = int(np.argmax(position_defect))
     checks.append(("rk4_dynamics_position", position_defect[k], tol.rk4_position, "m, rad",
                    f"k={k}"))
@@ -243,29 +253,55 @@ def full_robot_checks(plan, terrain, tolerances: FullRobotTolerances | None = No
                        f"k={k}, {plan.joint_names[j]}"))
     info["max_torque_ratio"] = float(np.max(np.abs(plan.joint_torque) / robot.effort))
 
+    stance = plan.contact > 0.5
+
+    def height(point) -> float:
+        return float(point[2] - terrain.height(point[0], point[1]))
+
+    # the swing feet between the nodes, where the re-integrated dynamics take them (the
+    # path's last point is node k+1's, checked as a node)
+    depth, where = 0.0, "—"
+    for k, path in enumerate(paths):
+        for i in np.flatnonzero(~stance[k]):
+            heights = np.array([height(point) for point in path[:-1, i]])
+            s = int(np.argmin(heights))
+            if -heights[s] > depth:
+                depth, where = -heights[s], f"k={k}, foot {i}, {(s + 1) / len(path):.2f} " \
+                    f"of the way to k={k + 1}"
+    checks.append(("swing_path_penetration", depth, tol.path_margin, "m", where))
+
     clearance = _polished_clearance(plan)
-    mid = _mid_swing_nodes(plan.contact > 0.5)
-    if mid:
-        heights = np.array([
-            plan.foot_position[k, i, 2] - float(terrain.height(plan.foot_position[k, i, 0],
-                                                               plan.foot_position[k, i, 1]))
-            for k, i in mid])
-        worst = int(np.argmin(heights))
-        info["min_mid_swing_height_m"] = float(heights[worst])
-        checks.append(("swing_clearance", clearance - heights[worst], tol.clearance_margin,
-                       "m short", f"k={mid[worst][0]}, foot {mid[worst][1]}"))
+    at_nodes, inside = [], []  # (shortfall, where) of each swing's middle
+    for first, end, i in _swings(stance):
+        k, half = divmod(first + end, 2)
+        if not half:  # the middle is node k: the plan's own foot
+            value = height(plan.foot_position[k, i])
+            at_nodes.append((clearance - value, f"k={k}, foot {i}"))
+        else:  # the middle of interval k: the re-integrated path there (even substeps)
+            path = paths[k][:, i]
+            value = height(path[len(path) // 2 - 1])
+            inside.append((clearance - value, f"k={k}.5, foot {i}"))
+        info["min_mid_swing_height_m"] = min(info.get("min_mid_swing_height_m", np.inf), value)
+    if at_nodes:
+        shortfall, where = max(at_nodes)
+        checks.append(("swing_clearance", shortfall, tol.clearance_margin, "m short", where))
+    if inside:  # a point of the re-integrated path, known to the RK4 check's tolerance
+        shortfall, where = max(inside)
+        checks.append(("swing_clearance_between_nodes", shortfall, tol.path_margin, "m short",
+                       where))
     return checks, info
 
 
 def _converged_defect(robot, plan, k: int, q, v, tol: FullRobotTolerances):
-    """((position, velocity) defect, substeps) of interval k: RK4 from node k with substeps
-    doubling until two successive results agree within ``rk4_convergence`` × the
-    tolerances (or ``rk4_max_substeps``), against the plan's node k+1."""
+    """((position, velocity) defect, substeps, path) of interval k: RK4 from node k with
+    substeps doubling until two successive results agree within ``rk4_convergence`` × the
+    tolerances (or ``rk4_max_substeps``), against the plan's node k+1; ``path`` the
+    configurations after each of those substeps (the last one at the end of the interval)."""
     euler = plan.base_euler_zyx
 
-    def defect(substeps):
+    def defect(substeps, path=None):
         q1, v1 = robot.rk4(q, v, plan.joint_torque[k], plan.foot_force[k], float(plan.dt[k]),
-                           substeps)
+                           substeps, path)
         com, e, joints, com_velocity, omega, joint_velocity = robot.plan_coordinates(q1, v1)
         positions = np.concatenate([com - plan.base_position[k + 1],
                                     np.angle(np.exp(1j * (e - euler[k + 1]))),
@@ -277,15 +313,17 @@ def _converged_defect(robot, plan, k: int, q, v, tol: FullRobotTolerances):
 
     bound = tol.rk4_convergence * np.array([tol.rk4_position, tol.rk4_velocity])
     substeps = int(tol.rk4_substeps)
-    coarse = defect(substeps)
+    path = []
+    coarse = defect(substeps, path)
     while 2 * substeps <= tol.rk4_max_substeps:
-        fine = defect(2 * substeps)
+        path = []
+        fine = defect(2 * substeps, path)
         substeps *= 2
         change = np.array([np.abs(f - c).max() for f, c in zip(fine, coarse)])
         coarse = fine
         if np.all(change <= bound):
             break
-    return np.array([np.abs(part).max() for part in coarse]), substeps
+    return np.array([np.abs(part).max() for part in coarse]), substeps, path
 
 
 def _polished_clearance(plan) -> float:
