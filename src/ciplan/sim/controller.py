@@ -609,7 +609,8 @@ class PolishedPlanController(WholeBodyController):
     torque of the wrench correction: the parent's wrench QP distributes the plan's forces
     plus the CoM and orientation PD terms over the feet in contact, and the difference to
     the plan's forces enters as ``−Σ J_iᵀ (f_i − f_plan,i)``; the QP keeps the torque so
-    commanded, not the parent's feed-forward, within ``torque_margin`` of the effort limits
+    commanded, not the parent's feed-forward, within the polish's ``torque_margin`` of the
+    effort limits (the margin the plan's own torques keep)
     (``support_bias``; measured on c_diagonal_2s: 108 ms of saturation and not tracked
     before, 5 ms and tracked with it, docs/polish.md). With the CoM and orientation
     gains at zero this is pure feed-forward plus joint PD, with the polished plans' own joint
