@@ -201,17 +201,19 @@ def test_polished_controller_keeps_its_commanded_support_torques_within_the_marg
         polished_standing):
     """The wrench QP bounds the feed-forward torque the polished controller commands,
     ``τ_plan − Jᵀ(f − f_plan)``: here the plan's first knee torque is offset by −30 N·m
-    (−45.6 N·m against the margin's 40: 0.5 of the effort limit), so the QP has to move
-    force off that foot (measured: the controller before commanded −45.6 N·m)."""
+    (−45.6 N·m against the margin's 40: the plan polished, say, with a torque margin of
+    0.5 of the effort limit, which the controller takes from the plan), so the QP has to
+    move force off that foot (measured: the controller before commanded −45.6 N·m)."""
     from ciplan.sim.controller import PolishedPlanController
     from ciplan.sim.settings import SimSettings
 
     torque = polished_standing.joint_torque.copy()
     torque[:, 2] -= 30.0
-    plan = replace(polished_standing, joint_torque=torque)
+    stages = [dict(stage) for stage in polished_standing.stages]
+    stages[-1]["settings"] = dict(stages[-1]["settings"], torque_margin=0.5)
+    plan = replace(polished_standing, joint_torque=torque, stages=stages)
     models = load_models("anymal_c")
-    controller = PolishedPlanController(plan, models, replace(SimSettings(), torque_margin=0.5),
-                                        float(plan.robot["mu"]))
+    controller = PolishedPlanController(plan, models, SimSettings(), float(plan.robot["mu"]))
     node = 2
     t = float(plan.t[node] - plan.t[0])
     reference = controller.reference.at(t)
