@@ -337,7 +337,7 @@ def test_default_plan_polished_meets_the_tracking_targets(default_tracking):
     ("anymal_b", (1.0, 0.0, 0.0)),
     pytest.param("go1", (0.0, 0.0, 1.5708), marks=pytest.mark.xfail(
         reason="MuJoCo lags the polished plan's yaw: goal yaw 0.171 against 0.15 on the "
-               "2026-12-17 suite run (docs/polish.md)", strict=False)),
+               "2026-12-17 suite run (docs/polish.md)", strict=True)),
     ("go1", (0.5, 0.0, 0.0)),
     ("hyq", (1.0, 0.0, 0.0))])
 def test_other_robots_polished_plans_are_verified_and_tracked(robot, goal):
