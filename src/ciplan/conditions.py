@@ -34,6 +34,7 @@ from ciplan.contact import (
     TANGENT_LABELS,
     ContactConditions,
 )
+from ciplan.model.legs import Legs
 from ciplan.model.srb import LAYOUT
 from ciplan.robots import FOOT_NAMES, Robot
 from ciplan.terrain import Terrain
@@ -76,6 +77,8 @@ class Condition:
     them); "state": every sample of the state (the residual does not use u). ``feet`` is the
     foot of each row. ``lower_implied_by`` names the condition whose rows imply the lower
     bound when both are imposed (the friction pyramid μ f_N ≥ |f_t,j| implies f_N ≥ 0).
+    ``posture``: the residual also takes the leg joint angles θ (12,) of the sample,
+    ``residual(x, u, θ)``, decision variables of the stage (``Samples.postures``).
     """
 
     name: str
@@ -88,19 +91,26 @@ class Condition:
     variable_rows: VariableRows | None = None
     gate: Gate | None = None
     lower_implied_by: str = ""
+    posture: bool = False
 
     def scaled(self, factor: float) -> Condition:
         """The condition with its bounds times ``factor`` (a relaxed limit)."""
         return replace(self, lower=factor * self.lower, upper=factor * self.upper)
 
 
-def conditions(robot: Robot, terrain: Terrain, contact: ContactConditions | None = None
-               ) -> dict[str, Condition]:
+def conditions(robot: Robot, terrain: Terrain, contact: ContactConditions | None = None,
+               legs: Legs | None = None, torque_margin: float = 1.0) -> dict[str, Condition]:
     """The conditions of the SRB model on ``terrain``, by name, in the order stages impose them.
 
     ``foot_velocity_limit`` (17), ``base_tilt`` (off level ground only, ``MAX_BASE_TILT``),
     ``no_penetration`` (18), ``normal_force_limit`` (16), ``friction_pyramid`` (15),
-    ``kinematic_box`` (19), ``slip`` (the tangential foot velocity, only gated: (29)).
+    ``kinematic_box`` (19), ``slip`` (the tangential foot velocity, only gated: (29)); with
+    ``legs`` (the full robot's, ``ciplan.model.legs``) also the two posture conditions:
+    ``legs_reach_feet``, the foot-sphere centres of the joint angles θ where the state puts
+    them (base frame, m), and ``joint_torque_limit``, the static joint torques
+    −J(θ)ᵀ Rᵀ f within ``torque_margin`` times the URDF effort limits (N·m; leg inertia and
+    weight neglected, as the SRB neglects them). Both pair a step's force with the state it
+    leads to, as the contact conditions do.
     """
     contact = contact or ContactConditions(robot, terrain)
     symbol = ca.MX if terrain.needs_mx else ca.SX
@@ -152,6 +162,22 @@ def conditions(robot: Robot, terrain: Terrain, contact: ContactConditions | None
                   gate=Gate("stance", robot.max_foot_velocity, "contact_stops_slip",
                             two_sided=True)),
     ]
+    if legs is not None:
+        theta = symbol.sym("theta", 12)
+        effort = torque_margin * legs.effort_limit
+        joint_labels = tuple(f"{foot} {joint}" for foot in FOOT_NAMES
+                             for joint in ("hip abduction", "hip flexion", "knee"))
+        registry += [
+            Condition("legs_reach_feet", ca.Function(
+                "leg_reach", [x, u, theta],
+                [ca.vec(legs.foot_centres(theta) - legs.centre_targets(x))]),
+                np.zeros(12), np.zeros(12), AXIS_LABELS,
+                feet=tuple(i for i in range(4) for _ in range(3)), posture=True),
+            Condition("joint_torque_limit", ca.Function(
+                "static_joint_torques", [x, u, theta], [legs.drive_torques(x, u, theta)]),
+                -effort, effort, joint_labels,
+                feet=tuple(i for i in range(4) for _ in range(3)), posture=True),
+        ]
     return {condition.name: condition for condition in registry if condition is not None}
 
 
@@ -159,7 +185,10 @@ def conditions(robot: Robot, terrain: Terrain, contact: ContactConditions | None
 
 def residual_on(condition: Condition, samples: Samples) -> ca.MX:
     """The residual on every sample (rows × samples)."""
-    return condition.residual.map(samples.count)(samples.states, samples.inputs)
+    postures = (samples.postures,) if condition.posture else ()
+    if condition.posture and samples.postures is None:
+        raise ValueError(f"condition '{condition.name}' needs the samples' leg joint angles")
+    return condition.residual.map(samples.count)(samples.states, samples.inputs, *postures)
 
 
 def _tiled(values: np.ndarray, count: int) -> np.ndarray:

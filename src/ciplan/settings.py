@@ -201,6 +201,19 @@ class RefinementSettings(BaseModel):
         200, gt=0, description="IPOPT iteration cap, off level ground, of the solves before "
         "the footholds are held (the ε solves, a fixed gait's first solve): the fixed-mode "
         "solve with held footholds takes over from a stalled one")
+    # The SRB bounds each foot only by its normal force (max_normal_force); on steps and
+    # slopes, while two feet carry the robot, the moderate suite's plans asked for up to 2.5x
+    # the legs' effort limits at their posture, and most did not track (docs/terrain.md).
+    joint_torque_limit: Literal["off_level", "always", "never"] = Field(
+        "off_level", description="bound the static joint torques −J(θ)ᵀRᵀf at the planned "
+        "posture (θ: leg joint angles, decision variables of MR with one forward-kinematics "
+        "row per foot and step) by joint_torque_margin times the URDF effort limits: "
+        "'off_level' only off level ground, 'always', 'never'; needs the robot's URDF and "
+        "the 'sim' extra")
+    joint_torque_margin: float = Field(
+        0.8, gt=0, le=1, description="fraction of the URDF effort limits MR's joint torques "
+        "may reach (the polish's torque_margin): the rest is left for the leg inertia and "
+        "weight the static torques neglect and for the tracking controller")
 
 
 class SolverSettings(BaseModel):

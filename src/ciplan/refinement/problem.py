@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -38,7 +38,9 @@ from ciplan.conditions import (
 )
 from ciplan.contact import ContactConditions
 from ciplan.costs import regularization, terminal
+from ciplan.errors import InputError
 from ciplan.goal import Goal
+from ciplan.model.legs import Legs, legs_of
 from ciplan.model.srb import INPUT_LABELS, LAYOUT, STATE_LABELS, SRBModel
 from ciplan.refinement.footholds import foothold_bounds
 from ciplan.refinement.modes import (
@@ -120,6 +122,41 @@ def add_dynamics_and_limits(builder: NLPBuilder, registry: dict[str, Condition],
                          name=f"path_above_terrain[s={fraction:g}]")
 
 
+POSTURE_CONDITIONS = ("legs_reach_feet", "joint_torque_limit")
+"""The conditions on the leg joint angles MR has where it bounds the joint torques."""
+
+
+def torque_legs(robot, terrain: Terrain, settings: RefinementSettings) -> Legs | None:
+    """The full robot's legs where MR bounds the joint torques on ``terrain``
+    (``settings.joint_torque_limit``), else None. InputError, naming the setting, when the
+    robot has no URDF or the 'sim' extra is not installed."""
+    mode = settings.joint_torque_limit
+    if mode == "never" or (mode == "off_level" and terrain.is_level):
+        return None
+    from ciplan.extras import require_extra
+
+    purpose = (f"refinement.joint_torque_limit = '{mode}' (set it to 'never' to plan without "
+               "the joint torques)")
+    require_extra("sim", purpose)
+    if not robot.urdf or not robot.foot_frames:
+        raise InputError(f"robot '{robot.name}' names no URDF, which {purpose} needs")
+    return legs_of(robot)
+
+
+def add_leg_postures(builder: NLPBuilder, registry: dict[str, Condition], euler: ForwardEuler,
+                     legs: Legs) -> None:
+    """The leg joint angles Q (12, N) of the state each step leads to, within the URDF's
+    joint limits, with the ``POSTURE_CONDITIONS`` on them: the legs reach the feet, and the
+    step's forces ask for at most the bounded joint torques there."""
+    torque = registry["joint_torque_limit"]
+    postures = builder.variable(
+        "Q", 12, euler.n_steps, lb=legs.position_lower[:, None], ub=legs.position_upper[:, None],
+        labels=tuple(f"joint_angle {label}" for label in torque.labels), grid="step")
+    samples = replace(euler.samples("sample"), postures=postures)
+    for name in POSTURE_CONDITIONS:
+        add_hard(builder, registry[name], samples)
+
+
 def add_kinematics_and_costs(builder: NLPBuilder, model: SRBModel, contact: ContactConditions,
                              registry: dict[str, Condition], costs: CostSettings,
                              euler: ForwardEuler, task: TaskParameters) -> None:
@@ -187,7 +224,8 @@ class RefinementProblem:
         self.task = TaskParameters(builder, model, self.times[:-1])
         contact = ContactConditions(robot, terrain)
         self.contact = contact
-        registry = conditions(robot, terrain, contact)
+        self.legs = torque_legs(robot, terrain, settings)
+        registry = conditions(robot, terrain, contact, self.legs, settings.joint_torque_margin)
         # M_φ: the highest a foot can be above the terrain (kinematic box, plus the relief of
         # the terrain over the task's region, set with the task)
         M_phi = builder.parameter("gap_big_m", 1, 1, contact.max_gap)
@@ -195,6 +233,8 @@ class RefinementProblem:
 
         # ---- dynamics (24), limits (16)-(18), friction (26)
         add_dynamics_and_limits(builder, registry, euler, gated=True)
+        if self.legs is not None:
+            add_leg_postures(builder, registry, euler, self.legs)
 
         # ---- big-M complementarity (27)-(29), orthogonality (31)
         steps = euler.samples("sample")
@@ -465,6 +505,13 @@ def _match_guess_to_modes(X: np.ndarray, U: np.ndarray, modes: np.ndarray, weigh
     _stand_stance_feet(X, modes, terrain)
 
 
+def _start_postures(problem: RefinementProblem, values: dict) -> None:
+    """The leg joint angles of a start (``values["Q"]``, in place) from its feet, where the
+    problem has them."""
+    if problem.legs is not None:
+        values["Q"] = problem.legs.joint_angles(values["X"][:, 1:].T).T
+
+
 MAX_CUT_ROUNDS = 3
 """Rounds of ``swing_paths`` cuts after a fixed-mode solve: each adds the cuts of the segments
 that still dip through an edge, and solves again from where the last solve ended."""
@@ -561,6 +608,7 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
             # from MD as it is converges)
             _carry_forces_by_stance_feet(X_init, U_init, modes, model.robot, terrain)
         values["Z"] = modes.T
+        _start_postures(relaxed, values)
         relaxed.set_task(x0, goal)
         relaxed.fix_modes(None)
         multipliers = None
@@ -597,6 +645,7 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
                                     costs.swing_height, relaxed.mode_constraints,
                                     times[1] - times[0])
             _carry_forces_by_stance_feet(values["X"], values["U"], modes, model.robot, terrain)
+            _start_postures(relaxed, values)
         else:
             modes = np.round(relaxed_modes)
             nearly_binary = np.abs(relaxed_modes - modes).max() <= BINARY_TOLERANCE
@@ -609,6 +658,8 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
     else:
         modes = np.asarray(given_modes, dtype=float)
     fixed = fixed or problem(True)
+    if "Q" not in values:
+        _start_postures(fixed, values)
     fixed.set_task(x0, goal)
     fixed.fix_modes(modes)
     values["Z"] = modes.T

@@ -65,6 +65,8 @@ class Samples:
     grid: str
     state_blocks: tuple[str, ...]
     input_blocks: tuple[str, ...]
+    postures: ca.MX | None = None
+    """Leg joint angles (12, samples) of a stage that has them (conditions with ``posture``)."""
 
     @property
     def count(self) -> int:

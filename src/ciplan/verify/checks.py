@@ -398,6 +398,36 @@ def _min_feet_setting(plan) -> int:
     return int(refinement.get("min_feet_in_contact", RefinementSettings().min_feet_in_contact))
 
 
+def joint_torques_bounded(plan, terrain) -> bool:
+    """Whether the plan's planner bounded the joint torques at its posture on its terrain
+    (its ``refinement.joint_torque_limit``; a plan of the format before that setting: no)."""
+    refinement = (plan.settings or {}).get("refinement") or {}
+    mode = refinement.get("joint_torque_limit", "never")
+    return mode == "always" or (mode == "off_level" and not terrain.is_level)
+
+
+def _check_joint_torques(checks: _Checks, plan, robot, terrain, tol: Tolerances,
+                         info: dict) -> None:
+    """Static joint torques at the planned posture within the URDF effort limits
+    (``verify/joint_torques.py``), judged where the plan's planner bounded them."""
+    if not joint_torques_bounded(plan, terrain):
+        info["joint_torques"] = ("not judged: the plan was made without "
+                                 "refinement.joint_torque_limit on its terrain")
+        return
+    from ciplan.extras import require_extra
+    from ciplan.verify.joint_torques import static_joint_torques
+
+    require_extra("robots", "verifying the joint torques of this plan")
+    figures = static_joint_torques(plan, robot, rotation_zyx(plan.base_euler_zyx))
+    value, index = _worst(figures["reach_error"])
+    checks.add("leg_reach", value, tol.leg_reach, "m", "—" if index is None else checks.at(*index))
+    value, index = _worst(figures["ratio"])
+    joint = ("hip abduction", "hip flexion", "knee")[index[2]] if index else ""
+    checks.add("joint_torque_limit", value, tol.joint_torque_ratio, "of the effort limit",
+               checks.at_foot(index, detail=joint))
+    info["joint_torque_max_Nm"] = float(np.abs(figures["torque"]).max(initial=0.0))
+
+
 def _rk4_interval(f_ct, substeps: int):
     """RK4 over one interval, ``substeps`` steps with the input held: (x (36), u (24), dt) →
     x at the end, as one CasADi Function (so the rollout over all intervals is one call)."""
@@ -459,6 +489,8 @@ def verify(plan: Plan, tolerances: Tolerances | None = None) -> VerificationRepo
     loaded = _check_contact(checks, plan, robot, terrain, tol, info, srb_limits=srb)
     _check_states(checks, plan, robot, terrain, tol, srb_limits=srb)
     _check_foot_paths(checks, plan, terrain, tol)
+    if srb:
+        _check_joint_torques(checks, plan, robot, terrain, tol, info)
     _check_initial_state(checks, plan, robot, terrain, tol, info)
     _check_horizon(checks, plan, tol, info)
     _check_goal(checks, plan, tol, info)

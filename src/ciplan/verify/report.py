@@ -53,6 +53,12 @@ class Tolerances:
         path_samples: points per interval at which a foot's straight path between two
             samples (the plan's own interpolation) is checked against the terrain.
         rk4_substeps: RK4 substeps per interval for the (not strict) RK4 defect figure.
+        joint_torque_ratio: largest static joint torque at the planned posture as a fraction
+            of the URDF effort limit (1.0: the limit itself; the planner keeps
+            ``refinement.joint_torque_margin`` of it, leaving the rest for what the static
+            torques neglect). Judged where the plan's planner bounded the joint torques.
+        leg_reach: largest distance of a foot-sphere centre, at the joint angles the
+            torque check finds, from where the plan puts it, m (1e-6).
     """
 
     dynamics_defect: float = 1e-6
@@ -74,6 +80,8 @@ class Tolerances:
     horizon: float = 1e-6
     path_samples: int = 20
     rk4_substeps: int = 10
+    joint_torque_ratio: float = 1.0
+    leg_reach: float = 1e-6
 
     def __post_init__(self):
         for item in fields(self):

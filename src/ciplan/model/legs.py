@@ -1,0 +1,120 @@
+"""The legs of the full robot at an SRB posture: where each foot is in the base frame and the
+static joint torques its ground force asks for.
+
+The SRB model has no legs. To bound the joint torques at a planned posture, the leg joint
+angles θ (12, leg order LH, RH, LF, RF, hip to knee) that put each foot where the plan has it
+are taken from the full robot's kinematics (``ciplan.polish.model``, read from the URDF; no
+second forward kinematics here). Conventions, as the polish and the simulation take them:
+
+* the base link origin is ``p = c − R c_B`` (c the plan's CoM, c_B the whole-body CoM in the
+  base frame at the standing joint angles: the SRB's CoM is fixed in its body);
+* the plan's foot point is the foot sphere's lowest point, ``centre − radius · e_z`` (world);
+* the ground force acts through the foot-sphere centre (the polish's equations of motion);
+* static torques, leg inertia and weight neglected, as the SRB neglects them:
+  ``τ_i = −J_i(θ_i)ᵀ Rᵀ f_i`` (N·m), the torque the drives give against the force f_i of
+  the ground on foot i (world, N), J_i = ∂(centre_i in the base frame)/∂θ_i.
+
+Needs the robot's URDF and the ``sim`` extra (``full_robot`` reads the URDF through the
+simulation's loader).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ciplan.model.rotations import rotation_matrix
+from ciplan.model.srb import LAYOUT
+
+IK_TOLERANCE = 1e-9
+"""Largest foot error of :meth:`Legs.joint_angles`, m."""
+
+
+@dataclass(frozen=True)
+class Legs:
+    """The full robot's legs as CasADi functions of the leg joint angles θ (12,)."""
+
+    foot_centres: ca.Function
+    """θ (12) → (3, 4): foot-sphere centres in the base frame (origin at the base link), m."""
+    static_torques: ca.Function
+    """(θ (12), forces in the base frame (3, 4)) → (12,): −J_i(θ_i)ᵀ f_i, N·m."""
+    com_in_base: np.ndarray
+    """Whole-body CoM in the base frame at the standing joint angles, m."""
+    foot_radius: float
+    effort_limit: np.ndarray
+    position_lower: np.ndarray
+    position_upper: np.ndarray
+    standing: np.ndarray
+    """Standing joint angles (12,), rad."""
+
+    def centre_targets(self, x):
+        """(3, 4) where the plan state x (36,) puts each foot-sphere centre in the base frame:
+        Rᵀ (r_i + radius·e_z − c) + c_B, m (symbolic or NumPy)."""
+        rotation = rotation_matrix(x[LAYOUT.base_euler])
+        columns = []
+        for i in range(4):
+            foot = x[LAYOUT.foot(i, LAYOUT.foot_position)]
+            lifted = foot + ca.DM([0.0, 0.0, self.foot_radius]) - x[LAYOUT.base_position]
+            columns.append(rotation.T @ lifted + ca.DM(self.com_in_base))
+        return ca.horzcat(*columns)
+
+    def drive_torques(self, x, u, theta):
+        """(12,) static joint torques −J_i(θ_i)ᵀ Rᵀ f_i at the posture θ, N·m (symbolic)."""
+        rotation = rotation_matrix(x[LAYOUT.base_euler])
+        forces = ca.horzcat(*[rotation.T @ u[LAYOUT.foot(i, LAYOUT.foot_force)]
+                              for i in range(4)])
+        return self.static_torques(theta, forces)
+
+    def joint_angles(self, states: np.ndarray, guess: np.ndarray | None = None,
+                     iterations: int = 50) -> np.ndarray:
+        """(K, 12) joint angles putting the feet of states (K, 36) where they are (Newton on
+        each leg from ``guess`` (12,) or the standing angles, each sample from the last;
+        a foot out of reach gets the closest posture the steps reach), rad."""
+        theta_sym = ca.SX.sym("theta", 12)
+        centres = self.foot_centres(theta_sym)
+        residual = ca.Function("centres", [theta_sym], [ca.vec(centres)])
+        jacobian = ca.Function("jacobian", [theta_sym], [ca.jacobian(ca.vec(centres), theta_sym)])
+        x_sym = ca.SX.sym("x", LAYOUT.nx)
+        targets = ca.Function("targets", [x_sym], [ca.vec(self.centre_targets(x_sym))])
+        theta = np.array(self.standing if guess is None else guess, dtype=float)
+        result = np.zeros((len(states), 12))
+        for k, state in enumerate(np.asarray(states, dtype=float)):
+            target = np.asarray(targets(state)).ravel()
+            for _ in range(iterations):
+                error = target - np.asarray(residual(theta)).ravel()
+                if np.abs(error).max() < IK_TOLERANCE:
+                    break
+                full = np.asarray(jacobian(theta))
+                for i in range(4):
+                    rows = slice(3 * i, 3 * i + 3)
+                    block = full[rows, rows]
+                    step = np.linalg.solve(block.T @ block + 1e-8 * np.eye(3),
+                                           block.T @ error[rows])
+                    theta[rows] += np.clip(step, -0.3, 0.3)
+                theta = np.clip(theta, self.position_lower, self.position_upper)
+            result[k] = theta
+        return result
+
+
+def legs_of(robot) -> Legs:
+    """The legs of ``robot`` (a Robot with a URDF) from its URDF (``ciplan.polish.model``)."""
+    from ciplan.polish.model import SymbolicRobot, full_robot
+
+    full = full_robot(robot)
+    symbolic = SymbolicRobot(full)
+    theta = ca.SX.sym("theta", 12)
+    at_origin = ca.vertcat(ca.SX.zeros(6), theta)  # base link at the origin, unrotated
+    centres = symbolic.feet(at_origin) + ca.DM([0.0, 0.0, full.foot_radius])
+    forces = ca.SX.sym("forces_in_base", 3, 4)
+    torques = ca.vertcat(*[
+        -ca.jacobian(centres[:, i], theta[3 * i:3 * i + 3]).T @ forces[:, i] for i in range(4)])
+    return Legs(foot_centres=ca.Function("foot_centres", [theta], [centres]),
+                static_torques=ca.Function("static_torques", [theta, forces], [torques]),
+                com_in_base=np.asarray(full.com_in_base, dtype=float),
+                foot_radius=float(full.foot_radius),
+                effort_limit=np.asarray(full.effort_limit, dtype=float),
+                position_lower=np.asarray(full.position_lower, dtype=float),
+                position_upper=np.asarray(full.position_upper, dtype=float),
+                standing=np.asarray(full.standing, dtype=float))
