@@ -74,7 +74,7 @@ class LegTorqueModel:
         self.com_in_base = np.array(pin.centerOfMass(model, model.createData(), q))
 
     def posture(self, com, rotation, feet, guess):
-        """(q, largest foot error in m) of the base pose (CoM, rotation) with each leg's
+        """(q, each foot's error (4,) in m) of the base pose (CoM, rotation) with each leg's
         sphere centre at ``feet`` (4, 3) + radius·e_z, from configuration ``guess``."""
         pin = self.pin
         q = guess.copy()
@@ -95,7 +95,7 @@ class LegTorqueModel:
                 q[self.q_index[leg]] = np.clip(q[self.q_index[leg]] + step, self.lower[leg],
                                                self.upper[leg])
         errors, _ = self._centres(q, targets)
-        return q, float(np.abs(errors).max())
+        return q, np.linalg.norm(errors, axis=1)
 
     def _centres(self, q, targets):
         pin = self.pin
@@ -123,11 +123,11 @@ class LegTorqueModel:
 
 def static_joint_torques(plan, robot, rotations: np.ndarray) -> dict[str, np.ndarray]:
     """Per interval of ``plan`` (rotations (N+1, 3, 3) its base orientations):
-    ``torque`` (N, 4, 3) N·m, ``ratio`` (N, 4, 3) |τ| / effort limit, ``reach_error`` (N,) m,
-    the largest distance of a foot-sphere centre from where the plan puts it."""
+    ``torque`` (N, 4, 3) N·m, ``ratio`` (N, 4, 3) |τ| / effort limit, ``reach_error`` (N, 4)
+    m, the distance of each foot-sphere centre from where the plan puts it."""
     legs = LegTorqueModel(robot)
     n = plan.n_intervals
-    torque, reach = np.zeros((n, 4, 3)), np.zeros(n)
+    torque, reach = np.zeros((n, 4, 3)), np.zeros((n, 4))
     q = legs.standing.copy()
     for k in range(n):
         q, reach[k] = legs.posture(plan.base_position[k + 1], rotations[k + 1],

@@ -1,0 +1,104 @@
+"""The joint-torque condition of MR (``conditions.joint_torque_limit``, ``legs_reach_feet``)
+against pinocchio's kinematics at random postures, and the verifier's own check of it."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+pin = pytest.importorskip("pinocchio")
+pytest.importorskip("ciplan.sim")  # first: it picks MuJoCo's OpenGL backend
+pytest.importorskip("mujoco")
+
+import ciplan  # noqa: E402
+from ciplan.conditions import conditions  # noqa: E402
+from ciplan.model.legs import legs_of  # noqa: E402
+from ciplan.model.srb import pack_state  # noqa: E402
+from ciplan.robots import load_robot  # noqa: E402
+from ciplan.terrain import FlatGround  # noqa: E402
+from ciplan.testing import standing_plan  # noqa: E402
+from ciplan.verify.checks import rotation_zyx  # noqa: E402
+from ciplan.verify.joint_torques import LegTorqueModel  # noqa: E402
+
+pytestmark = pytest.mark.sim
+
+
+@pytest.fixture(scope="module", params=["anymal_c", "hyq"])
+def robot_and_models(request):
+    robot = load_robot(request.param)
+    return robot, legs_of(robot), LegTorqueModel(robot)
+
+
+def test_the_condition_is_pinocchios_static_torque_at_random_postures(robot_and_models):
+    robot, legs, reference = robot_and_models
+    registry = conditions(robot, FlatGround(), legs=legs, torque_margin=0.8)
+    reach, torque = registry["legs_reach_feet"], registry["joint_torque_limit"]
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        theta = legs.standing + rng.uniform(-0.3, 0.3, 12)
+        euler = rng.uniform(-0.3, 0.3, 3)
+        com = rng.uniform(-1.0, 1.0, 3)
+        rotation = rotation_zyx(euler)
+        # pinocchio's configuration with these joint angles; its feet are the plan's feet
+        q = reference.standing.copy()
+        q[reference.q_index.ravel()] = theta
+        q[:3] = com - rotation @ reference.com_in_base
+        q[3:7] = pin.Quaternion(rotation).coeffs()
+        pin.framesForwardKinematics(reference.model, reference.data, q)
+        feet = np.array([reference.data.oMf[f].translation for f in reference.frames])
+        feet[:, 2] -= reference.radius
+        x = pack_state(com, euler, np.zeros(3), np.zeros(3), feet, np.zeros((4, 3)))
+        forces = rng.normal(0.0, 150.0, (4, 3))
+        u = np.concatenate([forces.ravel(), np.zeros(12)])
+        np.testing.assert_allclose(np.asarray(reach.residual(x, u, theta)).ravel(), 0.0,
+                                   atol=1e-9)
+        expected = reference.torques(q, forces).ravel()
+        np.testing.assert_allclose(np.asarray(torque.residual(x, u, theta)).ravel(), expected,
+                                   rtol=1e-9, atol=1e-9)
+        # the verifier's inverse kinematics finds the same posture from the feet
+        found, error = reference.posture(com, rotation, feet, reference.standing)
+        assert error.max() < 1e-9
+        np.testing.assert_allclose(found[reference.q_index.ravel()], theta, atol=1e-7)
+        # and so does the planner's start of the joint angles
+        np.testing.assert_allclose(legs.joint_angles(x[None])[0], theta, atol=1e-7)
+    assert np.all(torque.upper == 0.8 * legs.effort_limit)
+
+
+def _bounded(plan, mode="always"):
+    return dataclasses.replace(plan, settings={"refinement": {"joint_torque_limit": mode}})
+
+
+def _check(report, name):
+    return next(c for c in report.checks if c.name == name)
+
+
+def test_the_verifier_judges_the_torques_where_the_planner_bounded_them():
+    plan = standing_plan(horizon=0.4)
+    report = ciplan.verify(_bounded(plan))
+    assert report.passed, report.summary_line()
+    torque = _check(report, "joint_torque_limit")
+    assert 0.2 < torque.value < 0.5  # standing on four feet: about 22.5 N·m at each knee
+    assert _check(report, "leg_reach").value < 1e-6
+
+    heavy = _bounded(dataclasses.replace(plan, foot_force=4.0 * plan.foot_force))
+    torque = _check(ciplan.verify(heavy), "joint_torque_limit")
+    assert not torque.passed and torque.value > 1.0
+    assert "knee" in torque.where or "hip" in torque.where
+
+    # plans made without the condition (or of the format before it) are not judged on it
+    for unbounded in (plan, _bounded(plan, "never"), _bounded(plan, "off_level")):
+        report = ciplan.verify(unbounded)
+        assert "joint_torque_limit" not in [c.name for c in report.checks]
+        assert report.info["joint_torques"].startswith("not judged")
+
+
+def test_a_foot_out_of_its_legs_reach_fails_the_reach_check():
+    plan = standing_plan(horizon=0.4)
+    feet = plan.foot_position.copy()
+    feet[:, 0, 2] -= 0.5  # LH half a metre below its hip's reach
+    report = ciplan.verify(_bounded(dataclasses.replace(plan, foot_position=feet)))
+    reach = _check(report, "leg_reach")
+    assert not reach.passed and reach.value > 0.1
+    assert "LH" in reach.where
