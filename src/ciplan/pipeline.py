@@ -39,7 +39,7 @@ from ciplan.model.srb import LAYOUT, SRBModel, unpack_input, unpack_state
 from ciplan.plan import Plan
 from ciplan.refinement import refine
 from ciplan.refinement.modes import trot_schedule
-from ciplan.refinement.problem import step_count
+from ciplan.refinement.problem import check_joint_torque_model, step_count
 from ciplan.robots import Robot, load_robot
 from ciplan.settings import PlannerSettings, load_settings
 from ciplan.terrain import Terrain, load_terrain
@@ -262,6 +262,7 @@ class Planner:
         terrain = load_terrain(terrain)
         check_reachable(robot, goal)
         check_supported(robot, goal, terrain)
+        check_joint_torque_model(robot, terrain, settings.refinement)
         if modes is None and gait != "discover":
             modes = fixed_gait(gait, robot, goal.horizon, settings)
         model = SRBModel(robot)

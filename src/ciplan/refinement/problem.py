@@ -126,20 +126,32 @@ POSTURE_CONDITIONS = ("legs_reach_feet", "joint_torque_limit")
 """The conditions on the leg joint angles MR has where it bounds the joint torques."""
 
 
-def torque_legs(robot, terrain: Terrain, settings: RefinementSettings) -> Legs | None:
-    """The full robot's legs where MR bounds the joint torques on ``terrain``
-    (``settings.joint_torque_limit``), else None. InputError, naming the setting, when the
-    robot has no URDF or the 'sim' extra is not installed."""
+def bounds_joint_torques(terrain: Terrain, settings: RefinementSettings) -> bool:
+    """Whether MR bounds the joint torques on ``terrain`` (``settings.joint_torque_limit``)."""
     mode = settings.joint_torque_limit
-    if mode == "never" or (mode == "off_level" and terrain.is_level):
-        return None
+    return mode == "always" or (mode == "off_level" and not terrain.is_level)
+
+
+def check_joint_torque_model(robot, terrain: Terrain, settings: RefinementSettings) -> None:
+    """InputError, naming the setting, when MR is to bound the joint torques on ``terrain``
+    and the robot has no URDF or the 'sim' extra is not installed (before any solve)."""
+    if not bounds_joint_torques(terrain, settings):
+        return
     from ciplan.extras import require_extra
 
-    purpose = (f"refinement.joint_torque_limit = '{mode}' (set it to 'never' to plan without "
-               "the joint torques)")
+    purpose = (f"refinement.joint_torque_limit = '{settings.joint_torque_limit}' (set it to "
+               "'never' to plan without the joint torques)")
     require_extra("sim", purpose)
     if not robot.urdf or not robot.foot_frames:
         raise InputError(f"robot '{robot.name}' names no URDF, which {purpose} needs")
+
+
+def torque_legs(robot, terrain: Terrain, settings: RefinementSettings) -> Legs | None:
+    """The full robot's legs where MR bounds the joint torques on ``terrain``, else None
+    (``check_joint_torque_model`` says what is missing)."""
+    if not bounds_joint_torques(terrain, settings):
+        return None
+    check_joint_torque_model(robot, terrain, settings)
     return legs_of(robot)
 
 
