@@ -102,3 +102,23 @@ def test_a_foot_out_of_its_legs_reach_fails_the_reach_check():
     reach = _check(report, "leg_reach")
     assert not reach.passed and reach.value > 0.1
     assert "LH" in reach.where
+
+
+def test_a_plan_that_needs_the_condition_without_its_extra_or_urdf_stops_first(monkeypatch):
+    from ciplan import extras
+    from ciplan.errors import InputError
+    from ciplan.refinement.problem import check_joint_torque_model
+    from ciplan.settings import RefinementSettings
+    from ciplan.terrain import Box, Terrain
+
+    robot, step = load_robot("anymal_c"), Terrain((Box(x=(0.6, 10.0), height=0.1),), "step")
+    default, never = RefinementSettings(), RefinementSettings(joint_torque_limit="never")
+    check_joint_torque_model(robot, step, default)  # installed: nothing to say
+    with pytest.raises(InputError, match="URDF.*joint_torque_limit"):
+        check_joint_torque_model(robot.model_copy(update={"urdf": ""}), step, default)
+    monkeypatch.setattr(extras, "_installed", lambda module: module != "mujoco")
+    with pytest.raises(extras.MissingExtraError,
+                       match=r"joint_torque_limit = 'off_level'.*'sim' extra"):
+        check_joint_torque_model(robot, step, default)
+    check_joint_torque_model(robot, FlatGround(), default)  # level ground: not needed
+    check_joint_torque_model(robot, step, never)

@@ -24,6 +24,10 @@ TERRAINS = {
 def _check_on_terrain(plan, terrain):
     report = ciplan.verify(plan)
     assert report.passed, report.summary_line()
+    # off level ground MR bounds the joint torques at the planned posture, and the
+    # verifier judges them (docs/terrain.md)
+    judged = [c for c in report.checks if c.name == "joint_torque_limit"]
+    assert len(judged) == (0 if terrain.is_level else 1)
     feet = plan.foot_position
     gaps = feet[..., 2] - terrain.height(feet[..., 0], feet[..., 1])
     assert gaps.min() > -1e-6
