@@ -44,6 +44,7 @@ class Legs:
     """Whole-body CoM in the base frame at the standing joint angles, m."""
     foot_radius: float
     effort_limit: np.ndarray
+    velocity_limit: np.ndarray
     position_lower: np.ndarray
     position_upper: np.ndarray
     standing: np.ndarray
@@ -115,6 +116,7 @@ def legs_of(robot) -> Legs:
                 com_in_base=np.asarray(full.com_in_base, dtype=float),
                 foot_radius=float(full.foot_radius),
                 effort_limit=np.asarray(full.effort_limit, dtype=float),
+                velocity_limit=np.asarray(full.velocity_limit, dtype=float),
                 position_lower=np.asarray(full.position_lower, dtype=float),
                 position_upper=np.asarray(full.position_upper, dtype=float),
                 standing=np.asarray(full.standing, dtype=float))

@@ -159,7 +159,15 @@ def add_leg_postures(builder: NLPBuilder, registry: dict[str, Condition], euler:
                      legs: Legs) -> None:
     """The leg joint angles Q (12, N) of the state each step leads to, within the URDF's
     joint limits, with the ``POSTURE_CONDITIONS`` on them: the legs reach the feet, and the
-    step's forces ask for at most the bounded joint torques there."""
+    step's forces ask for at most the bounded joint torques there.
+
+    From one step to the next (and from the start's, parameter ``start_posture``) the joint
+    angles change by at most the URDF's joint speed limits times the step. Besides being a
+    limit of the legs, this keeps each leg on the branch of its inverse kinematics: a leg of
+    three joints reaches most foot points with its knee bent either way, and without it MR
+    stood a loaded hind leg of the lateral 0.1 m step with its knee folded the other way for
+    one step (1.4 N·m at the knee, where the leg as it stood asked for 69 N·m).
+    """
     torque = registry["joint_torque_limit"]
     postures = builder.variable(
         "Q", 12, euler.n_steps, lb=legs.position_lower[:, None], ub=legs.position_upper[:, None],
@@ -167,6 +175,13 @@ def add_leg_postures(builder: NLPBuilder, registry: dict[str, Condition], euler:
     samples = replace(euler.samples("sample"), postures=postures)
     for name in POSTURE_CONDITIONS:
         add_hard(builder, registry[name], samples)
+    start = builder.parameter("start_posture", 12, 1, legs.standing[:, None])
+    change = (legs.velocity_limit * euler.dt)[:, None]
+    builder.constraint("joint_speed_limit",
+                       postures - ca.horzcat(start, postures[:, :-1]),
+                       lb=np.tile(-change, (1, euler.n_steps)),
+                       ub=np.tile(change, (1, euler.n_steps)), grid="step",
+                       labels=torque.labels)
 
 
 def add_kinematics_and_costs(builder: NLPBuilder, model: SRBModel, contact: ContactConditions,
@@ -205,6 +220,9 @@ class RefinementProblem:
         self.builder.set_parameter("gap_big_m", self.contact.max_gap
                                    + terrain_relief(self.terrain, self.model.robot, x0, goal))
         self.hold_footholds(None)
+        if self.legs is not None:
+            self.builder.set_parameter("start_posture",
+                                       self.legs.joint_angles(np.asarray(x0)[None])[0][:, None])
         if self.has_edge_cuts:
             self.builder.set_parameter("edge_cut", 0.0)
 
