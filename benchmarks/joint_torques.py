@@ -76,11 +76,11 @@ def main() -> None:
                   f"{row['mr_iterations']} it {row['mr_cpu']:.1f} s "
                   f"({row['per_iteration_ms']:.0f} ms/it) torque {row['torque_ratio']:.2f}",
                   flush=True)
-    lines = [f"{stamp['date_utc']} UTC · {stamp['cpu']} · {stamp['cores']} cores · Python "
-             f"{stamp['python']} · CasADi {stamp['casadi']} · ciplan {stamp['ciplan']} "
-             f"({stamp['commit']})", "",
-             "| task | joint_torque_limit | strict | by | MR iterations | MR CPU (s) | "
-             "ms / iteration | ratio to 'never' | plan CPU (s) | max torque / effort |",
+    lines = [(f"{stamp['date_utc']} UTC · {stamp['cpu']} · {stamp['cores']} cores · Python "
+              f"{stamp['python']} · CasADi {stamp['casadi']} · ciplan {stamp['ciplan']} "
+              f"({stamp['commit']})"), "",
+             ("| task | joint_torque_limit | strict | by | MR iterations | MR CPU (s) | "
+              "ms / iteration | ratio to 'never' | plan CPU (s) | max torque / effort |"),
              "|---|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
         base = next(r for r in rows if r["name"] == row["name"] and r["mode"] == "never")

@@ -12,15 +12,15 @@ pin = pytest.importorskip("pinocchio")
 pytest.importorskip("ciplan.sim")  # first: it picks MuJoCo's OpenGL backend
 pytest.importorskip("mujoco")
 
-import ciplan  # noqa: E402
-from ciplan.conditions import conditions  # noqa: E402
-from ciplan.model.legs import legs_of  # noqa: E402
-from ciplan.model.srb import pack_state  # noqa: E402
-from ciplan.robots import load_robot  # noqa: E402
-from ciplan.terrain import FlatGround  # noqa: E402
-from ciplan.testing import standing_plan  # noqa: E402
-from ciplan.verify.checks import rotation_zyx  # noqa: E402
-from ciplan.verify.joint_torques import LegTorqueModel  # noqa: E402
+import ciplan
+from ciplan.conditions import conditions
+from ciplan.model.legs import legs_of
+from ciplan.model.srb import pack_state
+from ciplan.robots import load_robot
+from ciplan.terrain import FlatGround
+from ciplan.testing import standing_plan
+from ciplan.verify.checks import rotation_zyx
+from ciplan.verify.joint_torques import LegTorqueModel
 
 pytestmark = pytest.mark.sim
 
