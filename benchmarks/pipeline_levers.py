@@ -62,7 +62,8 @@ MD_REGULARIZED = {"perturb_always_cd": "yes",
 
 LEVERS: dict[str, tuple[dict[str, dict], list[str]]] = {
     "defaults": ({}, []),
-    "MD main warm mu_init 1e-2": ({}, OPT_IN[1:]),
+    "MD main warm mu_init 1e-4 (the default before 2026-12-17)": (
+        {}, ["discovery.warm_start_mu=1e-4"]),
     "MD main warm mu_init 1e-3": ({}, ["discovery.warm_start_mu=1e-3"]),
     "intermediate sub-stages loose": ({}, OPT_IN[:1]),
     "opt-in: intermediate loose, MD main warm mu_init 1e-2": ({}, OPT_IN),

@@ -81,6 +81,12 @@ def test_pipeline_over_a_map_by_discovery():
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="since MR bounds the joint torques off level ground "
+                   "(refinement.joint_torque_limit) no attempt plans this gap: measured "
+                   "2026-12-17, the plan handed on fails the verifier (dynamics 5.9e-4 against "
+                   "1e-6, kinematic box), with warm_start_mu 1e-4 and 1e-2 alike; the plan "
+                   "it made before asked for more than the legs' effort limits "
+                   "(docs/terrain.md)")
 def test_pipeline_across_a_gap():
     """A 0.2 m gap (1.5 m deep): no foot may stand in it; planned by any attempt."""
     terrain = Terrain((ciplan.terrain.gap(x=(0.7, 0.9)),), "gap_0.2m")

@@ -108,14 +108,14 @@ class DiscoverySettings(BaseModel):
     # cut short by the fraction to the boundary. The 3 s and 4 s goals
     # (pipeline_levers_long_goals.md): 73.3 -> 55.1 s of solve CPU with 1e-2. 1e-2 passed the
     # 19 goals of benchmarks/goals.toml (19/19 strict, 18/19 by MD -> MR) and the slow terrain
-    # tests, but not the default test suite: the default goal's plan, polished, then tracks
-    # with 0.039 m of CoM error against the SRB plan's 0.050 m, where tests/test_polish.py asks
-    # for at most half (1e-3 fails the same check; 1e-4 passes it). Hence 1e-4 stays the
-    # default (docs/speed.md); with solver.intermediate_tolerance 'loose', 1e-2 is the opt-in pair.
+    # tests; with the polish of the stance-load bound (docs/polish.md) the default goal's plan
+    # of 1e-2, polished, tracks with 0.40 of the SRB plan's CoM error (tests/test_polish.py
+    # asks for at most half; before that polish it was 0.77). Hence 1e-2 is the default
+    # (docs/speed.md); with solver.intermediate_tolerance 'loose' it is the opt-in pair.
     warm_start_mu: float = Field(
-        1e-4, gt=0, description="IPOPT mu_init of MD main's warm-started solves (each contact "
-        "weight after the first, from the last one's primal-dual solution); 1e-2, with "
-        "solver.intermediate_tolerance = 'loose' or alone, is faster (docs/speed.md)")
+        1e-2, gt=0, description="IPOPT mu_init of MD main's warm-started solves (each contact "
+        "weight after the first, from the last one's primal-dual solution); 1e-4 was the "
+        "default until 2026-12-17 (docs/speed.md)")
     # Off level ground every main sub-stage solve measured past 1000 iterations ended at the
     # iteration or wall-time cap without converging (two maps below, the V trough at 1674 and
     # 2083), and on the maps the next, sharper one converged from where it stopped. Over two
