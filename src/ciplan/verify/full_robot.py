@@ -90,17 +90,12 @@ class _PinocchioRobot:
     """The plan's robot in pinocchio, with the plan's joint order and foot contact points."""
 
     def __init__(self, plan):
-        import pinocchio as pin
-
         from ciplan.robots import robot_from_dict
-        from ciplan.robots.urdf_import import description_files
+        from ciplan.verify.pinocchio_feet import foot_sphere_model
 
-        self.pin = pin
         robot = robot_from_dict(dict(plan.robot), "plan robot")
-        urdf, _ = description_files(robot)
-        model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
-        geometry = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.COLLISION,
-                                         package_dirs=[str(p) for p in urdf.resolve().parents])
+        feet = foot_sphere_model(robot, "verify_contact_")
+        self.pin, model, urdf = feet.pin, feet.model, feet.urdf
         self.model, self.data = model, model.createData()
         missing = [name for name in plan.joint_names if not model.existJointName(name)]
         if missing:
@@ -112,20 +107,7 @@ class _PinocchioRobot:
         self.velocity = np.array(model.velocityLimit)[self.v_index]
         self.lower = np.array(model.lowerPositionLimit)[self.q_index]
         self.upper = np.array(model.upperPositionLimit)[self.q_index]
-        self.contact_frames, self.radius = [], []
-        for frame_name in robot.foot_frames:
-            frame_id = model.getFrameId(frame_name)
-            spheres = [g for g in geometry.geometryObjects if g.parentFrame == frame_id
-                       and type(g.geometry).__name__ == "Sphere"]
-            if not spheres:
-                raise InputError(f"foot frame {frame_name} carries no collision sphere")
-            frame = model.frames[frame_id]
-            self.contact_frames.append(model.addFrame(pin.Frame(
-                f"verify_contact_{frame_name}", frame.parentJoint, frame_id,
-                spheres[0].placement, pin.FrameType.OP_FRAME)))
-            self.radius.append(float(spheres[0].geometry.radius))
-        self.data = model.createData()
-        self.radius = np.array(self.radius)
+        self.contact_frames, self.radius = feet.frames, feet.radius
 
     def configuration(self, com, euler, joints):
         """Pinocchio q of a node: base origin from the CoM (see the module docstring)."""
@@ -266,8 +248,8 @@ def full_robot_checks(plan, terrain, tolerances: FullRobotTolerances | None = No
             heights = np.array([height(point) for point in path[:-1, i]])
             s = int(np.argmin(heights))
             if -heights[s] > depth:
-                depth, where = -heights[s], f"k={k}, foot {i}, {(s + 1) / len(path):.2f} " \
-                    f"of the way to k={k + 1}"
+                depth = -heights[s]
+                where = f"k={k}, foot {i}, {(s + 1) / len(path):.2f} of the way to k={k + 1}"
     checks.append(("swing_path_penetration", depth, tol.path_margin, "m", where))
 
     clearance = _polished_clearance(plan)

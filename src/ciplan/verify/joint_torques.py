@@ -29,24 +29,15 @@ class LegTorqueModel:
     """The robot's legs in pinocchio: joint angles of foot points and static torques."""
 
     def __init__(self, robot):
-        import pinocchio as pin
+        from ciplan.robots.urdf_import import standing_joint_angles
+        from ciplan.verify.pinocchio_feet import foot_sphere_model
 
-        from ciplan.robots.urdf_import import description_files, standing_joint_angles
-
-        self.pin = pin
-        urdf, srdf = description_files(robot)
-        model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
-        geometry = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.COLLISION,
-                                         package_dirs=[str(p) for p in urdf.resolve().parents])
-        self.frames, self.radius, self.q_index, self.v_index = [], [], [], []
-        for frame_name in robot.foot_frames:
-            frame_id = model.getFrameId(frame_name)
-            spheres = [g for g in geometry.geometryObjects if g.parentFrame == frame_id
-                       and type(g.geometry).__name__ == "Sphere"]
-            if not spheres:
-                raise InputError(f"foot frame {frame_name} carries no collision sphere")
-            frame = model.frames[frame_id]
-            chain, joint = [], frame.parentJoint
+        feet = foot_sphere_model(robot, "torque_check_")
+        pin, model, urdf, srdf = feet.pin, feet.model, feet.urdf, feet.srdf
+        self.pin, self.frames, self.radius = pin, feet.frames, feet.radius
+        self.q_index, self.v_index = [], []
+        for frame_name, frame_id in zip(robot.foot_frames, self.frames):
+            chain, joint = [], model.frames[frame_id].parentJoint
             while joint > 1:  # joint 1 is the free flyer
                 chain.append(joint)
                 joint = model.parents[joint]
@@ -55,13 +46,8 @@ class LegTorqueModel:
             chain.reverse()  # hip to knee
             self.q_index.append([model.joints[j].idx_q for j in chain])
             self.v_index.append([model.joints[j].idx_v for j in chain])
-            self.frames.append(model.addFrame(pin.Frame(
-                f"torque_check_{frame_name}", frame.parentJoint, frame_id,
-                spheres[0].placement, pin.FrameType.OP_FRAME)))
-            self.radius.append(float(spheres[0].geometry.radius))
         self.model, self.data = model, model.createData()
         self.q_index, self.v_index = np.array(self.q_index), np.array(self.v_index)
-        self.radius = np.array(self.radius)
         self.effort = np.array(model.effortLimit)[self.v_index]  # (4, 3)
         self.lower = np.array(model.lowerPositionLimit)[self.q_index]
         self.upper = np.array(model.upperPositionLimit)[self.q_index]
