@@ -216,6 +216,12 @@ class RefinementSettings(BaseModel):
         "weight the static torques neglect and for the tracking controller")
 
 
+def joint_torques_bounded_on(mode: str, level_ground: bool) -> bool:
+    """Whether ``refinement.joint_torque_limit`` = ``mode`` bounds the joint torques on a
+    terrain (``level_ground``: it is level)."""
+    return mode == "always" or (mode == "off_level" and not level_ground)
+
+
 class SolverSettings(BaseModel):
     """IPOPT and time limits of each solve, both stages."""
 

@@ -21,6 +21,7 @@ simulation's loader).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -68,17 +69,23 @@ class Legs:
                               for i in range(4)])
         return self.static_torques(theta, forces)
 
+    @cached_property
+    def _newton_functions(self) -> tuple[ca.Function, ca.Function, ca.Function]:
+        """θ → the centres (12,), θ → their Jacobian (12, 12), x → the centres' targets
+        (12,): the functions of :meth:`joint_angles`, built once."""
+        theta = ca.SX.sym("theta", 12)
+        centres = ca.vec(self.foot_centres(theta))
+        x = ca.SX.sym("x", LAYOUT.nx)
+        return (ca.Function("centres", [theta], [centres]),
+                ca.Function("jacobian", [theta], [ca.jacobian(centres, theta)]),
+                ca.Function("targets", [x], [ca.vec(self.centre_targets(x))]))
+
     def joint_angles(self, states: np.ndarray, guess: np.ndarray | None = None,
                      iterations: int = 50) -> np.ndarray:
         """(K, 12) joint angles putting the feet of states (K, 36) where they are (Newton on
         each leg from ``guess`` (12,) or the standing angles, each sample from the last;
         a foot out of reach gets the closest posture the steps reach), rad."""
-        theta_sym = ca.SX.sym("theta", 12)
-        centres = self.foot_centres(theta_sym)
-        residual = ca.Function("centres", [theta_sym], [ca.vec(centres)])
-        jacobian = ca.Function("jacobian", [theta_sym], [ca.jacobian(ca.vec(centres), theta_sym)])
-        x_sym = ca.SX.sym("x", LAYOUT.nx)
-        targets = ca.Function("targets", [x_sym], [ca.vec(self.centre_targets(x_sym))])
+        residual, jacobian, targets = self._newton_functions
         theta = np.array(self.standing if guess is None else guess, dtype=float)
         result = np.zeros((len(states), 12))
         for k, state in enumerate(np.asarray(states, dtype=float)):

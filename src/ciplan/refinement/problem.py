@@ -52,7 +52,12 @@ from ciplan.refinement.modes import (
 )
 from ciplan.refinement.swing_paths import add_edge_cuts, cut_parameters, edge_dips
 from ciplan.robots import FOOT_NAMES
-from ciplan.settings import CostSettings, RefinementSettings, SolverSettings
+from ciplan.settings import (
+    CostSettings,
+    RefinementSettings,
+    SolverSettings,
+    joint_torques_bounded_on,
+)
 from ciplan.solver import intermediate_options, ipopt_options, warm_start_options
 from ciplan.task import TaskParameters
 from ciplan.terrain import Terrain
@@ -128,8 +133,7 @@ POSTURE_CONDITIONS = ("legs_reach_feet", "joint_torque_limit")
 
 def bounds_joint_torques(terrain: Terrain, settings: RefinementSettings) -> bool:
     """Whether MR bounds the joint torques on ``terrain`` (``settings.joint_torque_limit``)."""
-    mode = settings.joint_torque_limit
-    return mode == "always" or (mode == "off_level" and not terrain.is_level)
+    return joint_torques_bounded_on(settings.joint_torque_limit, terrain.is_level)
 
 
 def check_joint_torque_model(robot, terrain: Terrain, settings: RefinementSettings) -> None:

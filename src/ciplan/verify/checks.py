@@ -401,9 +401,11 @@ def _min_feet_setting(plan) -> int:
 def joint_torques_bounded(plan, terrain) -> bool:
     """Whether the plan's planner bounded the joint torques at its posture on its terrain
     (its ``refinement.joint_torque_limit``; a plan of the format before that setting: no)."""
+    from ciplan.settings import joint_torques_bounded_on
+
     refinement = (plan.settings or {}).get("refinement") or {}
-    mode = refinement.get("joint_torque_limit", "never")
-    return mode == "always" or (mode == "off_level" and not terrain.is_level)
+    return joint_torques_bounded_on(refinement.get("joint_torque_limit", "never"),
+                                    terrain.is_level)
 
 
 def _check_joint_torques(checks: _Checks, plan, robot, terrain, tol: Tolerances,
