@@ -35,7 +35,7 @@ NEVER = {"perturb_always_cd": "no", "jacobian_regularization_value": 1e-8}
 
 OPTION_SETS: dict[str, dict] = {
     "IPOPT's constraint regularization (constraint_regularization = never)": NEVER,
-    "defaults (constraint_regularization = fixed_modes)": {},
+    "defaults (constraint_regularization = refinement)": {},
     "mu_strategy adaptive": {**NEVER, "mu_strategy": "adaptive"},
     "mu_strategy adaptive, mu_oracle probing": {**NEVER, "mu_strategy": "adaptive",
                                                 "mu_oracle": "probing"},
@@ -70,6 +70,12 @@ OPTION_SETS: dict[str, dict] = {
     "defaults, mumps_scaling none": {"mumps_scaling": 0},
     "defaults, hessian_approximation limited-memory": {
         "hessian_approximation": "limited-memory"},
+    "defaults, MUMPS ordering AMD (mumps_pivot_order 0)": {"mumps_pivot_order": 0},
+    "defaults, MUMPS ordering AMF (mumps_pivot_order 2)": {"mumps_pivot_order": 2},
+    "defaults, MUMPS ordering PORD (mumps_pivot_order 4)": {"mumps_pivot_order": 4},
+    "defaults, MUMPS ordering QAMD (mumps_pivot_order 6)": {"mumps_pivot_order": 6},
+    "defaults, MUMPS scaling iterative (mumps_scaling 7)": {"mumps_scaling": 7},
+    "defaults, mumps_mem_percent 100": {"mumps_mem_percent": 100},
 }
 """IPOPT overrides of each option set (on top of the defaults' options, which regularize
 the constraint rows with jacobian_regularization_value 1e-6 and perturb_always_cd)."""

@@ -7,8 +7,9 @@ Each lever of ``LEVERS`` is a set of IPOPT overrides for the solves whose name m
 pattern (the sub-stages: "MD preliminary", "MD main (w_CP=…)", "MR (ε=…)", "MR (modes
 fixed)"; on top of the options the planner gives them, warm starts included) and settings
 overrides (``TABLE.KEY=VALUE``, e.g. a shorter contact-weight continuation). The settings
-for intermediate tolerances and MD main's warm barrier parameter
-(``solver.intermediate_tolerance``, ``discovery.warm_start_mu``, opt-in) came out of these
+for intermediate tolerances (``solver.intermediate_tolerance``, opt-in), MD main's warm
+barrier parameter (``discovery.warm_start_mu``) and the regularized constraint rows of MR's
+relaxed solves (``solver.constraint_regularization = "refinement"``) came out of these
 levers. For each goal the plan MD → MR is made with the defaults and with each lever, one
 planner sharing the built problems (so the first plan of a horizon pays the builds: compare
 solve CPU, not plan CPU). Per lever and goal: the IPOPT iterations of each sub-stage, the
@@ -88,6 +89,14 @@ LEVERS: dict[str, tuple[dict[str, dict], list[str]]] = {
         {MD: {"neg_curv_test_tol": 1e-11}}, []),
     "MD preliminary: mu_init 1e-2": ({"MD preliminary": {"mu_init": 1e-2}}, []),
     "MD regularized, MD main warm mu_init 1e-2": ({MD: MD_REGULARIZED}, OPT_IN[1:]),
+    "intermediate tolerances 1e-2 alone": ({INTERMEDIATE: LOOSER}, []),
+    "ε continuation (1e-6) alone": ({}, ["refinement.epsilons=[1e-6]"]),
+    "ε continuation (1e-2, 1e-6)": ({}, ["refinement.epsilons=[1e-2, 1e-6]"]),
+    "MD preliminary alone at tolerances 1e-2": ({"MD preliminary": LOOSER}, []),
+    "MD's intermediate solves at tolerances 1e-2 (MR's as the defaults)": (
+        {r"MD preliminary|MD main \(w_CP=1000\)|MD main \(w_CP=10000\)": LOOSER}, []),
+    "MR's ε solves: constraint rows regularized (perturb_always_cd, 1e-6)": (
+        {r"^MR \(ε=": MD_REGULARIZED}, []),
 }
 """Lever name → (IPOPT overrides by solve-name pattern, settings overrides)."""
 

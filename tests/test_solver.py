@@ -9,11 +9,15 @@ from ciplan.solver import CONSTRAINT_REGULARIZATION, intermediate_options, ipopt
 from ciplan.transcription.nlp import NLPBuilder
 
 
-@pytest.mark.parametrize(("scope", "modes_fixed", "regularized"), [
-    ("fixed_modes", True, True), ("fixed_modes", False, False), ("always", False, True),
-    ("never", True, False)])
-def test_constraint_regularization_acts_where_its_setting_says(scope, modes_fixed, regularized):
-    options = ipopt_options(SolverSettings(constraint_regularization=scope), modes_fixed)["ipopt"]
+@pytest.mark.parametrize(("scope", "modes_fixed", "refinement", "regularized"), [
+    ("fixed_modes", True, True, True), ("fixed_modes", False, True, False),
+    ("refinement", False, True, True), ("refinement", True, True, True),
+    ("refinement", False, False, False), ("always", False, False, True),
+    ("never", True, True, False)])
+def test_constraint_regularization_acts_where_its_setting_says(scope, modes_fixed, refinement,
+                                                               regularized):
+    options = ipopt_options(SolverSettings(constraint_regularization=scope), modes_fixed,
+                            refinement)["ipopt"]
     assert (options.get("perturb_always_cd") == "yes") is regularized
     assert (options.get("jacobian_regularization_value") == CONSTRAINT_REGULARIZATION) is regularized
 
@@ -73,6 +77,13 @@ def test_final_intermediate_tolerances_override_nothing():
     assert intermediate_options(SolverSettings()) == {}
 
 
+@pytest.mark.parametrize(("choice", "tol", "constr_viol_tol"), [("loose", 1e-3, 1e-4),
+                                                                 ("coarse", 1e-2, 1e-3)])
+def test_intermediate_tolerances_of_each_choice(choice, tol, constr_viol_tol):
+    options = intermediate_options(SolverSettings(intermediate_tolerance=choice))
+    assert options == {"tol": tol, "constr_viol_tol": constr_viol_tol, "compl_inf_tol": tol}
+
+
 def test_only_the_solves_that_start_another_are_loose(monkeypatch):
     """With 'loose', MD preliminary, MD main before its last weight and MR before its last ε
     get the intermediate tolerances; the last solve of each stage keeps the final ones; MD
@@ -104,7 +115,8 @@ def test_only_the_solves_that_start_another_are_loose(monkeypatch):
     options = [preliminary.builder._options["ipopt"] | solves[0][1],
                *(overrides for _, overrides in solves[1:])]
     for index, (name, overrides) in enumerate(zip(names, options)):
-        loose = all(overrides.get(key) == value for key, value in INTERMEDIATE_TOLERANCES.items())
+        loose = all(overrides.get(key) == value
+                    for key, value in INTERMEDIATE_TOLERANCES["loose"].items())
         final = (overrides.get("tol", settings.solver.tolerance) == settings.solver.tolerance
                  and "compl_inf_tol" not in overrides
                  and overrides.get("constr_viol_tol", settings.solver.constraint_tolerance)
@@ -113,3 +125,31 @@ def test_only_the_solves_that_start_another_are_loose(monkeypatch):
         assert loose is (index not in last), name
         if 1 < index <= len(weights):
             assert overrides["mu_init"] == settings.discovery.warm_start_mu, name
+
+
+def test_the_refinement_scope_regularizes_mr_and_not_md(monkeypatch):
+    """constraint_regularization = 'refinement': MR's relaxed problem is regularized, MD's
+    problems are not."""
+    from ciplan.discovery import discover
+    from ciplan.goal import make_goal
+    from ciplan.model import SRBModel
+    from ciplan.refinement import refine
+    from ciplan.robots import load_robot
+    from ciplan.settings import settings_from_dict
+    from ciplan.terrain import FlatGround
+
+    _recorded_solves(monkeypatch)
+    settings = settings_from_dict({"solver": {"constraint_regularization": "refinement"}}, "test")
+    model, terrain, goal = SRBModel(load_robot("anymal_c")), FlatGround(), make_goal(0.2, 0, 0, 0.6)
+    x0 = model.nominal_state()
+    md_problems: dict = {}
+    mr_problems: dict = {}
+    md = discover(model, terrain, x0, goal, settings.discovery, settings.costs, settings.solver,
+                  problems=md_problems)
+    refine(model, terrain, x0, goal, md.trajectory, settings.refinement, settings.costs,
+           settings.solver, problems=mr_problems)
+    for problems, regularized in ((md_problems, False), (mr_problems, True)):
+        assert problems
+        for problem in problems.values():
+            options = problem.builder._options["ipopt"]
+            assert (options.get("perturb_always_cd") == "yes") is regularized

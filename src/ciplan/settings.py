@@ -77,6 +77,10 @@ class DiscoverySettings(BaseModel):
     init_height_bump: float = Field(
         0.05, gt=0, description="height of the periodic foot-height bulges of the initial guess, m")
     # --- contact physics L_CP (10), ground clearance L_GC (11)
+    # (1e4, 1e5) with terrain_smoothing (0.02, 0.005, 0): solve CPU 103.0 -> 88.6 s on the
+    # seven goals of benchmarks/speed.py, less on six (benchmarks/results/
+    # pipeline_levers_speed8.md), but on the 19 of goals.toml 17/19 by MD -> MR against 18/19:
+    # the π turn in 3 s went to the fallback (suite_speed8.md). (1e3, 1e5): 96.8 s.
     w_contact: tuple[float, ...] = Field(
         (1e3, 1e4, 1e5), min_length=1,
         description="continuation of the contact-physics weight, 1/(m² s) (one main solve each)")
@@ -273,11 +277,18 @@ class SolverSettings(BaseModel):
     # no longer sends IPOPT through its inertia correction). In MD's problems too
     # (benchmarks/results/pipeline_levers_inertia*.md): five 2 s goals, solve CPU 63.2 ->
     # 52.2 s, but the 3 s and 4 s goals 77.9 -> 82.7 s, so no scope of its own for MD.
-    constraint_regularization: Literal["fixed_modes", "always", "never"] = Field(
-        "fixed_modes", description="regularize the constraint rows of every KKT system IPOPT "
+    # 'refinement' (the default since 2026-12-17): in MR's relaxed ε solves as well, MD as
+    # before. MD -> MR on the seven goals of benchmarks/speed.py (benchmarks/results/
+    # pipeline_levers_speed8b.md): MR relaxed 662 -> 528 iterations, fewer on all seven, solve
+    # CPU 110.0 -> 97.8 s, 7/7 strict; the 19 goals of goals.toml 19/19 strict, 18/19 by
+    # MD -> MR as before (suite_speed8_mr_regularized.md); the default goal's polished plan
+    # tracks with 0.36 of the SRB plan's CoM error (0.40 with 'fixed_modes').
+    constraint_regularization: Literal["fixed_modes", "refinement", "always", "never"] = Field(
+        "refinement", description="regularize the constraint rows of every KKT system IPOPT "
         "solves (perturb_always_cd, delta_c = 1e-6 * mu^0.25) instead of only those it finds "
         "singular; a step's perturbation, not a change of what a solution must satisfy: "
-        "'fixed_modes' in MR's problem with fixed modes, 'always' in every problem, 'never'")
+        "'fixed_modes' in MR's problem with fixed modes, 'refinement' in every MR problem "
+        "(the relaxed ε solves too), 'always' in every problem, 'never'")
     # The fixed-mode MR solves of the seven goals of benchmarks/speed.py from the same start
     # (benchmarks/results/ipopt_options_trot_speed5.md): 7/7 strict either way, 181 -> 171
     # IPOPT iterations in all, CPU 4.00 -> 3.42 s. IPOPT still refines a solve whose residual
@@ -286,20 +297,18 @@ class SolverSettings(BaseModel):
         "fixed_modes", description="let IPOPT refine the solution of a KKT system only when "
         "its residual is too large (min_refinement_steps = 0) instead of at least once: "
         "'fixed_modes' in MR's problem with fixed modes, 'always' in every problem, 'never'")
-    # MD → MR on five goals of benchmarks/speed.py, each sub-stage's iterations
-    # (benchmarks/results/pipeline_levers_screen*.md): with discovery.warm_start_mu 1e-2
-    # 2370 -> 1557 IPOPT iterations, solve CPU 55.8 -> 35.9 s, 5/5 strict by MD -> MR; alone
-    # 2370 -> 1811. On the seven goals the median CPU of a plan 13.21 -> 8.97 s, on the 19 of
-    # goals.toml 19/19 strict, 18/19 by MD -> MR, the slow terrain tests as before. Opt-in:
-    # the default goal's plan changes, and that plan polished (tests/test_polish.py) then ends
-    # 0.10008 m from the goal in MuJoCo against a bound of 0.1 m (0.059 m with 'final').
-    intermediate_tolerance: Literal["loose", "final"] = Field(
+    # MD → MR on the seven goals of benchmarks/speed.py with MD main's warm barrier parameter
+    # 1e-2 (benchmarks/results/pipeline_levers_speed8.md, 7/7 strict by MD -> MR each): solve
+    # CPU 103.0 s with 'final', 90.1 s with 'loose', 80.5 s with 'coarse' (none gained on the
+    # 4 s goal). Opt-in: either changes the default goal's plan, and that plan polished
+    # (tests/test_polish.py) then tracks in MuJoCo with 1.27 ('loose') and 1.19 ('coarse')
+    # times the SRB plan's CoM error, where the test asks for at most 0.5 ('final': 0.40).
+    intermediate_tolerance: Literal["coarse", "loose", "final"] = Field(
         "final", description="IPOPT tolerances of the solves whose solution only starts the "
         "next solve (MD preliminary, MD main's contact weights before the last, MR's ε before "
-        "the last): 'loose' (tol 1e-3, constr_viol_tol 1e-4, compl_inf_tol 1e-3, "
-        "solver.INTERMEDIATE_TOLERANCES) or 'final' (tolerance and constraint_tolerance, as "
-        "every last solve of a stage has); 'loose' with discovery.warm_start_mu = 1e-2 is "
-        "faster (docs/speed.md)")
+        "the last): 'coarse' (tol 1e-2, constr_viol_tol 1e-3, compl_inf_tol 1e-2), 'loose' "
+        "(tol 1e-3, constr_viol_tol 1e-4, compl_inf_tol 1e-3; solver.INTERMEDIATE_TOLERANCES) "
+        "or 'final' (tolerance and constraint_tolerance, as every last solve of a stage has)")
     # Measured on the fixed trot of 2 s (docs/speed.md): reading the derivatives 0.32-0.36 s
     # of CPU against 0.64-0.87 s to derive them (34 MB). Off by default: it writes tens of MB
     # per problem into a folder of the user's.

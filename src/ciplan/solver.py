@@ -21,23 +21,28 @@ IPOPT iterations in all (docs/speed.md), 3e-7 took 244 and IPOPT's default 1e-8 
 without perturb_always_cd)."""
 
 
-INTERMEDIATE_TOLERANCES = {"tol": 1e-3, "constr_viol_tol": 1e-4, "compl_inf_tol": 1e-3}
-"""IPOPT tolerances of a solve whose solution only starts the next solve of a continuation
-(``solver.intermediate_tolerance = "loose"``); the last solve of each stage keeps the final
-ones, and the verifier judges only the plan."""
+INTERMEDIATE_TOLERANCES = {
+    "loose": {"tol": 1e-3, "constr_viol_tol": 1e-4, "compl_inf_tol": 1e-3},
+    "coarse": {"tol": 1e-2, "constr_viol_tol": 1e-3, "compl_inf_tol": 1e-2},
+    "final": {}}
+"""IPOPT tolerances of a solve whose solution only starts the next solve of a continuation,
+by ``solver.intermediate_tolerance`` ("final": none, the final ones); the last solve of each
+stage keeps the final ones, and the verifier judges only the plan."""
 
 
 def intermediate_options(solver: SolverSettings) -> dict:
     """IPOPT overrides of a solve whose solution only starts the next one (empty: the final
     tolerances), see ``solver.intermediate_tolerance``."""
-    return dict(INTERMEDIATE_TOLERANCES) if solver.intermediate_tolerance == "loose" else {}
+    return dict(INTERMEDIATE_TOLERANCES[solver.intermediate_tolerance])
 
 
-def ipopt_options(solver: SolverSettings, modes_fixed: bool = False, **overrides) -> dict:
+def ipopt_options(solver: SolverSettings, modes_fixed: bool = False, refinement: bool = False,
+                  **overrides) -> dict:
     """The build options of a problem solved with ``solver`` (``NLPBuilder.build``: nlpsol
     options, ``row_bounds``, ``derivative_cache`` and ``derivative_compiler``), IPOPT options
-    replaced by ``overrides``; ``modes_fixed``: the problem's contact modes are fixed (MR's fixed-mode
-    problem), see ``solver.row_bounds``, ``solver.constraint_regularization`` and
+    replaced by ``overrides``; ``modes_fixed``: the problem's contact modes are fixed (MR's
+    fixed-mode problem), ``refinement``: the problem is one of MR's (relaxed or with fixed
+    modes), see ``solver.row_bounds``, ``solver.constraint_regularization`` and
     ``solver.refinement_on_demand``."""
     options = {"max_iter": solver.max_iterations, "max_wall_time": solver.max_wall_time,
                "tol": solver.tolerance, "constr_viol_tol": solver.constraint_tolerance,
@@ -46,21 +51,23 @@ def ipopt_options(solver: SolverSettings, modes_fixed: bool = False, **overrides
                "mumps_permuting_scaling": MUMPS_PERMUTING_SCALING[solver.mumps_permuting_scaling],
                "mu_strategy": solver.mu_strategy, "nlp_scaling_method": solver.nlp_scaling,
                "print_level": solver.print_level, "sb": "yes"}
-    if applies(solver.constraint_regularization, modes_fixed):
+    refinement = refinement or modes_fixed
+    if applies(solver.constraint_regularization, modes_fixed, refinement):
         options |= {"perturb_always_cd": "yes",
                     "jacobian_regularization_value": CONSTRAINT_REGULARIZATION}
-    if applies(solver.refinement_on_demand, modes_fixed):
+    if applies(solver.refinement_on_demand, modes_fixed, refinement):
         options["min_refinement_steps"] = 0
     options.update(overrides)
-    return {"ipopt": options, "row_bounds": applies(solver.row_bounds, modes_fixed),
+    return {"ipopt": options, "row_bounds": applies(solver.row_bounds, modes_fixed, refinement),
             "derivative_cache": solver.derivative_cache,
             "derivative_compiler": solver.derivative_compiler}
 
 
-def applies(scope: str, modes_fixed: bool) -> bool:
-    """Whether a lever with scope "always", "fixed_modes" or "never" acts on a problem (whose
-    contact modes are fixed or not)."""
-    return scope == "always" or (modes_fixed and scope == "fixed_modes")
+def applies(scope: str, modes_fixed: bool, refinement: bool = False) -> bool:
+    """Whether a lever with scope "always", "refinement", "fixed_modes" or "never" acts on a
+    problem (whose contact modes are fixed or not; one of MR's or not)."""
+    return (scope == "always" or (refinement and scope == "refinement")
+            or (modes_fixed and scope == "fixed_modes"))
 
 
 def warm_start_options(mu_init: float) -> dict:

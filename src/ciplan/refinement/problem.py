@@ -289,7 +289,7 @@ class RefinementProblem:
         # ---- kinematics (32), costs (21)-(23)
         add_kinematics_and_costs(builder, model, contact, registry, costs, euler, self.task)
         builder.cost("mode_switches", settings.w_mode_switch * ca.sumsqr(Z[:, 1:] - Z[:, :-1]))
-        builder.build(ipopt_options(solver, modes_fixed=fixed_modes,
+        builder.build(ipopt_options(solver, modes_fixed=fixed_modes, refinement=True,
                                     max_iter=min(solver.max_iterations, settings.max_iterations)),
                       expand=terrain.expandable)
         self.build_time = time.perf_counter() - start
