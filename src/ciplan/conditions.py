@@ -99,18 +99,28 @@ class Condition:
 
 
 def conditions(robot: Robot, terrain: Terrain, contact: ContactConditions | None = None,
-               legs: Legs | None = None, torque_margin: float = 1.0) -> dict[str, Condition]:
+               legs: Legs | None = None, torque_margin: float = 1.0,
+               shank_clearance: float = 0.0) -> dict[str, Condition]:
     """The conditions of the SRB model on ``terrain``, by name, in the order stages impose them.
 
     ``foot_velocity_limit`` (17), ``base_tilt`` (off level ground only, ``MAX_BASE_TILT``),
     ``no_penetration`` (18), ``normal_force_limit`` (16), ``friction_pyramid`` (15),
     ``kinematic_box`` (19), ``slip`` (the tangential foot velocity, only gated: (29)); with
-    ``legs`` (the full robot's, ``ciplan.model.legs``) also the two posture conditions:
+    ``legs`` (the full robot's, ``ciplan.model.legs``) also the three posture conditions:
     ``legs_reach_feet``, the foot-sphere centres of the joint angles θ where the state puts
-    them (base frame, m), and ``joint_torque_limit``, the static joint torques
+    them (base frame, m); ``joint_torque_limit``, the static joint torques
     −J(θ)ᵀ Rᵀ f within ``torque_margin`` times the URDF effort limits (N·m; leg inertia and
-    weight neglected, as the SRB neglects them). Both pair a step's force with the state it
-    leads to, as the contact conditions do.
+    weight neglected, as the SRB neglects them); ``shanks_clear_terrain``, each shank point's
+    height above the terrain as written under it, less its capsule's radius, at least
+    ``shank_clearance`` (m). They pair a step's force with the state it leads to, as the
+    contact conditions do.
+
+    The shank clearance is a vertical gap: it is the distance to the terrain wherever the
+    terrain under the point is level, which is where the shanks met it in the simulation (the
+    knee's drive housing, 6 cm in radius, on the floor 15-30 cm before a step's edge, the
+    leg folded). Next to a steep face (a box's 3 cm edge ramp) a capsule's side can touch
+    the face while its axis is high enough above the floor in front of it; the verifier
+    judges the solids' sampled surfaces, not the axis (``ciplan.verify.shank_clearance``).
     """
     contact = contact or ContactConditions(robot, terrain)
     symbol = ca.MX if terrain.needs_mx else ca.SX
@@ -177,8 +187,22 @@ def conditions(robot: Robot, terrain: Terrain, contact: ContactConditions | None
                 "static_joint_torques", [x, u, theta], [legs.drive_torques(x, u, theta)]),
                 -effort, effort, joint_labels,
                 feet=tuple(i for i in range(4) for _ in range(3)), posture=True),
+            Condition("shanks_clear_terrain", ca.Function(
+                "shank_clearance", [x, u, theta],
+                [_shank_gaps(legs, terrain, x, theta) - ca.DM(legs.shank_radius)]),
+                np.full(len(legs.shank_legs), shank_clearance),
+                np.full(len(legs.shank_legs), np.inf),
+                tuple(f"{FOOT_NAMES[leg]} shank point {j}"
+                      for j, leg in enumerate(legs.shank_legs)),
+                feet=legs.shank_legs, posture=True),
         ]
     return {condition.name: condition for condition in registry if condition is not None}
+
+
+def _shank_gaps(legs: Legs, terrain: Terrain, x, theta):
+    """(P,) height of each shank point above the terrain under it, m (symbolic)."""
+    points = legs.shank_points_in_world(x, theta)
+    return ca.vertcat(*[terrain.gap(points[:, j]) for j in range(points.size2())])
 
 
 # ---- the forms a stage imposes --------------------------------------------------------------

@@ -218,6 +218,13 @@ class RefinementSettings(BaseModel):
         0.8, gt=0, le=1, description="fraction of the URDF effort limits MR's joint torques "
         "may reach (the polish's torque_margin): the rest is left for the leg inertia and "
         "weight the static torques neglect and for the tracking controller")
+    # In MuJoCo the knee's drive housing met the floor in front of a step (0.2 m up, 0.1 m
+    # down) where the SRB's plan, without legs, had no reason to keep it off (docs/terrain.md).
+    shank_clearance: float = Field(
+        0.01, ge=0, description="least height of the shanks' collision solids (the capsules "
+        "around them, from the robot's URDF) above the terrain under them, m, at every MR "
+        "step where MR bounds the joint torques (joint_torque_limit): it has their posture "
+        "there")
 
 
 def joint_torques_bounded_on(mode: str, level_ground: bool) -> bool:

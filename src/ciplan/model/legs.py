@@ -12,7 +12,13 @@ second forward kinematics here). Conventions, as the polish and the simulation t
 * the ground force acts through the foot-sphere centre (the polish's equations of motion);
 * static torques, leg inertia and weight neglected, as the SRB neglects them:
   ``τ_i = −J_i(θ_i)ᵀ Rᵀ f_i`` (N·m), the torque the drives give against the force f_i of
-  the ground on foot i (world, N), J_i = ∂(centre_i in the base frame)/∂θ_i.
+  the ground on foot i (world, N), J_i = ∂(centre_i in the base frame)/∂θ_i;
+* each shank (the body the knee joint moves, with every link fixed to it) is the collision
+  geometry the simulation gives it, but the foot sphere (the contact), each solid taken as
+  the capsule around it (``shank_capsules``): a cylinder or capsule as itself, a sphere as a
+  capsule of length 0, a box as the capsule along its longest side whose radius is half the
+  diagonal of its cross-section. Each capsule is represented by points of its axis at most
+  ``SHANK_POINT_SPACING`` apart, each with the capsule's radius.
 
 Needs the robot's URDF and the ``sim`` extra (``full_robot`` reads the URDF through the
 simulation's loader).
@@ -32,6 +38,10 @@ from ciplan.model.srb import LAYOUT
 IK_TOLERANCE = 1e-9
 """Largest foot error of :meth:`Legs.joint_angles`, m."""
 
+SHANK_POINT_SPACING = 0.15
+"""Largest distance between neighbouring points of a shank capsule's axis, m (ANYmal C: 2
+points on the knee's drive housing, 2 on the shank's box, 3 on the 0.28 m foot adapter)."""
+
 
 @dataclass(frozen=True)
 class Legs:
@@ -50,6 +60,24 @@ class Legs:
     position_upper: np.ndarray
     standing: np.ndarray
     """Standing joint angles (12,), rad."""
+    shank_points: ca.Function
+    """θ (12) → (3, P): the points of the shanks' capsule axes, base frame, m."""
+    shank_radius: np.ndarray
+    """(P,) the radius of each shank point's capsule, m."""
+    shank_legs: tuple[int, ...]
+    """The leg (foot index) of each shank point."""
+
+    def base_link_pose(self, x):
+        """(origin (3,), rotation (3, 3)) of the base link of the plan state x (36,): the
+        origin ``c − R c_B``, world, m (symbolic)."""
+        rotation = rotation_matrix(x[LAYOUT.base_euler])
+        return x[LAYOUT.base_position] - rotation @ ca.DM(self.com_in_base), rotation
+
+    def shank_points_in_world(self, x, theta):
+        """(3, P) the shank points at the plan state x (36,) and joint angles θ (12,), world,
+        m (symbolic)."""
+        origin, rotation = self.base_link_pose(x)
+        return origin + rotation @ self.shank_points(theta)
 
     def centre_targets(self, x):
         """(3, 4) where the plan state x (36,) puts each foot-sphere centre in the base frame:
@@ -106,6 +134,68 @@ class Legs:
         return result
 
 
+def _capsule(kind: str, size: np.ndarray, position: np.ndarray, rotation: np.ndarray):
+    """(axis end a, axis end b, radius) of the capsule around a collision solid of MuJoCo type
+    ``kind`` ("sphere", "capsule", "cylinder", "box"; MuJoCo's ``size``), placed at
+    ``position``, ``rotation`` in its body's frame, m; None for another kind."""
+    if kind == "sphere":
+        return position, position, float(size[0])
+    if kind in ("capsule", "cylinder"):
+        half = float(size[1]) * rotation[:, 2]
+        return position - half, position + half, float(size[0])
+    if kind == "box":
+        longest = int(np.argmax(size[:3]))
+        others = [size[j] for j in range(3) if j != longest]
+        half = float(size[longest]) * rotation[:, longest]
+        return position - half, position + half, float(np.hypot(*others))
+    return None
+
+
+def shank_capsules(robot) -> list[list[tuple[np.ndarray, np.ndarray, float]]]:
+    """Per leg (foot order), the capsules (a, b, radius) around the collision solids of the
+    body its knee joint moves, but its foot sphere: axis ends in the knee joint's frame, m.
+    Read from the robot's MuJoCo model (the URDF's collision geometry, meshes as their
+    bounding boxes, links fixed to the shank merged into it: ``ciplan.sim.model``)."""
+    import mujoco
+
+    from ciplan.errors import InputError
+    from ciplan.sim.model import load_models
+
+    models = load_models(robot)
+    model = models.mj_model
+    kinds = {int(getattr(mujoco.mjtGeom, f"mjGEOM_{kind.upper()}")): kind
+             for kind in ("sphere", "capsule", "cylinder", "box")}
+    legs = []
+    for leg in range(4):
+        knee = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT,
+                                 models.joint_names[3 * leg + 2])
+        body = model.jnt_bodyid[knee]
+        capsules = []
+        for geom in range(model.ngeom):
+            if model.geom_bodyid[geom] != body or geom in models.foot_geom_ids:
+                continue
+            kind = kinds.get(int(model.geom_type[geom]))
+            if kind is None:
+                raise InputError(f"robot '{robot.name}': a collision solid of the shank of "
+                                 f"joint {models.joint_names[3 * leg + 2]} is neither a "
+                                 "sphere, capsule, cylinder nor box")
+            rotation = np.zeros(9)
+            mujoco.mju_quat2Mat(rotation, model.geom_quat[geom])
+            capsules.append(_capsule(kind, np.array(model.geom_size[geom]),
+                                     np.array(model.geom_pos[geom]), rotation.reshape(3, 3)))
+        legs.append(capsules)
+    return legs
+
+
+def _axis_points(a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
+    """Points from a to b at most ``SHANK_POINT_SPACING`` apart (a alone if b = a)."""
+    length = float(np.linalg.norm(b - a))
+    if length == 0.0:
+        return [a]
+    count = int(np.ceil(length / SHANK_POINT_SPACING)) + 1
+    return [a + (b - a) * s for s in np.linspace(0.0, 1.0, count)]
+
+
 def legs_of(robot) -> Legs:
     """The legs of ``robot`` (a Robot with a URDF) from its URDF (``ciplan.polish.model``)."""
     from ciplan.polish.model import SymbolicRobot, full_robot
@@ -118,6 +208,15 @@ def legs_of(robot) -> Legs:
     forces = ca.SX.sym("forces_in_base", 3, 4)
     torques = ca.vertcat(*[
         -ca.jacobian(centres[:, i], theta[3 * i:3 * i + 3]).T @ forces[:, i] for i in range(4)])
+    origins, rotations = symbolic.joint_frames(at_origin)
+    points, radius, point_legs = [], [], []
+    for leg, capsules in enumerate(shank_capsules(robot)):
+        knee = 3 * leg + 2
+        for a, b, capsule_radius in capsules:
+            for point in _axis_points(a, b):
+                points.append(origins[:, knee] + rotations[:, 3 * knee:3 * knee + 3] @ point)
+                radius.append(capsule_radius)
+                point_legs.append(leg)
     return Legs(foot_centres=ca.Function("foot_centres", [theta], [centres]),
                 static_torques=ca.Function("static_torques", [theta, forces], [torques]),
                 com_in_base=np.asarray(full.com_in_base, dtype=float),
@@ -126,4 +225,6 @@ def legs_of(robot) -> Legs:
                 velocity_limit=np.asarray(full.velocity_limit, dtype=float),
                 position_lower=np.asarray(full.position_lower, dtype=float),
                 position_upper=np.asarray(full.position_upper, dtype=float),
-                standing=np.asarray(full.standing, dtype=float))
+                standing=np.asarray(full.standing, dtype=float),
+                shank_points=ca.Function("shank_points", [theta], [ca.horzcat(*points)]),
+                shank_radius=np.array(radius), shank_legs=tuple(point_legs))

@@ -157,6 +157,8 @@ class SymbolicRobot:
 
     * ``feet(q) -> (3, 4)``: foot contact points (sphere centre − radius · e_z), world, m;
     * ``com(q) -> (3,)``: whole-body CoM, world, m;
+    * ``joint_frames(q) -> ((3, 12), (3, 36))``: each leg joint's origin (world, m) and the
+      rotation of the body it moves (3x3 blocks side by side), leg order;
     * ``inverse_dynamics(q, qd, qdd, f) -> (18,)``: ``M q̈ + h − Σ Jᵀ f``, the generalized
       force the actuators must supply (N, N·m; the first six rows must vanish, the last
       twelve are the joint torques).
@@ -224,6 +226,8 @@ class SymbolicRobot:
 
         self.feet = ca.Function("feet", [q], [feet])
         self.com = ca.Function("com", [q], [com])
+        self.joint_frames = ca.Function("joint_frames", [q],
+                                        [ca.horzcat(*origins), ca.horzcat(*rotations)])
         self.com_velocity = ca.Function("com_velocity", [q, qd], [ca.jtimes(com, q, qd)])
         self.feet_velocity = ca.Function("feet_velocity", [q, qd],
                                          [ca.reshape(ca.jtimes(ca.vec(feet), q, qd), 3, 4)])

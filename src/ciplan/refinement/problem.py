@@ -127,8 +127,10 @@ def add_dynamics_and_limits(builder: NLPBuilder, registry: dict[str, Condition],
                          name=f"path_above_terrain[s={fraction:g}]")
 
 
-POSTURE_CONDITIONS = ("legs_reach_feet", "joint_torque_limit")
-"""The conditions on the leg joint angles MR has where it bounds the joint torques."""
+POSTURE_CONDITIONS = ("legs_reach_feet", "joint_torque_limit", "shanks_clear_terrain")
+"""The conditions on the leg joint angles MR has where it bounds the joint torques: where it
+has the legs' posture it keeps their shanks off the terrain too, by the same rule (so on
+level ground, by default, neither)."""
 
 
 def bounds_joint_torques(terrain: Terrain, settings: RefinementSettings) -> bool:
@@ -162,8 +164,9 @@ def torque_legs(robot, terrain: Terrain, settings: RefinementSettings) -> Legs |
 def add_leg_postures(builder: NLPBuilder, registry: dict[str, Condition], euler: ForwardEuler,
                      legs: Legs) -> None:
     """The leg joint angles Q (12, N) of the state each step leads to, within the URDF's
-    joint limits, with the ``POSTURE_CONDITIONS`` on them: the legs reach the feet, and the
-    step's forces ask for at most the bounded joint torques there.
+    joint limits, with the ``POSTURE_CONDITIONS`` on them: the legs reach the feet, the
+    step's forces ask for at most the bounded joint torques there, and the shanks clear the
+    terrain.
 
     From one step to the next (and from the start's, parameter ``start_posture``) the joint
     angles change by at most the URDF's joint speed limits times the step. Besides being a
@@ -259,7 +262,8 @@ class RefinementProblem:
         contact = ContactConditions(robot, terrain)
         self.contact = contact
         self.legs = torque_legs(robot, terrain, settings)
-        registry = conditions(robot, terrain, contact, self.legs, settings.joint_torque_margin)
+        registry = conditions(robot, terrain, contact, self.legs, settings.joint_torque_margin,
+                              settings.shank_clearance)
         # M_φ: the highest a foot can be above the terrain (kinematic box, plus the relief of
         # the terrain over the task's region, set with the task)
         M_phi = builder.parameter("gap_big_m", 1, 1, contact.max_gap)

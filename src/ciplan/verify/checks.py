@@ -430,6 +430,28 @@ def _check_joint_torques(checks: _Checks, plan, robot, terrain, tol: Tolerances,
     info["joint_torque_max_Nm"] = float(np.abs(figures["torque"]).max(initial=0.0))
 
 
+def _check_shank_clearance(checks: _Checks, plan, robot, terrain, tol: Tolerances,
+                           info: dict) -> None:
+    """The shanks' collision solids above the terrain at the planned posture
+    (``verify/shank_clearance.py``), judged where the plan's planner kept them clear: it
+    bounded the joint torques there and has the setting ``refinement.shank_clearance`` (a
+    plan made before that setting: not judged)."""
+    refinement = (plan.settings or {}).get("refinement") or {}
+    if not joint_torques_bounded(plan, terrain) or "shank_clearance" not in refinement:
+        info["shank_clearance"] = ("not judged: the plan was made without the shanks kept "
+                                   "clear of its terrain")
+        return
+    from ciplan.extras import require_extra
+    from ciplan.verify.shank_clearance import shank_clearance
+
+    require_extra("robots", "verifying the shank clearance of this plan")
+    clearance = shank_clearance(plan, robot, terrain, rotation_zyx(plan.base_euler_zyx))
+    value, index = _worst(-clearance)
+    checks.add("shank_clearance", value, tol.shank_penetration, "m below the terrain",
+               checks.at_foot(index))
+    info["shank_clearance_min_m"] = float(clearance.min(initial=np.inf))
+
+
 def _rk4_interval(f_ct, substeps: int):
     """RK4 over one interval, ``substeps`` steps with the input held: (x (36), u (24), dt) →
     x at the end, as one CasADi Function (so the rollout over all intervals is one call)."""
@@ -493,6 +515,7 @@ def verify(plan: Plan, tolerances: Tolerances | None = None) -> VerificationRepo
     _check_foot_paths(checks, plan, terrain, tol)
     if srb:
         _check_joint_torques(checks, plan, robot, terrain, tol, info)
+        _check_shank_clearance(checks, plan, robot, terrain, tol, info)
     _check_initial_state(checks, plan, robot, terrain, tol, info)
     _check_horizon(checks, plan, tol, info)
     _check_goal(checks, plan, tol, info)

@@ -35,6 +35,7 @@ class LegTorqueModel:
         feet = foot_sphere_model(robot, "torque_check_")
         pin, model, urdf, srdf = feet.pin, feet.model, feet.urdf, feet.srdf
         self.pin, self.frames, self.radius = pin, feet.frames, feet.radius
+        self.geometry, self.foot_spheres = feet.geometry, feet.spheres
         self.q_index, self.v_index = [], []
         for frame_name, frame_id in zip(robot.foot_frames, self.frames):
             chain, joint = [], model.frames[frame_id].parentJoint
@@ -107,16 +108,25 @@ class LegTorqueModel:
         return result
 
 
+def plan_postures(plan, legs: LegTorqueModel, rotations: np.ndarray):
+    """(q (N, nq), reach error (N, 4) m): the robot's configuration at samples 1..N of
+    ``plan`` (rotations (N+1, 3, 3) its base orientations), each from the last."""
+    n = plan.n_intervals
+    postures, reach = np.zeros((n, legs.model.nq)), np.zeros((n, 4))
+    q = legs.standing.copy()
+    for k in range(n):
+        q, reach[k] = legs.posture(plan.base_position[k + 1], rotations[k + 1],
+                                   plan.foot_position[k + 1], q)
+        postures[k] = q
+    return postures, reach
+
+
 def static_joint_torques(plan, robot, rotations: np.ndarray) -> dict[str, np.ndarray]:
     """Per interval of ``plan`` (rotations (N+1, 3, 3) its base orientations):
     ``torque`` (N, 4, 3) N·m, ``ratio`` (N, 4, 3) |τ| / effort limit, ``reach_error`` (N, 4)
     m, the distance of each foot-sphere centre from where the plan puts it."""
     legs = LegTorqueModel(robot)
-    n = plan.n_intervals
-    torque, reach = np.zeros((n, 4, 3)), np.zeros((n, 4))
-    q = legs.standing.copy()
-    for k in range(n):
-        q, reach[k] = legs.posture(plan.base_position[k + 1], rotations[k + 1],
-                                   plan.foot_position[k + 1], q)
-        torque[k] = legs.torques(q, plan.foot_force[k])
+    postures, reach = plan_postures(plan, legs, rotations)
+    torque = np.array([legs.torques(q, plan.foot_force[k]) for k, q in enumerate(postures)])
+    torque = torque.reshape(plan.n_intervals, 4, 3)
     return {"torque": torque, "ratio": np.abs(torque) / legs.effort[None], "reach_error": reach}

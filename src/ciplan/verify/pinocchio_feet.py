@@ -16,8 +16,9 @@ from ciplan.errors import InputError
 
 @dataclass
 class FootSphereModel:
-    """Pinocchio ``model`` (free-flyer base) of ``urdf``; ``frames`` the ids of the added
-    sphere-centre frames in the robot's foot order; ``radius`` (4,) m."""
+    """Pinocchio ``model`` (free-flyer base) of ``urdf`` and its collision ``geometry``;
+    ``frames`` the ids of the added sphere-centre frames in the robot's foot order, ``spheres``
+    the indices of the foot spheres in ``geometry.geometryObjects``; ``radius`` (4,) m."""
 
     pin: Any
     model: Any
@@ -25,6 +26,8 @@ class FootSphereModel:
     srdf: Any
     frames: list[int]
     radius: np.ndarray
+    geometry: Any
+    spheres: list[int]
 
 
 def foot_sphere_model(robot, frame_prefix: str) -> FootSphereModel:
@@ -38,16 +41,19 @@ def foot_sphere_model(robot, frame_prefix: str) -> FootSphereModel:
     model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
     geometry = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.COLLISION,
                                      package_dirs=[str(p) for p in urdf.resolve().parents])
-    frames, radius = [], []
+    frames, radius, sphere_indices = [], [], []
     for frame_name in robot.foot_frames:
         frame_id = model.getFrameId(frame_name)
-        spheres = [g for g in geometry.geometryObjects if g.parentFrame == frame_id
+        spheres = [i for i, g in enumerate(geometry.geometryObjects) if g.parentFrame == frame_id
                    and type(g.geometry).__name__ == "Sphere"]
         if not spheres:
             raise InputError(f"foot frame {frame_name} carries no collision sphere")
+        sphere = geometry.geometryObjects[spheres[0]]
         frame = model.frames[frame_id]
         frames.append(model.addFrame(pin.Frame(
             f"{frame_prefix}{frame_name}", frame.parentJoint, frame_id,
-            spheres[0].placement, pin.FrameType.OP_FRAME)))
-        radius.append(float(spheres[0].geometry.radius))
-    return FootSphereModel(pin, model, urdf, srdf, frames, np.array(radius))
+            sphere.placement, pin.FrameType.OP_FRAME)))
+        radius.append(float(sphere.geometry.radius))
+        sphere_indices.append(spheres[0])
+    return FootSphereModel(pin, model, urdf, srdf, frames, np.array(radius), geometry,
+                           sphere_indices)

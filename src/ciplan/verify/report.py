@@ -59,6 +59,10 @@ class Tolerances:
             torques neglect). Judged where the plan's planner bounded the joint torques.
         leg_reach: largest distance of a foot-sphere centre, at the joint angles the
             torque check finds, from where the plan puts it, m (1e-6).
+        shank_penetration: deepest point of a shank's collision solids below the terrain
+            at the planned posture, m (1e-6, as the feet's ``penetration``; the planner
+            keeps ``refinement.shank_clearance`` above it). Judged where the plan's planner
+            kept the shanks clear.
     """
 
     dynamics_defect: float = 1e-6
@@ -82,6 +86,7 @@ class Tolerances:
     rk4_substeps: int = 10
     joint_torque_ratio: float = 1.0
     leg_reach: float = 1e-6
+    shank_penetration: float = 1e-6
 
     def __post_init__(self):
         for item in fields(self):
