@@ -136,19 +136,17 @@ class Legs:
 
 def _capsule(kind: str, size: np.ndarray, position: np.ndarray, rotation: np.ndarray):
     """(axis end a, axis end b, radius) of the capsule around a collision solid of MuJoCo type
-    ``kind`` ("sphere", "capsule", "cylinder", "box"; MuJoCo's ``size``), placed at
-    ``position``, ``rotation`` in its body's frame, m; None for another kind."""
+    ``kind`` ("sphere", "capsule", "cylinder" or "box"; MuJoCo's ``size``), placed at
+    ``position``, ``rotation`` in its body's frame, m."""
     if kind == "sphere":
         return position, position, float(size[0])
     if kind in ("capsule", "cylinder"):
         half = float(size[1]) * rotation[:, 2]
         return position - half, position + half, float(size[0])
-    if kind == "box":
-        longest = int(np.argmax(size[:3]))
-        others = [size[j] for j in range(3) if j != longest]
-        half = float(size[longest]) * rotation[:, longest]
-        return position - half, position + half, float(np.hypot(*others))
-    return None
+    longest = int(np.argmax(size[:3]))
+    others = [size[j] for j in range(3) if j != longest]
+    half = float(size[longest]) * rotation[:, longest]
+    return position - half, position + half, float(np.hypot(*others))
 
 
 def shank_capsules(robot) -> list[list[tuple[np.ndarray, np.ndarray, float]]]:
@@ -156,11 +154,11 @@ def shank_capsules(robot) -> list[list[tuple[np.ndarray, np.ndarray, float]]]:
     body its knee joint moves, but its foot sphere: axis ends in the knee joint's frame, m.
     Read from the robot's MuJoCo model (the URDF's collision geometry, meshes as their
     bounding boxes, links fixed to the shank merged into it: ``ciplan.sim.model``)."""
-    import mujoco
-
     from ciplan.errors import InputError
+    from ciplan.sim._gl import import_mujoco
     from ciplan.sim.model import load_models
 
+    mujoco = import_mujoco()
     models = load_models(robot)
     model = models.mj_model
     kinds = {int(getattr(mujoco.mjtGeom, f"mjGEOM_{kind.upper()}")): kind

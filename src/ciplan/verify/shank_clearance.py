@@ -16,6 +16,8 @@ height above the terrain as written under it, m; negative: inside the terrain).
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 from ciplan.errors import InputError
@@ -129,4 +131,4 @@ def shank_clearance(plan, robot, terrain, rotations: np.ndarray) -> np.ndarray:
     gaps = points[..., 2] - heights
     ends = np.cumsum([0] + [len(p) for p in shanks.points])
     return np.column_stack([gaps[:, a:b].min(axis=1, initial=np.inf)
-                            for a, b in zip(ends[:-1], ends[1:])])
+                            for a, b in itertools.pairwise(ends)])
