@@ -15,7 +15,7 @@ pytest.importorskip("mujoco")
 import ciplan
 from ciplan.conditions import conditions
 from ciplan.model.legs import legs_of
-from ciplan.model.srb import pack_state
+from ciplan.model.srb import LAYOUT, pack_state
 from ciplan.robots import load_robot
 from ciplan.terrain import Box, FlatGround, Terrain
 from ciplan.testing import standing_plan
@@ -103,9 +103,13 @@ def test_the_rows_are_the_urdf_collision_solids_above_the_terrain(robot_and_mode
                            for a, b, r in capsules)
                 expected = point[2] - float(STEP.height(point[0], point[1])) - radius
                 assert rows[j] == pytest.approx(expected, abs=1e-12)
-            for a, b, _ in capsules:  # and both ends of every axis are points
+            # both ends of every axis are points, but an end whose ball lies in the foot sphere
+            foot = reference.data.oMf[reference.frames[leg]].translation
+            for a, b, r in capsules:
                 for end in (a, b):
-                    assert min(np.linalg.norm(points[:, j] - end) for j in mine) < 1e-9
+                    inside = np.linalg.norm(end - foot) + r <= reference.radius[leg]
+                    nearest = min(np.linalg.norm(points[:, j] - end) for j in mine)
+                    assert (nearest > 1e-6) if inside else (nearest < 1e-9)
 
 
 def test_the_verifiers_surfaces_lie_within_the_planners_capsules():
@@ -118,11 +122,13 @@ def test_the_verifiers_surfaces_lie_within_the_planners_capsules():
     theta[6:9] = (0.0, 1.2, -2.4)  # LF folded, its knee the lowest point of its shank
     q, x = _posture(reference, theta, np.array([0.0, 0.0, 0.45]), np.zeros(3))
     rows = np.asarray(condition.residual(x, np.zeros(24), theta)).ravel()
+    foot_heights = x[LAYOUT.foot_position][2::3]
     for leg, surface in enumerate(shanks.world_points(q)):
         verifier = float((surface[:, 2] - ground.height(surface[:, 0], surface[:, 1])).min())
         planner = float(rows[owners == leg].min())
-        # each solid lies inside its capsule: the surface is never lower than the capsule
-        assert verifier >= planner - 1e-12
+        # each solid lies inside its capsules, whose axis points are the rows' or inside the
+        # foot sphere: on level ground the surface is never lower than the lower of the two
+        assert verifier >= min(planner, foot_heights[leg]) - 1e-12
         if leg == 2:  # the knee's housing is a level cylinder: the same lowest point, but
             # for the verifier's sampling of its rim (0.2 mm at most)
             assert verifier == pytest.approx(planner, abs=2e-4)

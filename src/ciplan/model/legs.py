@@ -18,7 +18,8 @@ second forward kinematics here). Conventions, as the polish and the simulation t
   the capsule around it (``shank_capsules``): a cylinder or capsule as itself, a sphere as a
   capsule of length 0, a box as the capsule along its longest side whose radius is half the
   diagonal of its cross-section. Each capsule is represented by points of its axis at most
-  ``SHANK_POINT_SPACING`` apart, each with the capsule's radius.
+  ``SHANK_POINT_SPACING`` apart, each with the capsule's radius, but those whose ball lies
+  inside the foot sphere (the foot, which may touch the terrain, meets it first).
 
 Needs the robot's URDF and the ``sim`` extra (``full_robot`` reads the URDF through the
 simulation's loader).
@@ -40,7 +41,8 @@ IK_TOLERANCE = 1e-9
 
 SHANK_POINT_SPACING = 0.15
 """Largest distance between neighbouring points of a shank capsule's axis, m (ANYmal C: 2
-points on the knee's drive housing, 2 on the shank's box, 3 on the 0.28 m foot adapter)."""
+points on the knee's drive housing, 2 on the shank's box, 3 on the 0.28 m foot adapter, whose
+lowest lies inside the foot sphere and is left out)."""
 
 
 @dataclass(frozen=True)
@@ -209,9 +211,11 @@ def legs_of(robot) -> Legs:
     origins, rotations = symbolic.joint_frames(at_origin)
     points, radius, point_legs = [], [], []
     for leg, capsules in enumerate(shank_capsules(robot)):
-        knee = 3 * leg + 2
+        knee, foot = 3 * leg + 2, np.asarray(full.foot_offset[leg])  # both in the knee's frame
         for a, b, capsule_radius in capsules:
             for point in _axis_points(a, b):
+                if np.linalg.norm(point - foot) + capsule_radius <= full.foot_radius:
+                    continue  # inside the foot sphere: the foot meets the terrain first
                 points.append(origins[:, knee] + rotations[:, 3 * knee:3 * knee + 3] @ point)
                 radius.append(capsule_radius)
                 point_legs.append(leg)
