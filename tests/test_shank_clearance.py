@@ -170,3 +170,22 @@ def test_a_shank_through_an_edge_fails_the_check_where_it_is_judged():
     unset = _judged(plan, post)
     del unset.settings["refinement"]["shank_clearance"]
     assert _check(ciplan.verify(unset), "shank_clearance") is None
+
+
+def test_mr_switches_the_shank_rows_on_where_a_plan_needs_them():
+    """A fixed trot on flat ground with the posture conditions on ("always") and a clearance
+    its plan does not keep without them (its lowest shank point, off: 0.14 m): MR solves
+    again with the rows on, and the plan verifies; at the default clearance they stay off."""
+    from ciplan.settings import PlannerSettings, RefinementSettings
+
+    def trot(clearance):
+        refinement = RefinementSettings(joint_torque_limit="always", shank_clearance=clearance)
+        return ciplan.plan((1.0, 0.0, 0.0), horizon=2.0, gait="trot", progress=False,
+                           config=PlannerSettings(refinement=refinement))
+
+    plan = trot(0.15)
+    report = ciplan.verify(plan)
+    assert report.passed, report.summary_line()
+    assert "MR (shanks clear)" in [stage["name"] for stage in plan.stages]
+    assert _check(report, "shank_clearance").passed
+    assert "MR (shanks clear)" not in [stage["name"] for stage in trot(0.01).stages]

@@ -30,6 +30,9 @@ def _check_on_terrain(plan, terrain):
     assert len(judged) == (0 if terrain.is_level else 1)
     if judged:  # the verifier's legs, followed sample by sample, are the planner's
         assert judged[0].value <= plan.settings["refinement"]["joint_torque_margin"] + 1e-6
+    # and so are its shanks, clear of the terrain
+    shanks = [c for c in report.checks if c.name == "shank_clearance"]
+    assert len(shanks) == len(judged)
     feet = plan.foot_position
     gaps = feet[..., 2] - terrain.height(feet[..., 0], feet[..., 1])
     assert gaps.min() > -1e-6

@@ -127,10 +127,22 @@ def add_dynamics_and_limits(builder: NLPBuilder, registry: dict[str, Condition],
                          name=f"path_above_terrain[s={fraction:g}]")
 
 
-POSTURE_CONDITIONS = ("legs_reach_feet", "joint_torque_limit", "shanks_clear_terrain")
-"""The conditions on the leg joint angles MR has where it bounds the joint torques: where it
-has the legs' posture it keeps their shanks off the terrain too, by the same rule (so on
-level ground, by default, neither)."""
+POSTURE_CONDITIONS = ("legs_reach_feet", "joint_torque_limit")
+"""The conditions on the leg joint angles MR has where it bounds the joint torques."""
+
+SHANK_CONDITION = "shanks_clear_terrain"
+"""Where MR has the legs' posture (where it bounds the joint torques, by the same rule: on
+level ground, by default, neither) it keeps their shanks off the terrain too, as rows that are
+switched on only when a solution needs them (``_clear_shanks``)."""
+
+SHANK_ROWS_OFF = 1e3
+"""What the shank clearance rows add to their residual (m) while switched off: far above any
+clearance, so that they cannot bind and their barrier terms are negligible. Measured with the
+rows on in every solve (the moderate suite, 2026-12-17): no plan's shank came within 6.8 cm of
+the 1 cm bound (nor, by 1 cm, any plan of the code before the condition), but the IPOPT paths
+changed, and the 0.2 m step's fallback from the periodic guess and the 0.1 m platform's fixed
+trot, which had verified, ended at their caps: 7/10 strict against 9/10
+(benchmarks/results/terrain_moderate_shanks.md)."""
 
 
 def bounds_joint_torques(terrain: Terrain, settings: RefinementSettings) -> bool:
@@ -164,9 +176,9 @@ def torque_legs(robot, terrain: Terrain, settings: RefinementSettings) -> Legs |
 def add_leg_postures(builder: NLPBuilder, registry: dict[str, Condition], euler: ForwardEuler,
                      legs: Legs) -> None:
     """The leg joint angles Q (12, N) of the state each step leads to, within the URDF's
-    joint limits, with the ``POSTURE_CONDITIONS`` on them: the legs reach the feet, the
-    step's forces ask for at most the bounded joint torques there, and the shanks clear the
-    terrain.
+    joint limits, with the ``POSTURE_CONDITIONS`` on them: the legs reach the feet, and the
+    step's forces ask for at most the bounded joint torques there; and the shanks' clearance
+    (``SHANK_CONDITION``), switched by the parameter ``shank_clearance_on`` (off at first).
 
     From one step to the next (and from the start's, parameter ``start_posture``) the joint
     angles change by at most the URDF's joint speed limits times the step. Besides being a
@@ -182,6 +194,12 @@ def add_leg_postures(builder: NLPBuilder, registry: dict[str, Condition], euler:
     samples = replace(euler.samples("sample"), postures=postures)
     for name in POSTURE_CONDITIONS:
         add_hard(builder, registry[name], samples)
+    shanks = registry[SHANK_CONDITION]
+    switched_on = builder.parameter("shank_clearance_on", 1, 1, 0.0)
+    builder.constraint(SHANK_CONDITION,
+                       residual_on(shanks, samples) + (1 - switched_on) * SHANK_ROWS_OFF,
+                       lb=np.tile(shanks.lower[:, None], (1, euler.n_steps)), ub=np.inf,
+                       grid="step", labels=shanks.labels)
     start = builder.parameter("start_posture", 12, 1, legs.standing[:, None])
     change = (legs.velocity_limit * euler.dt)[:, None]
     builder.constraint("joint_speed_limit",
@@ -230,6 +248,7 @@ class RefinementProblem:
         if self.legs is not None:
             self.builder.set_parameter("start_posture",
                                        self.legs.joint_angles(np.asarray(x0)[None])[0][:, None])
+            self.builder.set_parameter("shank_clearance_on", 0.0)
         if self.has_edge_cuts:
             self.builder.set_parameter("edge_cut", 0.0)
 
@@ -264,6 +283,7 @@ class RefinementProblem:
         self.legs = torque_legs(robot, terrain, settings)
         registry = conditions(robot, terrain, contact, self.legs, settings.joint_torque_margin,
                               settings.shank_clearance)
+        self.shank_condition = registry.get(SHANK_CONDITION) if self.legs else None
         # M_φ: the highest a foot can be above the terrain (kinematic box, plus the relief of
         # the terrain over the task's region, set with the task)
         M_phi = builder.parameter("gap_big_m", 1, 1, contact.max_gap)
@@ -569,6 +589,36 @@ def _nearly_feasible(stats: SolveStats) -> bool:
     return stats.status == "Maximum_Iterations_Exceeded" and stats.max_violation <= NEARLY_FEASIBLE
 
 
+SHANK_TOLERANCE = 1e-6
+"""How far (m) a shank point may be below its clearance before the rows are switched on."""
+
+
+def shanks_clear(problem: RefinementProblem, values: dict) -> bool:
+    """Whether the solution ``values`` keeps every shank point its clearance above the terrain
+    (true where the problem has no legs)."""
+    condition = problem.shank_condition
+    if condition is None:
+        return True
+    X, U, Q = values["X"], values["U"], values["Q"]
+    rows = np.asarray(condition.residual.map(U.shape[1])(X[:, 1:], U, Q))
+    return bool(rows.min(initial=np.inf) >= condition.lower.min() - SHANK_TOLERANCE)
+
+
+def _clear_shanks(fixed: RefinementProblem, values: dict, multipliers,
+                  stages: list[SolveStats], progress, monitor) -> tuple[dict, dict, bool]:
+    """Solve again with the shank rows switched on when a shank point of ``values`` is below
+    its clearance, warm-started; (values, multipliers, success)."""
+    if shanks_clear(fixed, values):
+        return values, multipliers, True
+    if progress:
+        progress("MR: a shank comes too near the terrain; keep it clear and solve again")
+    fixed.builder.set_parameter("shank_clearance_on", 1.0)
+    values, stats, multipliers = fixed.builder.solve(
+        "MR (shanks clear)", values, multipliers, warm_start_options(mu_init=1e-5), monitor)
+    stages.append(stats)
+    return values, multipliers, stats.success
+
+
 def _cut_edge_dips(fixed: RefinementProblem, terrain: Terrain, values: dict, multipliers,
                    stages: list[SolveStats], progress, monitor) -> dict:
     """Solve again with cuts until no segment dips through a kink line (or the rounds end),
@@ -688,8 +738,10 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
             modes = np.round(relaxed_modes)
             nearly_binary = np.abs(relaxed_modes - modes).max() <= BINARY_TOLERANCE
             # off level ground a swing segment may still dip through an edge between the
-            # samples: the fixed-mode solve is where such segments are cut (swing_paths.py)
-            clear = terrain.is_level or not edge_dips(terrain, values["X"])
+            # samples: the fixed-mode solve is where such segments are cut (swing_paths.py),
+            # and where the shank rows are switched on when a shank needs them
+            clear = ((terrain.is_level or not edge_dips(terrain, values["X"]))
+                     and shanks_clear(relaxed, values))
             if settings.fixed_mode_resolve == "never" or (
                     settings.fixed_mode_resolve == "auto" and nearly_binary and clear):
                 return result(values, relaxed_modes)
@@ -735,7 +787,9 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
             if continued[1].success or continued[1].max_violation < stats.max_violation:
                 values, stats, multipliers = continued
         if stats.success:
-            if not terrain.is_level:
+            values, multipliers, cleared = _clear_shanks(fixed, values, multipliers, stages,
+                                                         progress, monitor)
+            if cleared and not terrain.is_level:
                 values = _cut_edge_dips(fixed, terrain, values, multipliers, stages, progress,
                                         monitor)
             break
