@@ -132,17 +132,15 @@ POSTURE_CONDITIONS = ("legs_reach_feet", "joint_torque_limit")
 
 SHANK_CONDITION = "shanks_clear_terrain"
 """Where MR has the legs' posture (where it bounds the joint torques, by the same rule: on
-level ground, by default, neither) it keeps their shanks off the terrain too, as rows that are
-switched on only when a solution needs them (``_clear_shanks``)."""
-
-SHANK_ROWS_OFF = 1e3
-"""What the shank clearance rows add to their residual (m) while switched off: far above any
-clearance, so that they cannot bind and their barrier terms are negligible. Measured with the
-rows on in every solve (the moderate suite, 2026-12-17): no plan's shank came within 6.8 cm of
-the 1 cm bound (nor, by 1 cm, any plan of the code before the condition), but the IPOPT paths
-changed, and the 0.2 m step's fallback from the periodic guess and the 0.1 m platform's fixed
-trot, which had verified, ended at their caps: 7/10 strict against 9/10
-(benchmarks/results/terrain_moderate_shanks.md)."""
+level ground, by default, neither) it keeps their shanks off the terrain too: in a fixed-mode
+problem of its own, solved only when a solution leaves a shank too near the terrain
+(``_clear_shanks``). Measured with the rows in every solve (the moderate suite, 2026-12-17):
+no plan's shank came within 6.8 cm of the 1 cm bound (nor, by 1 cm, any plan of the code
+before the condition), but the IPOPT paths changed, and the 0.2 m step's fallback from the
+periodic guess and the 0.1 m platform's fixed trot, which had verified, ended at their caps:
+7/10 strict against 9/10; with the rows in every problem but raised out of reach (a switch),
+the 0.2 m step failed again (benchmarks/results/terrain_moderate_shanks.md). Rows that never
+bind still change IPOPT's path, so the problems without a shank near the terrain have none."""
 
 
 def bounds_joint_torques(terrain: Terrain, settings: RefinementSettings) -> bool:
@@ -174,11 +172,11 @@ def torque_legs(robot, terrain: Terrain, settings: RefinementSettings) -> Legs |
 
 
 def add_leg_postures(builder: NLPBuilder, registry: dict[str, Condition], euler: ForwardEuler,
-                     legs: Legs) -> None:
+                     legs: Legs, shanks: bool = False) -> None:
     """The leg joint angles Q (12, N) of the state each step leads to, within the URDF's
     joint limits, with the ``POSTURE_CONDITIONS`` on them: the legs reach the feet, and the
-    step's forces ask for at most the bounded joint torques there; and the shanks' clearance
-    (``SHANK_CONDITION``), switched by the parameter ``shank_clearance_on`` (off at first).
+    step's forces ask for at most the bounded joint torques there; with ``shanks`` also the
+    shanks' clearance (``SHANK_CONDITION``).
 
     From one step to the next (and from the start's, parameter ``start_posture``) the joint
     angles change by at most the URDF's joint speed limits times the step. Besides being a
@@ -194,12 +192,8 @@ def add_leg_postures(builder: NLPBuilder, registry: dict[str, Condition], euler:
     samples = replace(euler.samples("sample"), postures=postures)
     for name in POSTURE_CONDITIONS:
         add_hard(builder, registry[name], samples)
-    shanks = registry[SHANK_CONDITION]
-    switched_on = builder.parameter("shank_clearance_on", 1, 1, 0.0)
-    builder.constraint(SHANK_CONDITION,
-                       residual_on(shanks, samples) + (1 - switched_on) * SHANK_ROWS_OFF,
-                       lb=np.tile(shanks.lower[:, None], (1, euler.n_steps)), ub=np.inf,
-                       grid="step", labels=shanks.labels)
+    if shanks:
+        add_hard(builder, registry[SHANK_CONDITION], samples)
     start = builder.parameter("start_posture", 12, 1, legs.standing[:, None])
     change = (legs.velocity_limit * euler.dt)[:, None]
     builder.constraint("joint_speed_limit",
@@ -248,7 +242,6 @@ class RefinementProblem:
         if self.legs is not None:
             self.builder.set_parameter("start_posture",
                                        self.legs.joint_angles(np.asarray(x0)[None])[0][:, None])
-            self.builder.set_parameter("shank_clearance_on", 0.0)
         if self.has_edge_cuts:
             self.builder.set_parameter("edge_cut", 0.0)
 
@@ -264,7 +257,7 @@ class RefinementProblem:
 
     def __init__(self, model: SRBModel, terrain: Terrain, horizon: float,
                  settings: RefinementSettings, costs: CostSettings, solver: SolverSettings,
-                 fixed_modes: bool = False):
+                 fixed_modes: bool = False, shanks: bool = False):
         start = time.perf_counter()
         self.model, self.settings, self.terrain = model, settings, terrain
         robot = model.robot
@@ -292,7 +285,7 @@ class RefinementProblem:
         # ---- dynamics (24), limits (16)-(18), friction (26)
         add_dynamics_and_limits(builder, registry, euler, gated=True)
         if self.legs is not None:
-            add_leg_postures(builder, registry, euler, self.legs)
+            add_leg_postures(builder, registry, euler, self.legs, shanks)
 
         # ---- big-M complementarity (27)-(29), orthogonality (31)
         steps = euler.samples("sample")
@@ -604,17 +597,14 @@ def shanks_clear(problem: RefinementProblem, values: dict) -> bool:
     return bool(rows.min(initial=np.inf) >= condition.lower.min() - SHANK_TOLERANCE)
 
 
-def _clear_shanks(fixed: RefinementProblem, values: dict, multipliers,
-                  stages: list[SolveStats], progress, monitor) -> tuple[dict, dict, bool]:
-    """Solve again with the shank rows switched on when a shank point of ``values`` is below
-    its clearance, warm-started; (values, multipliers, success)."""
-    if shanks_clear(fixed, values):
-        return values, multipliers, True
+def _clear_shanks(guarded: RefinementProblem, values: dict, stages: list[SolveStats],
+                  progress, monitor) -> tuple[dict, dict, bool]:
+    """Solve the fixed-mode problem with the shank rows (``guarded``, its task, modes and
+    footholds set as the last solve's) from ``values``; (values, multipliers, success)."""
     if progress:
         progress("MR: a shank comes too near the terrain; keep it clear and solve again")
-    fixed.builder.set_parameter("shank_clearance_on", 1.0)
-    values, stats, multipliers = fixed.builder.solve(
-        "MR (shanks clear)", values, multipliers, warm_start_options(mu_init=1e-5), monitor)
+    values, stats, multipliers = guarded.builder.solve(
+        "MR (shanks clear)", values, ipopt_overrides={"mu_init": 1e-4}, monitor=monitor)
     stages.append(stats)
     return values, multipliers, stats.success
 
@@ -653,13 +643,14 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
     """
     problems = problems if problems is not None else {}
 
-    def problem(fixed: bool) -> RefinementProblem:
-        key = ("MR", fixed, goal.horizon, terrain.fingerprint(), settings, costs, solver)
+    def problem(fixed: bool, shanks: bool = False) -> RefinementProblem:
+        key = ("MR", fixed, shanks, goal.horizon, terrain.fingerprint(), settings, costs, solver)
         if key not in problems:
             if progress:
-                progress("building MR problem" + (" (fixed modes)" if fixed else ""))
+                progress("building MR problem" + (" (fixed modes)" if fixed else "")
+                         + (" (shanks clear)" if shanks else ""))
             problems[key] = RefinementProblem(model, terrain, goal.horizon, settings, costs,
-                                              solver, fixed_modes=fixed)
+                                              solver, fixed_modes=fixed, shanks=shanks)
             problems[key].fresh_build_time = problems[key].build_time
         else:
             problems[key].fresh_build_time = 0.0
@@ -739,7 +730,7 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
             nearly_binary = np.abs(relaxed_modes - modes).max() <= BINARY_TOLERANCE
             # off level ground a swing segment may still dip through an edge between the
             # samples: the fixed-mode solve is where such segments are cut (swing_paths.py),
-            # and where the shank rows are switched on when a shank needs them
+            # and where the shanks are kept clear when one needs it
             clear = ((terrain.is_level or not edge_dips(terrain, values["X"]))
                      and shanks_clear(relaxed, values))
             if settings.fixed_mode_resolve == "never" or (
@@ -759,11 +750,13 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
     holds = ((False, True) if given_modes is not None and not terrain.is_level
              else (not terrain.is_level,))
     build_time = fixed.fresh_build_time
+    held = None
     for hold in holds:
         if hold:
-            fixed.hold_footholds(foothold_bounds(terrain, values["X"], modes, model.robot.mu,
-                                                 edge_margin=model.robot.foot_radius,
-                                                 reach=model.robot.foot_reach))
+            held = foothold_bounds(terrain, values["X"], modes, model.robot.mu,
+                                   edge_margin=model.robot.foot_radius,
+                                   reach=model.robot.foot_reach)
+            fixed.hold_footholds(held)
         if progress:
             progress("MR: fixed-mode re-solve" + (", footholds held" if hold else ""))
         # from a relaxed solution: start with a small barrier parameter
@@ -787,8 +780,14 @@ def refine(model: SRBModel, terrain: Terrain, x0: np.ndarray, goal: Goal,
             if continued[1].success or continued[1].max_violation < stats.max_violation:
                 values, stats, multipliers = continued
         if stats.success:
-            values, multipliers, cleared = _clear_shanks(fixed, values, multipliers, stages,
-                                                         progress, monitor)
+            cleared = shanks_clear(fixed, values)
+            if not cleared:
+                fixed = problem(True, shanks=True)
+                fixed.set_task(x0, goal)
+                fixed.fix_modes(modes)
+                fixed.hold_footholds(held)
+                values, multipliers, cleared = _clear_shanks(fixed, values, stages, progress,
+                                                             monitor)
             if cleared and not terrain.is_level:
                 values = _cut_edge_dips(fixed, terrain, values, multipliers, stages, progress,
                                         monitor)
