@@ -2,6 +2,7 @@
 
     python -m benchmarks.polish [--goals c_forward_1m_2s b_forward_1m_2s ...] [--out FILE]
         [--plans-dir DIR] [--variants default linear_solver_ordering=auto ...]
+    python -m benchmarks.polish --resimulate DIR [--goals ...] [--out FILE]
 
 For each goal of benchmarks/goals.toml: plan (MD → MR), polish, verify both, track both in
 MuJoCo. Prints a Markdown table (and writes it to FILE row by row): polish status,
@@ -14,7 +15,10 @@ the polished plan, and for each plan the tracking verdict, largest CoM tracking 
 time in torque saturation and the lowest mid-swing foot clearance in the simulation (the
 sole above the terrain). With
 ``--variants``, each goal's SRB plan is polished once per variant (PolishSettings fields
-changed from their defaults), one row each, in the same run.
+changed from their defaults), one row each, in the same run. With ``--resimulate DIR``, the
+plans a run saved with ``--plans-dir DIR`` are verified and tracked again (e.g. after a change
+of the tracking controller) without planning or polishing: the polish columns are those the
+polished plan recorded (its CPU and compile times are not recorded: "–").
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ import numpy as np
 import ciplan
 from benchmarks.run import load_goals
 from ciplan.goal import make_goal
+from ciplan.plan import load_plan
 from ciplan.polish import PolishSettings, polish_plan
 from ciplan.sim import simulate
 from ciplan.sim.model import load_models
@@ -83,6 +88,35 @@ def track(plan) -> dict:
             "mid_swing_m": mid_swing_height(report, plan)}
 
 
+def polish_columns(polished) -> dict:
+    """The polish's own record of a polished plan: status, iterations, substeps, build time."""
+    stage = polished.stages[-1]
+    substeps = "→".join(f"{entry['rk4_substeps']}"
+                        f"{'' if entry.get('stance_force_fraction') else '°'}"
+                        for entry in stage["solves"])
+    return {"polish_status": stage["return_status"], "iterations": stage["iterations"],
+            "substeps": substeps, "build_s": sum(entry["build_time"] for entry in stage["solves"])}
+
+
+def checked(label: str, polished, srb_tracking: dict) -> dict:
+    """A row's verifier and tracking columns."""
+    verdict = verify(polished)
+    out = {"goal": label, "polished_verified": verdict.passed,
+           "failed": ", ".join(c.name for c in verdict.failed())}
+    out |= {f"srb_{key}": value for key, value in srb_tracking.items()}
+    out |= {f"polished_{key}": value for key, value in track(polished).items()}
+    return out
+
+
+def saved_rows(goal: dict, saved: Path):
+    """The row of a goal's plans saved by an earlier run (``--plans-dir``), tracked again."""
+    srb = load_plan(saved / f"{goal['name']}_srb.npz")
+    polished = load_plan(saved / f"{goal['name']}_polished.npz")
+    row = checked(goal["name"], polished, track(srb)) | polish_columns(polished)
+    yield row | {"polish_s": polished.stages[-1]["wall_time"], "polish_cpu_s": None,
+                 "compile_cpu_s": None}
+
+
 def rows(goal: dict, plans_dir: Path | None, variants: list[str]):
     """One row per polishing variant of the goal's SRB plan (planned and tracked once)."""
     target = make_goal(goal["x"], goal["y"], goal.get("yaw"), goal["horizon"])
@@ -100,20 +134,13 @@ def rows(goal: dict, plans_dir: Path | None, variants: list[str]):
             stem = label.replace(" ", "_").replace("(", "").replace(")", "").replace(",", "_")
             srb.save(plans_dir / f"{goal['name']}_srb.npz")
             polished.save(plans_dir / f"{stem}_polished.npz")
-        verdict = verify(polished)
-        stage = polished.stages[-1]
-        substeps = "→".join(f"{entry['rk4_substeps']}"
-                            f"{'' if entry.get('stance_force_fraction') else '°'}"
-                            for entry in stage["solves"])
-        out = {"goal": label, "polish_status": stage["return_status"],
-               "iterations": stage["iterations"], "substeps": substeps, "polish_s": polish_time,
-               "build_s": sum(entry["build_time"] for entry in stage["solves"]),
-               "polish_cpu_s": polish_cpu, "compile_cpu_s": compile_cpu,
-               "polished_verified": verdict.passed,
-               "failed": ", ".join(c.name for c in verdict.failed())}
-        out |= {f"srb_{key}": value for key, value in srb_tracking.items()}
-        out |= {f"polished_{key}": value for key, value in track(polished).items()}
+        out = checked(label, polished, srb_tracking) | polish_columns(polished)
+        out |= {"polish_s": polish_time, "polish_cpu_s": polish_cpu, "compile_cpu_s": compile_cpu}
         yield out
+
+
+def seconds(value: float | None) -> str:
+    return "–" if value is None else f"{value:.0f}"
 
 
 def main() -> None:
@@ -121,6 +148,9 @@ def main() -> None:
     parser.add_argument("--goals", nargs="*", default=["c_forward_1m_2s"])
     parser.add_argument("--out", type=Path)
     parser.add_argument("--plans-dir", type=Path, help="save each SRB and polished plan here")
+    parser.add_argument("--resimulate", type=Path, metavar="DIR",
+                        help="verify and track the plans an earlier run saved in DIR "
+                             "(--plans-dir) again, without planning or polishing")
     parser.add_argument("--variants", nargs="*", default=["default"],
                         help="polishing settings to compare on each goal's SRB plan, each "
                              "'key=value,...' of PolishSettings or 'default'")
@@ -141,11 +171,24 @@ def main() -> None:
     print(header, flush=True)
     for variant in args.variants:
         parse_variant(variant)  # a bad variant stops the run before the first plan
-    for r in (r for name in args.goals for r in rows(goals[name], args.plans_dir,
-                                                      args.variants)):
+    unknown = [name for name in args.goals if name not in goals]
+    if unknown:
+        raise SystemExit(f"--goals: not in {GOALS.name}: {', '.join(unknown)}")
+    if args.resimulate:
+        missing = [name for name in args.goals
+                   if not (args.resimulate / f"{name}_polished.npz").is_file()]
+        if missing:
+            raise SystemExit(f"--resimulate: no saved plans in {args.resimulate} for "
+                             f"{', '.join(missing)}")
+        produced = (r for name in args.goals for r in saved_rows(goals[name], args.resimulate))
+    else:
+        produced = (r for name in args.goals
+                    for r in rows(goals[name], args.plans_dir, args.variants))
+    for r in produced:
         line = (f"| {r['goal']} | {r['polish_status']} | {r['iterations']} | {r['substeps']} | "
                 f"{r['build_s']:.1f} | "
-                f"{r['polish_s']:.0f} | {r['polish_cpu_s']:.0f} | {r['compile_cpu_s']:.0f} | "
+                f"{r['polish_s']:.0f} | {seconds(r['polish_cpu_s'])} | "
+                f"{seconds(r['compile_cpu_s'])} | "
                 f"{r['polished_verified']} {r['failed']} | "
                 f"{r['srb_tracked']} | {r['srb_com_error']:.3f} | {r['srb_saturation_ms']:.0f} | "
                 f"{r['srb_mid_swing_m']:.3f} | {r['polished_tracked']} | "
