@@ -253,6 +253,40 @@ def test_support_legs_take_references_on_the_measured_feet(polished_standing):
     assert np.abs(out["q_ref"] - joints).max() > 0.01  # the references did move
 
 
+def test_swing_legs_take_references_at_the_planned_height(polished_standing):
+    """A foot planned in swing (intervals 3-6 of the standing plan), the base 2 cm below its
+    reference: at mid-swing the swing leg's reference puts the foot at the plan's height
+    above the ground on the measured base (first order: to a millimetre) with
+    ``swing_height_correction`` = 1, and 2 cm low without it (the plan's joint angles)."""
+    from ciplan.sim.controller import PolishedPlanController
+    from ciplan.sim.settings import SimSettings
+
+    contact = polished_standing.contact.copy()
+    contact[3:7, 1] = 0.0
+    plan = replace(polished_standing, contact=contact)
+    models = load_models("anymal_c")
+    t = float(plan.t[5] - plan.t[0])  # the swing's middle
+    heights = []
+    for share in (0.0, 1.0):
+        controller = PolishedPlanController(
+            plan, models, replace(SimSettings(), swing_height_correction=share),
+            float(plan.robot["mu"]))
+        kin, reference = controller.kin, controller.reference.at(t)
+        base, _ = controller.base_reference(reference)
+        sunk = kin.configuration(base - [0.0, 0.0, 0.02], reference.rotation,
+                                 plan.joint_position[5])
+        out = controller.compute(t, sunk, np.zeros(kin.model.nv), np.array([1, 0, 1, 1], bool))
+        assert not out["stance"][1]
+        kin.update(kin.configuration(base - [0.0, 0.0, 0.02], reference.rotation, out["q_ref"]),
+                   np.zeros(kin.model.nv))
+        feet, _ = kin.feet()
+        heights.append(feet[1, 2] - models.foot_radius - plan.foot_position[5, 1, 2])
+        np.testing.assert_array_equal(out["q_ref"][[0, 1, 2, 6, 7, 8, 9, 10, 11]],
+                                      plan.joint_position[5][[0, 1, 2, 6, 7, 8, 9, 10, 11]])
+    assert abs(heights[0] + 0.02) < 1e-3
+    assert abs(heights[1]) < 1e-3
+
+
 def test_polished_plan_round_trips_and_old_plans_load(tmp_path, polished_standing):
     path = polished_standing.save(tmp_path / "polished.npz")
     loaded = load_plan(path)
@@ -335,9 +369,7 @@ def test_default_plan_polished_meets_the_tracking_targets(default_tracking):
 @pytest.mark.slow
 @pytest.mark.parametrize("robot, goal", [
     ("anymal_b", (1.0, 0.0, 0.0)),
-    pytest.param("go1", (0.0, 0.0, 1.5708), marks=pytest.mark.xfail(
-        reason="MuJoCo lags the polished plan's yaw: goal yaw 0.171 against 0.15 on the "
-               "2026-12-17 suite run (docs/polish.md)", strict=True)),
+    ("go1", (0.0, 0.0, 1.5708)),
     ("go1", (0.5, 0.0, 0.0)),
     ("hyq", (1.0, 0.0, 0.0))])
 def test_other_robots_polished_plans_are_verified_and_tracked(robot, goal):
@@ -378,6 +410,20 @@ def test_default_plan_polished_loads_its_stance_feet(default_plans):
     bound = PolishSettings().stance_force_fraction * full_robot(polished.robot).mass * 9.81
     forces = polished.foot_force[loaded][:, 2]
     assert np.all(forces >= bound - 1e-4), f"{forces.min():.1f} N against {bound:.1f} N"
+
+
+def test_default_plan_polished_lands_its_feet_at_rest(default_plans):
+    """At every touchdown node the foot's velocity along the ground is zero
+    (``touchdown_at_rest``; flat ground: its x and y components), as at the end of every
+    stance interval: the polished feet do not slide in, as MuJoCo's feet cannot."""
+    _, polished = default_plans
+    stance = polished.contact > 0.5
+    touchdown = np.zeros_like(stance)
+    touchdown[1:] = stance[1:] & ~stance[:-1]  # interval k starts a stance: node k lands
+    assert touchdown.any()
+    speeds = np.linalg.norm(polished.foot_velocity[:-1][touchdown][:, :2], axis=1)
+    # 1e-4 m/s: IPOPT's constraint violation tolerance is 1e-4 (before: up to 1.3 m/s)
+    assert speeds.max() <= 1e-4, f"{speeds.max():.2e} m/s"
 
 
 def test_verifier_checks_swing_feet_between_the_nodes(default_plans):

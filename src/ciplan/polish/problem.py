@@ -20,8 +20,9 @@ by default the SRB planner's pyramid, inside the cone) and a non-negative normal
 stance interval before a lift-off at most ``liftoff_force_fraction`` of the weight, on its
 other stance intervals at least ``stance_force_fraction`` of it; a stance
 foot on the terrain (gap zero) at every node of its stance, within ``foothold_tolerance``
-of its foothold along the terrain, and at rest at the end of every stance interval (where the
-verifier checks slip). The tangential position is not also pinned at every node: with forces
+of its foothold along the terrain, at rest at the end of every stance interval (where the
+verifier checks slip) and, by default, not moving along the terrain at its touchdown
+(``touchdown_at_rest``). The tangential position is not also pinned at every node: with forces
 held over an interval, position and velocity both fixed ask the held inputs to cancel the
 foot's acceleration and its rate of change (six conditions per stance leg on six inputs),
 leaving the base no control; IPOPT did not converge with it (docs/polish.md). Swing feet above the terrain at
@@ -75,6 +76,12 @@ class PolishSettings:
             interval before and swing it at 2-3 m/s the interval after; in MuJoCo the foot
             leaves the ground a little late, its leg swings while still loaded, and its
             joint feedback saturated the drives (docs/polish.md).
+        touchdown_at_rest: a foot's tangential velocity is zero at its touchdown node too,
+            not only at the end of every stance interval (its normal velocity stays free).
+            Without it the polished feet landed at up to 1.4 m/s along the ground and slid
+            up to 2 cm (the foothold tolerance's band) in their first stance interval, which
+            MuJoCo's feet, held by friction, cannot follow: Go1's turn lagged its planned
+            yaw by 0.03 rad per stance and missed its goal (docs/polish.md).
         stance_force_fraction: a foot's normal force on every other stance interval, at
             least this fraction of the robot's weight. Without it the polish unloaded stance
             feet for up to 0.6 s (their force 0-10 N), balancing the robot on the line
@@ -128,6 +135,7 @@ class PolishSettings:
     foothold_tolerance: float = 0.01
     liftoff_force_fraction: float = 0.1
     stance_force_fraction: float = 0.05
+    touchdown_at_rest: bool = True
     friction_faces: int = 4
     friction_margin: float = 1.0
     torque_margin: float = 0.8
@@ -442,6 +450,9 @@ class PolishProblem:
                 foot[state // self.substeps - 1, i, 0] = s.swing_clearance
         sliding = ~schedule.stance  # velocity free unless the node ends a stance interval
         foot[sliding, 1:4], foot_hi[sliding, 1:4] = -inf, inf
+        if s.touchdown_at_rest:  # a touchdown node: tangential velocity zero, normal free
+            touchdown = sliding & schedule.node_stance[1:]
+            foot[touchdown, 1:3], foot_hi[touchdown, 1:3] = 0.0, 0.0
         foot[swing, 4:6], foot_hi[swing, 4:6] = -inf, inf
         stance = schedule.node_stance[1:]
         foot[stance, 4:6], foot_hi[stance, 4:6] = -s.foothold_tolerance, s.foothold_tolerance

@@ -672,6 +672,8 @@ class PolishedPlanController(WholeBodyController):
             feet, jac = self.kin.feet()
             if self.settings.stance_foothold_correction > 0:
                 joints = self._stance_on_measured_feet(t, joints, feet, jac, out)
+            if self.settings.swing_height_correction > 0:
+                joints = self._swing_at_planned_height(t, joints, q, feet, jac, out)
             tau = self.joint_torque[self.reference.interval(t)].copy()
             support = self.support_bias(t, tau, jac)
             for leg in np.flatnonzero(out["stance"]):
@@ -707,6 +709,37 @@ class PolishedPlanController(WholeBodyController):
             damped = np.linalg.solve(leg_jacobian.T @ leg_jacobian + 1e-4 * np.eye(3),
                                      leg_jacobian.T)
             joints[legs] += share * damped @ offset
+        return joints
+
+    def _swing_at_planned_height(self, t, joints, q, feet, jac, out) -> np.ndarray:
+        """Swing legs' joint references moved so that their feet swing at the plan's height
+        above the ground, not the plan's height relative to the measured base.
+
+        The plan's joint angles put a swing foot where the plan has it only if the base is
+        where the plan has it; a base that sags or pitches takes the foot down with it (on
+        c_forward_1m_2s a 1.5 cm sag and 0.025 rad of pitch left a front foot 2.7 cm above
+        the ground at mid-swing, planned 4.7 cm). Each swing leg's reference is moved by its
+        damped inverse Jacobian times the vertical distance between the plan's foot and the
+        foot at the reference joints on the measured base (first order), times
+        ``swing_height_correction`` · sin²(π s), s the swing's phase: none at lift-off and
+        touchdown, where the stance references take over.
+        """
+        joints = joints.copy()
+        reference = self.reference
+        k = reference.interval(t)
+        planned = out["reference"].feet + self.foot_lift
+        measured = q[self.models.pin_q_index]
+        for leg in np.flatnonzero(~reference.stance[k] & ~out["stance"]):
+            start, end = reference.swing_start[k, leg], reference.swing_end[k, leg]
+            phase = np.clip((t - start) / (end - start), 0.0, 1.0)
+            legs = slice(3 * leg, 3 * leg + 3)
+            leg_jacobian = jac[leg][:, self.kin.leg_v[leg]]
+            at_reference = feet[leg] + leg_jacobian @ (joints[legs] - measured[legs])
+            lift = np.array([0.0, 0.0, planned[leg, 2] - at_reference[2]])
+            damped = np.linalg.solve(leg_jacobian.T @ leg_jacobian + 1e-4 * np.eye(3),
+                                     leg_jacobian.T)
+            share = self.settings.swing_height_correction * np.sin(np.pi * phase) ** 2
+            joints[legs] += share * damped @ lift
         return joints
 
     def support_bias(self, t: float, bias: np.ndarray, jac) -> np.ndarray:

@@ -54,6 +54,11 @@ class SimSettings:
             pose on the feet where they stand (0: the plan's joint angles). Off by default:
             measured, it tracked c_turn_180_3s (goal yaw) but saturated the drives for longer
             (docs/polish.md).
+        swing_height_correction: share (0-1) of the vertical distance between a polished
+            plan's swing foot and where the plan's joint angles put it on the measured base
+            that its swing leg's joint references take up, most at mid-swing (sin² of the
+            swing's phase), so that a sagging or pitching base does not take the swing feet
+            down with it (docs/polish.md).
         max_joint_speed: the joint position references move at most this fast (the URDF's
             velocity limit is 7.5), rad/s; 0 for no limit.
         stance_threshold: a foot is in planned stance when its mode z > this.
@@ -112,6 +117,7 @@ class SimSettings:
     kp_swing_polished: tuple[float, float, float] = (400.0, 400.0, 400.0)
     kd_swing_polished: tuple[float, float, float] = (10.0, 10.0, 10.0)
     stance_foothold_correction: float = 0.0
+    swing_height_correction: float = 1.0
     max_joint_speed: float = 7.5
     stance_threshold: float = 0.5
     swing_clearance: float = 0.05
@@ -147,8 +153,9 @@ class SimSettings:
                 f"number of physics steps of {self.physics_dt:g} s")
         if not 0 < self.friction_margin <= 1:
             raise InputError("sim settings: friction_margin must be in (0, 1]")
-        if self.stance_foothold_correction > 1:
-            raise InputError("sim settings: stance_foothold_correction must be in [0, 1]")
+        for name in ("stance_foothold_correction", "swing_height_correction"):
+            if getattr(self, name) > 1:
+                raise InputError(f"sim settings: {name} must be in [0, 1]")
 
     @property
     def physics_steps_per_control(self) -> int:
