@@ -87,7 +87,7 @@ class PolishSettings:
             feet for up to 0.6 s (their force 0-10 N), balancing the robot on the line
             through the other two feet; the tracking controller can then correct a tilt
             only to one side of that line, and three plans fell or drifted in MuJoCo
-            (docs/polish.md, "Why three plans did not track"). 0: no bound.
+            (docs/polish.md, "What was found"). 0: no bound.
         friction_faces, friction_margin: stance forces lie in the regular polygon of
             ``friction_faces`` faces inscribed in the friction cone of ``friction_margin``
             times the robot's friction coefficient μ, its corners on the contact frame's
