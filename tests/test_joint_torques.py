@@ -12,10 +12,12 @@ pin = pytest.importorskip("pinocchio")
 pytest.importorskip("ciplan.sim")  # first: it picks MuJoCo's OpenGL backend
 pytest.importorskip("mujoco")
 
+from postures import posture
+
 import ciplan
 from ciplan.conditions import conditions
 from ciplan.model.legs import legs_of
-from ciplan.model.srb import pack_state
+from ciplan.model.srb import LAYOUT
 from ciplan.robots import load_robot
 from ciplan.terrain import FlatGround
 from ciplan.testing import standing_plan
@@ -40,16 +42,9 @@ def test_the_condition_is_pinocchios_static_torque_at_random_postures(robot_and_
         theta = legs.standing + rng.uniform(-0.3, 0.3, 12)
         euler = rng.uniform(-0.3, 0.3, 3)
         com = rng.uniform(-1.0, 1.0, 3)
-        rotation = rotation_zyx(euler)
         # pinocchio's configuration with these joint angles; its feet are the plan's feet
-        q = reference.standing.copy()
-        q[reference.q_index.ravel()] = theta
-        q[:3] = com - rotation @ reference.com_in_base
-        q[3:7] = pin.Quaternion(rotation).coeffs()
-        pin.framesForwardKinematics(reference.model, reference.data, q)
-        feet = np.array([reference.data.oMf[f].translation for f in reference.frames])
-        feet[:, 2] -= reference.radius
-        x = pack_state(com, euler, np.zeros(3), np.zeros(3), feet, np.zeros((4, 3)))
+        q, x = posture(reference, theta, com, euler)
+        feet = x[LAYOUT.foot_position].reshape(4, 3)
         forces = rng.normal(0.0, 150.0, (4, 3))
         u = np.concatenate([forces.ravel(), np.zeros(12)])
         np.testing.assert_allclose(np.asarray(reach.residual(x, u, theta)).ravel(), 0.0,
@@ -58,7 +53,7 @@ def test_the_condition_is_pinocchios_static_torque_at_random_postures(robot_and_
         np.testing.assert_allclose(np.asarray(torque.residual(x, u, theta)).ravel(), expected,
                                    rtol=1e-9, atol=1e-9)
         # the verifier's inverse kinematics finds the same posture from the feet
-        found, error = reference.posture(com, rotation, feet, reference.standing)
+        found, error = reference.posture(com, rotation_zyx(euler), feet, reference.standing)
         assert error.max() < 1e-9
         np.testing.assert_allclose(found[reference.q_index.ravel()], theta, atol=1e-7)
         # and so does the planner's start of the joint angles

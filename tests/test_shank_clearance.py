@@ -12,14 +12,15 @@ pin = pytest.importorskip("pinocchio")
 pytest.importorskip("ciplan.sim")  # first: it picks MuJoCo's OpenGL backend
 pytest.importorskip("mujoco")
 
+from postures import posture
+
 import ciplan
 from ciplan.conditions import conditions
 from ciplan.model.legs import legs_of
-from ciplan.model.srb import LAYOUT, pack_state
+from ciplan.model.srb import LAYOUT
 from ciplan.robots import load_robot
 from ciplan.terrain import Box, FlatGround, Terrain
 from ciplan.testing import standing_plan
-from ciplan.verify.checks import rotation_zyx
 from ciplan.verify.joint_torques import LegTorqueModel
 from ciplan.verify.shank_clearance import ShankModel
 
@@ -33,19 +34,6 @@ def robot_and_models(request):
     robot = load_robot(request.param)
     reference = LegTorqueModel(robot)
     return robot, legs_of(robot), reference, ShankModel(reference)
-
-
-def _posture(reference, theta, com, euler):
-    """(pinocchio configuration, plan state) of joint angles θ with the base at (com, euler)."""
-    rotation = rotation_zyx(euler)
-    q = reference.standing.copy()
-    q[reference.q_index.ravel()] = theta
-    q[:3] = com - rotation @ reference.com_in_base
-    q[3:7] = pin.Quaternion(rotation).coeffs()
-    pin.framesForwardKinematics(reference.model, reference.data, q)
-    feet = np.array([reference.data.oMf[f].translation for f in reference.frames])
-    feet[:, 2] -= reference.radius
-    return q, pack_state(com, euler, np.zeros(3), np.zeros(3), feet, np.zeros((4, 3)))
 
 
 def _capsules_of_pinocchio(reference, q, leg):
@@ -90,7 +78,7 @@ def test_the_rows_are_the_urdf_collision_solids_above_the_terrain(robot_and_mode
     for _ in range(4):
         theta = legs.standing + rng.uniform(-0.4, 0.4, 12)
         com = np.array([*rng.uniform(0.0, 0.6, 2), rng.uniform(0.3, 0.6)])
-        q, x = _posture(reference, theta, com, rng.uniform(-0.3, 0.3, 3))
+        q, x = posture(reference, theta, com, rng.uniform(-0.3, 0.3, 3))
         points = np.asarray(legs.shank_points_in_world(x, theta))
         rows = np.asarray(condition.residual(x, np.zeros(24), theta)).ravel()
         for leg in range(4):
@@ -120,7 +108,7 @@ def test_the_verifiers_surfaces_lie_within_the_planners_capsules():
     owners = np.array(legs.shank_legs)
     theta = legs.standing.copy()
     theta[6:9] = (0.0, 1.2, -2.4)  # LF folded, its knee the lowest point of its shank
-    q, x = _posture(reference, theta, np.array([0.0, 0.0, 0.45]), np.zeros(3))
+    q, x = posture(reference, theta, np.array([0.0, 0.0, 0.45]), np.zeros(3))
     rows = np.asarray(condition.residual(x, np.zeros(24), theta)).ravel()
     foot_heights = x[LAYOUT.foot_position][2::3]
     for leg, surface in enumerate(shanks.world_points(q)):
