@@ -44,6 +44,9 @@ STANCE_CORRECTION_RAMP = 0.1
 at touchdown saturated the drives."""
 KNEE_MIN_BEND = 0.1
 """Least knee flexion (rad) the leg inverse kinematics may ask for."""
+LEG_JACOBIAN_DAMPING = 1e-4
+"""Damping λ of the legs' damped least-squares inverse (JᵀJ + λI)⁻¹Jᵀ, m²
+(``damped_inverse``)."""
 PATH_SAMPLES = 24
 """Points at which a foot's straight way to its target is checked against the terrain."""
 PATH_TOLERANCE = 0.003
@@ -79,6 +82,13 @@ def rotation_log(rot: np.ndarray) -> np.ndarray:
     if angle < 1e-6:
         return 0.5 * axis
     return angle / (2.0 * np.sin(angle)) * axis
+
+
+def damped_inverse(leg_jacobian: np.ndarray) -> np.ndarray:
+    """(3, 3) damped least-squares inverse of a leg's foot Jacobian (3, 3): foot motion (m)
+    to joint motion (rad), well defined at a stretched leg."""
+    return np.linalg.solve(leg_jacobian.T @ leg_jacobian + LEG_JACOBIAN_DAMPING * np.eye(3),
+                           leg_jacobian.T)
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -311,7 +321,8 @@ class Kinematics:
                 break
             for leg in legs:
                 jac = jacobians[leg][:, self.leg_v[leg]]
-                step = np.linalg.solve(jac.T @ jac + 1e-4 * np.eye(3), jac.T @ error[leg])
+                step = np.linalg.solve(jac.T @ jac + LEG_JACOBIAN_DAMPING * np.eye(3),
+                                       jac.T @ error[leg])
                 step *= min(1.0, max_step / max(np.max(np.abs(step)), 1e-12))
                 sl = slice(3 * leg, 3 * leg + 3)
                 joints[sl] = np.clip(joints[sl] + step, lower[sl], upper[sl])
@@ -431,7 +442,7 @@ class WholeBodyController:
                 b, bv, w = base, base_velocity, omega
             relative = ref.feet_velocity[leg] - bv - cross(w, feet[leg] - b)
             jl = jac[leg][:, kin.leg_v[leg]]
-            damped = np.linalg.solve(jl.T @ jl + 1e-4 * np.eye(3), jl.T)
+            damped = damped_inverse(jl)
             joint_velocity_ref[3 * leg:3 * leg + 3] = damped @ relative
             if not stance[leg]:  # swing: the plan's foot acceleration, base taken as steady
                 joint_acceleration_ref[3 * leg:3 * leg + 3] = damped @ ref.feet_acceleration[leg]
@@ -706,9 +717,7 @@ class PolishedPlanController(WholeBodyController):
             offset = self._support_offset[leg]
             legs = slice(3 * leg, 3 * leg + 3)
             leg_jacobian = jac[leg][:, self.kin.leg_v[leg]]
-            damped = np.linalg.solve(leg_jacobian.T @ leg_jacobian + 1e-4 * np.eye(3),
-                                     leg_jacobian.T)
-            joints[legs] += share * damped @ offset
+            joints[legs] += share * damped_inverse(leg_jacobian) @ offset
         return joints
 
     def _swing_at_planned_height(self, t, joints, q, feet, jac, out) -> np.ndarray:
@@ -736,10 +745,8 @@ class PolishedPlanController(WholeBodyController):
             leg_jacobian = jac[leg][:, self.kin.leg_v[leg]]
             at_reference = feet[leg] + leg_jacobian @ (joints[legs] - measured[legs])
             lift = np.array([0.0, 0.0, planned[leg, 2] - at_reference[2]])
-            damped = np.linalg.solve(leg_jacobian.T @ leg_jacobian + 1e-4 * np.eye(3),
-                                     leg_jacobian.T)
             share = self.settings.swing_height_correction * np.sin(np.pi * phase) ** 2
-            joints[legs] += share * damped @ lift
+            joints[legs] += share * damped_inverse(leg_jacobian) @ lift
         return joints
 
     def support_bias(self, t: float, bias: np.ndarray, jac) -> np.ndarray:
