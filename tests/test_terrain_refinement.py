@@ -81,6 +81,25 @@ def test_a_segment_through_the_edge_between_eighths_is_found_and_cut_exactly():
     assert reverse[0] == -1.0 and reverse[0] * p1[0] - reverse[2] <= 0 <= reverse[0] * p0[0] - reverse[2]
 
 
+def test_a_segment_into_a_footprint_that_jumps_down_is_judged_by_the_higher_side():
+    """The V trough's entry: a ramp's footprint starts at x = 1 with no edge ramp, so at
+    y = 0.25 the terrain jumps from the ground (0) to the wall (−0.3) there. A segment that
+    reaches x = 1 at −0.1 is through the ground's face, although above the wall at the line."""
+    trough = Terrain((Ramp(x=(1.0, 2.5), y=(0.0, 2.0), along="y", height=(-1.05, 4.95)),), "wall")
+    assert float(trough.height(1.0, 0.25)) == pytest.approx(-0.3)
+    p0, p1 = np.array([0.95, 0.25, 0.0]), np.array([1.05, 0.25, -0.2])
+    dips = edge_dips(trough, _states_with_foot_path(1, np.array([p0, p1])))
+    assert list(dips) == [(1, 0)]
+    axis, c, gap = dips[(1, 0)]
+    assert (axis, c) == (0, 1.0) and gap == pytest.approx(-0.1)
+    slot = cut_parameters(trough, _states_with_foot_path(1, np.array([p0, p1])),
+                          {(1, 0): (axis, c)})[:, 1]
+    assert slot[3] == pytest.approx(CUT_MARGIN, abs=1e-8)  # the ground's side, not the wall's
+    # leaving where the wall is the higher side (y = 0.4: 0.15 m up inside, 0 beyond x = 2.5)
+    out = _states_with_foot_path(1, np.array([[2.45, 0.4, 0.2], [2.55, 0.4, 0.05]]))
+    assert edge_dips(trough, out)[(1, 0)][2] == pytest.approx(0.125 - 0.15)
+
+
 def test_segments_above_the_edge_or_not_crossing_it_have_no_dip():
     over = _states_with_foot_path(0, np.array([[0.58, 0.0, 0.05], [0.66, 0.0, 0.16]]))
     assert edge_dips(STEP, over) == {}

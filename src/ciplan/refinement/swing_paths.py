@@ -11,7 +11,8 @@ is above the terrain there exactly when
 
     (z0 − h_c)·d1 − (z1 − h_c)·d0 ≥ 0          (= (d1 − d0)·(gap at the crossing))
 
-with h_c the terrain height on the line at the crossing (plus ``CUT_MARGIN``). This is smooth in the states (no
+with h_c the terrain height on the line at the crossing (plus ``CUT_MARGIN``; where the terrain
+jumps at the line, a footprint bound without an edge ramp, the higher side's: ``line_height``). This is smooth in the states (no
 division, no kink), so it is imposed as a cut: after a fixed-mode solve the crossings of
 every segment are checked against the terrain as written (``edge_dips``); a segment that dips
 gets the cut of its worst crossing, together with d0 ≤ 0 ≤ d1 (the crossing is held, as the
@@ -43,6 +44,22 @@ cut stays valid while the re-solve moves the crossing along the line a little.""
 
 
 CUT_ROWS = ("crossing_starts_before", "crossing_ends_after", "path_over_edge")
+
+JUMP_SIDE = 1e-9
+"""How far (m) to either side of a kink line ``line_height`` looks for the two sides' heights."""
+
+
+def line_height(terrain: Terrain, x, y, axis: int) -> np.ndarray:
+    """The terrain height on a kink line (axis 0: x = const, 1: y = const), m: the higher of the
+    heights just either side of it. Where the terrain is continuous that is the height there;
+    where it jumps (a ramp's or an unramped box's footprint bound: the V trough's ends) a foot
+    crossing the line must clear the higher side, while the height on the line is only one
+    side's (footprints are [min, max)): crossing into the trough at x = 1 a foot at y = 0.25
+    would be judged against the trough's −0.3 m, not the ground's 0 m just before it."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    shift = np.array([JUMP_SIDE, 0.0] if axis == 0 else [0.0, JUMP_SIDE])
+    return np.maximum(terrain.height(x - shift[0], y - shift[1]),
+                      terrain.height(x + shift[0], y + shift[1]))
 
 
 def edge_cut_rows(p0, p1, slot) -> tuple:
@@ -90,7 +107,7 @@ def edge_dips(terrain: Terrain, states: np.ndarray) -> dict[tuple[int, int], tup
                 s = d0[crossing] / (d0[crossing] - d1[crossing])
                 point = p0[:, crossing] + s * (p1[:, crossing] - p0[:, crossing])
                 point[axis] = c
-                gaps = point[2] - terrain.height(point[0], point[1])
+                gaps = point[2] - line_height(terrain, point[0], point[1], axis)
                 for step, gap in zip(crossing, gaps):
                     if gap < -DIP_TOLERANCE and gap < dips.get((i, int(step)), (0, 0, 0.0))[2]:
                         dips[(i, int(step))] = (axis, float(c), float(gap))
@@ -119,6 +136,6 @@ def cut_parameters(terrain: Terrain, states: np.ndarray,
         xy = (on_line, window) if axis == 0 else (window, on_line)
         normal = np.zeros(2)
         normal[axis] = sign
-        edge_height = float(np.max(terrain.height(*xy)))
+        edge_height = float(np.max(line_height(terrain, *xy, axis)))
         values[:, foot + N_FEET * step] = (*normal, sign * c, edge_height + CUT_MARGIN, 1.0)
     return values
