@@ -19,7 +19,7 @@ from ciplan.conditions import conditions
 from ciplan.model.legs import legs_of
 from ciplan.model.srb import LAYOUT
 from ciplan.robots import load_robot
-from ciplan.terrain import FlatGround
+from ciplan.terrain import FlatGround, Ramp, Terrain
 from ciplan.testing import standing_plan
 from ciplan.verify.checks import rotation_zyx
 from ciplan.verify.joint_torques import LegTorqueModel
@@ -53,12 +53,41 @@ def test_the_condition_is_pinocchios_static_torque_at_random_postures(robot_and_
         np.testing.assert_allclose(np.asarray(torque.residual(x, u, theta)).ravel(), expected,
                                    rtol=1e-9, atol=1e-9)
         # the verifier's inverse kinematics finds the same posture from the feet
-        found, error = reference.posture(com, rotation_zyx(euler), feet, reference.standing)
+        found, error = reference.posture(com, rotation_zyx(euler), feet, reference.standing,
+                                         np.tile([0.0, 0.0, 1.0], (4, 1)))
         assert error.max() < 1e-9
         np.testing.assert_allclose(found[reference.q_index.ravel()], theta, atol=1e-7)
         # and so does the planner's start of the joint angles
         np.testing.assert_allclose(legs.joint_angles(x[None])[0], theta, atol=1e-7)
     assert np.all(torque.upper == 0.8 * legs.effort_limit)
+
+
+def test_on_a_steep_wall_the_foot_sphere_touches_it_at_the_foot_point(robot_and_models):
+    """On a plane of slope 3 (the V trough's walls) the sphere's centre is the foot point plus
+    the radius along the wall's normal, for the planner's reach rows and the verifier's
+    inverse kinematics alike: then the sphere touches the wall at the foot point, where a
+    centre radius·e_z above it would be 2 cm (0.03·(1 − 1/√10)) inside the wall."""
+    robot, legs, reference = robot_and_models
+    wall = Terrain((Ramp(x=(-5.0, 5.0), y=(-5.0, 5.0), along="y", height=(-15.0, 15.0)),),
+                   "wall")
+    normal = np.array([0.0, -3.0, 1.0]) / np.sqrt(10.0)
+    np.testing.assert_allclose(wall.normal(0.1, 0.2), normal, atol=1e-12)
+    reach = conditions(robot, wall, legs=legs)["legs_reach_feet"]
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        theta = legs.standing + rng.uniform(-0.3, 0.3, 12)
+        euler, com = rng.uniform(-0.3, 0.3, 3), rng.uniform(-1.0, 1.0, 3)
+        q, x = posture(reference, theta, com, euler)
+        centres = x[LAYOUT.foot_position].reshape(4, 3) + [0.0, 0.0, reference.radius[0]]
+        feet = centres - reference.radius[:, None] * normal
+        x[LAYOUT.foot_position] = feet.ravel()
+        np.testing.assert_allclose(np.asarray(reach.residual(x, np.zeros(24), theta)).ravel(),
+                                   0.0, atol=1e-9)
+        found, error = reference.posture(com, rotation_zyx(euler), feet, reference.standing,
+                                         np.tile(normal, (4, 1)))
+        assert error.max() < 1e-9
+        np.testing.assert_allclose(found[reference.q_index.ravel()], theta, atol=1e-7)
+        np.testing.assert_allclose(legs.joint_angles(x[None], terrain=wall)[0], theta, atol=1e-7)
 
 
 def _bounded(plan, mode="always"):

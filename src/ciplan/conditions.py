@@ -108,7 +108,8 @@ def conditions(robot: Robot, terrain: Terrain, contact: ContactConditions | None
     ``kinematic_box`` (19), ``slip`` (the tangential foot velocity, only gated: (29)); with
     ``legs`` (the full robot's, ``ciplan.model.legs``) also the three posture conditions:
     ``legs_reach_feet``, the foot-sphere centres of the joint angles θ where the state puts
-    them (base frame, m); ``joint_torque_limit``, the static joint torques
+    them (base frame, m: the sphere touching the terrain at the foot point, its centre along
+    the terrain's normal, ``Legs.centre_targets``); ``joint_torque_limit``, the static joint torques
     −J(θ)ᵀ Rᵀ f within ``torque_margin`` times the URDF effort limits (N·m; leg inertia and
     weight neglected, as the SRB neglects them); ``shanks_clear_terrain``, each shank point's
     height above the terrain as written under it, less its capsule's radius, at least
@@ -180,7 +181,7 @@ def conditions(robot: Robot, terrain: Terrain, contact: ContactConditions | None
         registry += [
             Condition("legs_reach_feet", ca.Function(
                 "leg_reach", [x, u, theta],
-                [ca.vec(legs.foot_centres(theta) - legs.centre_targets(x))]),
+                [ca.vec(legs.foot_centres(theta) - legs.centre_targets(x, terrain))]),
                 np.zeros(12), np.zeros(12), AXIS_LABELS,
                 feet=tuple(i for i in range(4) for _ in range(3)), posture=True),
             Condition("joint_torque_limit", ca.Function(

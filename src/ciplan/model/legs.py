@@ -8,7 +8,14 @@ second forward kinematics here). Conventions, as the polish and the simulation t
 
 * the base link origin is ``p = c − R c_B`` (c the plan's CoM, c_B the whole-body CoM in the
   base frame at the standing joint angles: the SRB's CoM is fixed in its body);
-* the plan's foot point is the foot sphere's lowest point, ``centre − radius · e_z`` (world);
+* the plan's foot point is where the foot sphere touches the terrain: its centre is
+  ``foot + radius · n`` (world), n the terrain's unit normal there (the contact frame's),
+  which is ``e_z`` on level ground, where the foot point is the sphere's lowest point. On a
+  steep wall the two differ: with the centre radius·e_z above a foot point on the V
+  trough's slope-3 walls the sphere reached 2 cm into the wall along its normal, and the
+  foot adapter's rim 2.1 cm, so that no plan standing on the walls passed the verifier's
+  shank check (measured on a fixed trot inside the trough: that check alone failed; with
+  the centre along the normal the same task verifies);
 * the ground force acts through the foot-sphere centre (the polish's equations of motion);
 * static torques, leg inertia and weight neglected, as the SRB neglects them:
   ``τ_i = −J_i(θ_i)ᵀ Rᵀ f_i`` (N·m), the torque the drives give against the force f_i of
@@ -35,6 +42,7 @@ import numpy as np
 
 from ciplan.model.rotations import rotation_matrix
 from ciplan.model.srb import LAYOUT
+from ciplan.terrain import Terrain
 
 IK_TOLERANCE = 1e-9
 """Largest foot error of :meth:`Legs.joint_angles`, m."""
@@ -81,14 +89,17 @@ class Legs:
         origin, rotation = self.base_link_pose(x)
         return origin + rotation @ self.shank_points(theta)
 
-    def centre_targets(self, x):
+    def centre_targets(self, x, terrain: Terrain | None = None):
         """(3, 4) where the plan state x (36,) puts each foot-sphere centre in the base frame:
-        Rᵀ (r_i + radius·e_z − c) + c_B, m (symbolic or NumPy)."""
+        Rᵀ (r_i + radius·n_i − c) + c_B, n_i the unit normal of ``terrain`` under foot i
+        (e_z on level ground or without a terrain), m (symbolic)."""
         rotation = rotation_matrix(x[LAYOUT.base_euler])
         columns = []
         for i in range(4):
             foot = x[LAYOUT.foot(i, LAYOUT.foot_position)]
-            lifted = foot + ca.DM([0.0, 0.0, self.foot_radius]) - x[LAYOUT.base_position]
+            up = (ca.DM([0.0, 0.0, 1.0]) if terrain is None or terrain.is_level
+                  else terrain.normal(foot[0], foot[1]))
+            lifted = foot + self.foot_radius * up - x[LAYOUT.base_position]
             columns.append(rotation.T @ lifted + ca.DM(self.com_in_base))
         return ca.horzcat(*columns)
 
@@ -100,22 +111,24 @@ class Legs:
         return self.static_torques(theta, forces)
 
     @cached_property
-    def _newton_functions(self) -> tuple[ca.Function, ca.Function, ca.Function]:
-        """θ → the centres (12,), θ → their Jacobian (12, 12), x → the centres' targets
-        (12,): the functions of :meth:`joint_angles`, built once."""
+    def _newton_functions(self) -> tuple[ca.Function, ca.Function]:
+        """θ → the centres (12,), θ → their Jacobian (12, 12): the functions of
+        :meth:`joint_angles`, built once."""
         theta = ca.SX.sym("theta", 12)
         centres = ca.vec(self.foot_centres(theta))
-        x = ca.SX.sym("x", LAYOUT.nx)
         return (ca.Function("centres", [theta], [centres]),
-                ca.Function("jacobian", [theta], [ca.jacobian(centres, theta)]),
-                ca.Function("targets", [x], [ca.vec(self.centre_targets(x))]))
+                ca.Function("jacobian", [theta], [ca.jacobian(centres, theta)]))
 
     def joint_angles(self, states: np.ndarray, guess: np.ndarray | None = None,
-                     iterations: int = 50) -> np.ndarray:
-        """(K, 12) joint angles putting the feet of states (K, 36) where they are (Newton on
-        each leg from ``guess`` (12,) or the standing angles, each sample from the last;
-        a foot out of reach gets the closest posture the steps reach), rad."""
-        residual, jacobian, targets = self._newton_functions
+                     iterations: int = 50, terrain: Terrain | None = None) -> np.ndarray:
+        """(K, 12) joint angles putting the feet of states (K, 36) where they are on
+        ``terrain`` (``centre_targets``; Newton on each leg from ``guess`` (12,) or the
+        standing angles, each sample from the last; a foot out of reach gets the closest
+        posture the steps reach), rad."""
+        residual, jacobian = self._newton_functions
+        symbol = ca.MX if terrain is not None and terrain.needs_mx else ca.SX
+        x = symbol.sym("x", LAYOUT.nx)
+        targets = ca.Function("targets", [x], [ca.vec(self.centre_targets(x, terrain))])
         theta = np.array(self.standing if guess is None else guess, dtype=float)
         result = np.zeros((len(states), 12))
         for k, state in enumerate(np.asarray(states, dtype=float)):

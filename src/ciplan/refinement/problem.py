@@ -240,8 +240,8 @@ class RefinementProblem:
                                    + terrain_relief(self.terrain, self.model.robot, x0, goal))
         self.hold_footholds(None)
         if self.legs is not None:
-            self.builder.set_parameter("start_posture",
-                                       self.legs.joint_angles(np.asarray(x0)[None])[0][:, None])
+            start = self.legs.joint_angles(np.asarray(x0)[None], terrain=self.terrain)[0]
+            self.builder.set_parameter("start_posture", start[:, None])
         if self.has_edge_cuts:
             self.builder.set_parameter("edge_cut", 0.0)
 
@@ -560,7 +560,7 @@ def _start_postures(problem: RefinementProblem, values: dict) -> None:
     """The leg joint angles of a start (``values["Q"]``, in place) from its feet, where the
     problem has them."""
     if problem.legs is not None:
-        values["Q"] = problem.legs.joint_angles(values["X"][:, 1:].T).T
+        values["Q"] = problem.legs.joint_angles(values["X"][:, 1:].T, terrain=problem.terrain).T
 
 
 MAX_CUT_ROUNDS = 3

@@ -420,7 +420,7 @@ def _check_joint_torques(checks: _Checks, plan, robot, terrain, tol: Tolerances,
     from ciplan.verify.joint_torques import static_joint_torques
 
     require_extra("robots", "verifying the joint torques of this plan")
-    figures = static_joint_torques(plan, robot, rotation_zyx(plan.base_euler_zyx))
+    figures = static_joint_torques(plan, robot, terrain, rotation_zyx(plan.base_euler_zyx))
     value, index = _worst(figures["reach_error"])
     checks.add("leg_reach", value, tol.leg_reach, "m", checks.at_foot(index))
     value, index = _worst(figures["ratio"])

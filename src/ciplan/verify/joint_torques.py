@@ -9,7 +9,9 @@ For every interval k the plan's force f_i(k) acts with the state it leads to (sa
 as every contact check pairs them). There the base link stands at ``p = c − R c_B`` (c the
 plan's CoM, R its orientation, c_B the whole-body CoM in the base frame at the standing
 joint angles of the robot's import: the SRB's CoM is fixed in its body); each leg's joint
-angles put its foot-sphere centre at the plan's foot point + radius · e_z; the torques are
+angles put its foot-sphere centre at the plan's foot point + radius · n, n the unit normal of
+the terrain there (e_z on level ground), so that the sphere touches the terrain at the foot
+point (the terrain's frame is the one the contact checks judge forces in); the torques are
 ``τ = −J_leg(q)ᵀ f`` (J the world-aligned Jacobian of the sphere centre, the leg's three
 columns): the torques that hold the ground forces statically, leg inertia and weight
 neglected as the SRB neglects them.
@@ -60,14 +62,15 @@ class LegTorqueModel:
         self.standing = q
         self.com_in_base = np.array(pin.centerOfMass(model, model.createData(), q))
 
-    def posture(self, com, rotation, feet, guess):
+    def posture(self, com, rotation, feet, guess, normals):
         """(q, each foot's error (4,) in m) of the base pose (CoM, rotation) with each leg's
-        sphere centre at ``feet`` (4, 3) + radius·e_z, from configuration ``guess``."""
+        sphere centre at ``feet`` (4, 3) + radius·``normals`` (4, 3, unit), from configuration
+        ``guess``."""
         pin = self.pin
         q = guess.copy()
         q[:3] = com - rotation @ self.com_in_base
         q[3:7] = pin.Quaternion(rotation).coeffs()
-        targets = feet + self.radius[:, None] * np.array([0.0, 0.0, 1.0])
+        targets = feet + self.radius[:, None] * normals
         error = np.inf
         for _ in range(NEWTON_ITERATIONS):
             errors, jacobians = self._centres(q, targets)
@@ -108,25 +111,29 @@ class LegTorqueModel:
         return result
 
 
-def plan_postures(plan, legs: LegTorqueModel, rotations: np.ndarray):
+def plan_postures(plan, legs: LegTorqueModel, terrain, rotations: np.ndarray):
     """(q (N, nq), reach error (N, 4) m): the robot's configuration at samples 1..N of
-    ``plan`` (rotations (N+1, 3, 3) its base orientations), each from the last."""
+    ``plan`` on ``terrain`` (rotations (N+1, 3, 3) its base orientations), each from the
+    last."""
     n = plan.n_intervals
     postures, reach = np.zeros((n, legs.model.nq)), np.zeros((n, 4))
+    feet = plan.foot_position[1:]
+    normals = (np.broadcast_to([0.0, 0.0, 1.0], feet.shape) if terrain.is_level
+               else terrain.normal(feet[..., 0], feet[..., 1]))
     q = legs.standing.copy()
     for k in range(n):
-        q, reach[k] = legs.posture(plan.base_position[k + 1], rotations[k + 1],
-                                   plan.foot_position[k + 1], q)
+        q, reach[k] = legs.posture(plan.base_position[k + 1], rotations[k + 1], feet[k], q,
+                                   normals[k])
         postures[k] = q
     return postures, reach
 
 
-def static_joint_torques(plan, robot, rotations: np.ndarray) -> dict[str, np.ndarray]:
-    """Per interval of ``plan`` (rotations (N+1, 3, 3) its base orientations):
+def static_joint_torques(plan, robot, terrain, rotations: np.ndarray) -> dict[str, np.ndarray]:
+    """Per interval of ``plan`` on ``terrain`` (rotations (N+1, 3, 3) its base orientations):
     ``torque`` (N, 4, 3) N·m, ``ratio`` (N, 4, 3) |τ| / effort limit, ``reach_error`` (N, 4)
     m, the distance of each foot-sphere centre from where the plan puts it."""
     legs = LegTorqueModel(robot)
-    postures, reach = plan_postures(plan, legs, rotations)
+    postures, reach = plan_postures(plan, legs, terrain, rotations)
     torque = np.array([legs.torques(q, plan.foot_force[k]) for k, q in enumerate(postures)])
     torque = torque.reshape(plan.n_intervals, 4, 3)
     return {"torque": torque, "ratio": np.abs(torque) / legs.effort[None], "reach_error": reach}

@@ -125,7 +125,7 @@ def shank_clearance(plan, robot, terrain, rotations: np.ndarray) -> np.ndarray:
 
     legs = LegTorqueModel(robot)
     shanks = ShankModel(legs)
-    postures, _ = plan_postures(plan, legs, rotations)
+    postures, _ = plan_postures(plan, legs, terrain, rotations)
     points = np.array([np.vstack(shanks.world_points(q)) for q in postures])  # (N, M, 3)
     heights = terrain.height(points[..., 0], points[..., 1])
     gaps = points[..., 2] - heights
