@@ -83,7 +83,8 @@ def main() -> None:
     mass, gravity, mu = robot.mass, robot.gravity, robot.mu
     nominal = robot.nominal_feet
     lean = np.degrees(np.arctan(SLOPE) - np.arctan(mu))
-    print(f"robot {robot.name}: m = {mass:.2f} kg, μ = {mu}, f_N limit {robot.max_normal_force:g} N")
+    print(f"robot {robot.name}: m = {mass:.2f} kg, μ = {mu}, "
+          f"f_N limit {robot.max_normal_force:g} N")
     print(f"wall slope {SLOPE:g} ({np.degrees(np.arctan(SLOPE)):.1f}°), friction angle "
           f"{np.degrees(np.arctan(mu)):.1f}°: a wall force leans at least {lean:.1f}° from "
           f"vertical, its lateral push at least {np.tan(np.radians(lean)):.2f} × its vertical")
@@ -111,8 +112,9 @@ def main() -> None:
         print(f"  static on {name} [{label}]: "
               + ("no CoM position over the stance lets any force distribution hold it"
                  if best is None else
-                 f"least largest normal force {best[0]:.0f} N ({best[0] / robot.max_normal_force:.2f}"
-                 f" of the limit), CoM at x = {best[1]:+.2f}, y = {best[2]:+.2f} m"))
+                 f"least largest normal force {best[0]:.0f} N "
+                 f"({best[0] / robot.max_normal_force:.2f} of the limit), "
+                 f"CoM at x = {best[1]:+.2f}, y = {best[2]:+.2f} m"))
     low, high = base + robot.box_min[:, 2].min(), base + robot.box_max[:, 2].max()
     y_low, y_high = OFFSET + low / SLOPE, OFFSET + high / SLOPE
     print(f"kinematic band on the wall at that CoM height: foot z in [{low:+.3f}, {high:+.3f}] m,"

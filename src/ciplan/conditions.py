@@ -109,9 +109,10 @@ def conditions(robot: Robot, terrain: Terrain, contact: ContactConditions | None
     ``legs`` (the full robot's, ``ciplan.model.legs``) also the three posture conditions:
     ``legs_reach_feet``, the foot-sphere centres of the joint angles θ where the state puts
     them (base frame, m: the sphere touching the terrain at the foot point, its centre along
-    the terrain's normal, ``Legs.centre_targets``); ``joint_torque_limit``, the static joint torques
-    −J(θ)ᵀ Rᵀ f within ``torque_margin`` times the URDF effort limits (N·m; leg inertia and
-    weight neglected, as the SRB neglects them); ``shanks_clear_terrain``, each shank point's
+    the terrain's normal, ``Legs.centre_targets``); ``joint_torque_limit``, the static joint
+    torques −J(θ)ᵀ Rᵀ f within ``torque_margin`` times the URDF effort limits (N·m; leg
+    inertia and weight neglected, as the SRB neglects them); ``shanks_clear_terrain``, each
+    shank point's
     height above the terrain as written under it, less its capsule's radius, at least
     ``shank_clearance`` (m). They pair a step's force with the state it leads to, as the
     contact conditions do.

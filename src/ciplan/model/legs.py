@@ -9,13 +9,19 @@ second forward kinematics here). Conventions, as the polish and the simulation t
 * the base link origin is ``p = c − R c_B`` (c the plan's CoM, c_B the whole-body CoM in the
   base frame at the standing joint angles: the SRB's CoM is fixed in its body);
 * the plan's foot point is where the foot sphere touches the terrain: its centre is
-  ``foot + radius · n`` (world), n the terrain's unit normal there (the contact frame's),
-  which is ``e_z`` on level ground, where the foot point is the sphere's lowest point. On a
-  steep wall the two differ: with the centre radius·e_z above a foot point on the V
-  trough's slope-3 walls the sphere reached 2 cm into the wall along its normal, and the
-  foot adapter's rim 2.1 cm, so that no plan standing on the walls passed the verifier's
-  shank check (measured on a fixed trot inside the trough: that check alone failed; with
-  the centre along the normal the same task verifies);
+  ``foot + radius · n`` (world), n the normal of the terrain smoothed by the radius there
+  (``sphere_normal``), which is ``e_z`` on level ground, where the foot point is the
+  sphere's lowest point. On a steep face the two differ: with the centre radius·e_z above
+  a foot point on the V trough's slope-3 walls the sphere reached 2 cm into the wall along
+  its normal, and the foot adapter's rim 2.1 cm, so that no plan standing on the walls
+  passed the verifier's shank check (measured on a fixed trot inside the trough: that check
+  alone failed; with the centre along the normal the same task verifies). With the blended
+  contact frame's normal instead of the smoothed one, a foot passing over a step's 3 cm
+  edge ramp had its centre swing 3 cm within the ramp, and the fallback that plans the
+  moderate suite's 0.1 m step down (MR from the periodic guess) stopped 3e-2 off; with the
+  smoothed normal it verifies as before. In swing the same centre keeps the sphere above
+  the terrain's tangent plane wherever the foot point is above the terrain (with the
+  centre radius·e_z above it, a swinging sphere near a wall went 1.7 cm into it);
 * the ground force acts through the foot-sphere centre (the polish's equations of motion);
 * static torques, leg inertia and weight neglected, as the SRB neglects them:
   ``τ_i = −J_i(θ_i)ᵀ Rᵀ f_i`` (N·m), the torque the drives give against the force f_i of
@@ -43,6 +49,15 @@ import numpy as np
 from ciplan.model.rotations import rotation_matrix
 from ciplan.model.srb import LAYOUT
 from ciplan.terrain import Terrain
+
+def sphere_normal(terrain: Terrain, radius: float, x, y):
+    """The unit normal (3,) along which a sphere of ``radius`` m touching ``terrain`` at (x, y)
+    has its centre: that of the terrain smoothed by the radius (``Terrain.smoothed``), which
+    is a broad face's own normal (the V trough's walls) but turns gradually around an edge
+    narrower than the sphere, as the sphere rolls over it (a box's 3 cm edge ramp), where the
+    blended contact frame turns within its 5 mm (symbolic or NumPy)."""
+    return terrain.smoothed(radius).normal(x, y)
+
 
 IK_TOLERANCE = 1e-9
 """Largest foot error of :meth:`Legs.joint_angles`, m."""
@@ -91,14 +106,15 @@ class Legs:
 
     def centre_targets(self, x, terrain: Terrain | None = None):
         """(3, 4) where the plan state x (36,) puts each foot-sphere centre in the base frame:
-        Rᵀ (r_i + radius·n_i − c) + c_B, n_i the unit normal of ``terrain`` under foot i
-        (e_z on level ground or without a terrain), m (symbolic)."""
+        Rᵀ (r_i + radius·n_i − c) + c_B, n_i the normal a sphere of the foot's radius meets
+        under foot i (``sphere_normal``; e_z on level ground or without a terrain), m
+        (symbolic)."""
         rotation = rotation_matrix(x[LAYOUT.base_euler])
         columns = []
         for i in range(4):
             foot = x[LAYOUT.foot(i, LAYOUT.foot_position)]
             up = (ca.DM([0.0, 0.0, 1.0]) if terrain is None or terrain.is_level
-                  else terrain.normal(foot[0], foot[1]))
+                  else sphere_normal(terrain, self.foot_radius, foot[0], foot[1]))
             lifted = foot + self.foot_radius * up - x[LAYOUT.base_position]
             columns.append(rotation.T @ lifted + ca.DM(self.com_in_base))
         return ca.horzcat(*columns)

@@ -12,9 +12,10 @@ is above the terrain there exactly when
     (z0 − h_c)·d1 − (z1 − h_c)·d0 ≥ 0          (= (d1 − d0)·(gap at the crossing))
 
 with h_c the terrain height on the line at the crossing (plus ``CUT_MARGIN``; where the terrain
-jumps at the line, a footprint bound without an edge ramp, the higher side's: ``line_height``). This is smooth in the states (no
-division, no kink), so it is imposed as a cut: after a fixed-mode solve the crossings of
-every segment are checked against the terrain as written (``edge_dips``); a segment that dips
+jumps at the line, a footprint bound without an edge ramp, the higher side's: ``line_height``).
+This is smooth in the states (no division, no kink), so it is imposed as a cut: after a
+fixed-mode solve the crossings of every segment are checked against the terrain as written
+(``edge_dips``); a segment that dips
 gets the cut of its worst crossing, together with d0 ≤ 0 ≤ d1 (the crossing is held, as the
 footholds are), and the problem is solved again from where it was. Each (foot, step) has one
 cut slot, built once with the problem and switched by parameters.

@@ -10,8 +10,8 @@ as every contact check pairs them). There the base link stands at ``p = c − R 
 plan's CoM, R its orientation, c_B the whole-body CoM in the base frame at the standing
 joint angles of the robot's import: the SRB's CoM is fixed in its body); each leg's joint
 angles put its foot-sphere centre at the plan's foot point + radius · n, n the unit normal of
-the terrain there (e_z on level ground), so that the sphere touches the terrain at the foot
-point (the terrain's frame is the one the contact checks judge forces in); the torques are
+the terrain smoothed by the radius there (e_z on level ground), so that the sphere touches
+the terrain at the foot point; the torques are
 ``τ = −J_leg(q)ᵀ f`` (J the world-aligned Jacobian of the sphere centre, the leg's three
 columns): the torques that hold the ground forces statically, leg inertia and weight
 neglected as the SRB neglects them.
@@ -118,8 +118,11 @@ def plan_postures(plan, legs: LegTorqueModel, terrain, rotations: np.ndarray):
     n = plan.n_intervals
     postures, reach = np.zeros((n, legs.model.nq)), np.zeros((n, 4))
     feet = plan.foot_position[1:]
+    # the normal of the terrain smoothed by the foot radius, as a sphere rolling over an edge
+    # narrower than it meets it (a broad face's own normal)
     normals = (np.broadcast_to([0.0, 0.0, 1.0], feet.shape) if terrain.is_level
-               else terrain.normal(feet[..., 0], feet[..., 1]))
+               else np.stack([terrain.smoothed(float(radius)).normal(feet[:, i, 0], feet[:, i, 1])
+                              for i, radius in enumerate(legs.radius)], axis=1))
     q = legs.standing.copy()
     for k in range(n):
         q, reach[k] = legs.posture(plan.base_position[k + 1], rotations[k + 1], feet[k], q,
