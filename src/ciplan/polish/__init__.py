@@ -18,6 +18,9 @@ import numpy as np
 from ciplan.errors import InputError
 from ciplan.polish.problem import PolishProblem, PolishSettings, Schedule
 
+COARSE_SOLVE_OPTIONS: dict = {}
+"""IPOPT's options of the coarse solve (``coarse_rk4_substeps``) beyond the polish's."""
+
 STANCE_THRESHOLD = 0.5
 """A foot is in stance on an interval when the plan's contact mode exceeds this."""
 
@@ -39,32 +42,10 @@ def polish_plan(plan, settings: PolishSettings | None = None):
     The returned plan's ``stages`` gain a ``polish`` entry (solver status, iterations, time);
     its status is ``unverified`` until the verifier runs.
     """
-    from ciplan.polish.seed import seed_from_plan
-    from ciplan.sim.model import load_models
-    from ciplan.terrain import terrain_from_description
-
-    if plan.polished:
-        raise InputError("the plan is already polished; polish its SRB plan instead")
     settings = settings or PolishSettings()
-    if not np.allclose(plan.dt, plan.dt[0], rtol=1e-9):
-        raise InputError("polishing needs a uniform time grid")
-    name = (plan.robot or {}).get("name")
-    if not name:
-        raise InputError("the plan names no robot; polishing needs the robot's URDF")
     start = time.perf_counter()
-    symbolic_robot, full_robot = _import_model()
-    robot = full_robot(plan.robot)  # the plan's own robot entry, as the simulation builds it
-    symbolic = symbolic_robot(robot)
-    models = load_models(plan.robot)
+    problem, symbolic = polishing_problems(plan, settings)
     stance = plan.contact > STANCE_THRESHOLD
-    schedule = Schedule.from_plan(stance, plan.foot_position)
-    seed = seed_from_plan(plan, models, symbolic, schedule, settings.swing_clearance)
-    terrain = terrain_from_description(plan.terrain)
-    def problem(substeps: int, settings: PolishSettings) -> PolishProblem:
-        return PolishProblem(symbolic, seed, schedule, float(plan.dt[0]),
-                             float(plan.robot["mu"]), terrain, plan.goal or {},
-                             replace(settings, rk4_substeps=substeps))
-
     solution, substeps, solves = solve_to_integration_tolerance(
         problem, symbolic, float(plan.dt[0]), settings)
     if not solution.stats["success"] and settings.stance_force_fraction > 0:
@@ -81,6 +62,36 @@ def polish_plan(plan, settings: PolishSettings | None = None):
     return polished_plan(plan, symbolic, solution, stance, stats)
 
 
+def polishing_problems(plan, settings: PolishSettings):
+    """(problem, symbolic robot) of an SRB plan: ``problem(substeps, settings)`` builds its
+    polishing problem (:class:`PolishProblem`) with that many RK4 substeps."""
+    from ciplan.polish.seed import seed_from_plan
+    from ciplan.sim.model import load_models
+    from ciplan.terrain import terrain_from_description
+
+    if plan.polished:
+        raise InputError("the plan is already polished; polish its SRB plan instead")
+    if not np.allclose(plan.dt, plan.dt[0], rtol=1e-9):
+        raise InputError("polishing needs a uniform time grid")
+    name = (plan.robot or {}).get("name")
+    if not name:
+        raise InputError("the plan names no robot; polishing needs the robot's URDF")
+    symbolic_robot, full_robot = _import_model()
+    robot = full_robot(plan.robot)  # the plan's own robot entry, as the simulation builds it
+    symbolic = symbolic_robot(robot)
+    models = load_models(plan.robot)
+    schedule = Schedule.from_plan(plan.contact > STANCE_THRESHOLD, plan.foot_position)
+    seed = seed_from_plan(plan, models, symbolic, schedule, settings.swing_clearance)
+    terrain = terrain_from_description(plan.terrain)
+
+    def problem(substeps: int, settings: PolishSettings) -> PolishProblem:
+        return PolishProblem(symbolic, seed, schedule, float(plan.dt[0]),
+                             float(plan.robot["mu"]), terrain, plan.goal or {},
+                             replace(settings, rk4_substeps=substeps))
+
+    return problem, symbolic
+
+
 def solve_to_integration_tolerance(problem, symbolic, dt: float, settings: PolishSettings):
     """(solution, its substeps, solves): the polish solved with ``settings.rk4_substeps``,
     then again, from the solution, with more substeps while its integration error exceeds
@@ -95,24 +106,41 @@ def solve_to_integration_tolerance(problem, symbolic, dt: float, settings: Polis
     tolerance = np.array([settings.integration_tolerance_position,
                           settings.integration_tolerance_velocity])
     substeps, solves, best = settings.rk4_substeps, [], None
-    while True:
-        current = problem(substeps, settings)
-        solution = current.solve(initial=None if best is None else
-                                 current.guess_from(best[0], dynamics))
+
+    def solved(current, start, options=None):
+        solution = current.solve(options, **start)
         error = integration_error(dynamics, solution.q, solution.qd, solution.torque,
-                                  solution.force, dt, substeps).max(axis=0)
-        solves.append({"rk4_substeps": substeps,
+                                  solution.force, dt, current.substeps).max(axis=0)
+        solves.append({"rk4_substeps": current.substeps,
                        "stance_force_fraction": settings.stance_force_fraction,
                        "return_status": solution.stats["return_status"],
                        "iterations": solution.stats["iterations"],
                        "build_time": solution.stats["build_time"],
                        "integration_error": error.tolist()})
+        return solution, error
+
+    def warm(current, solution):
+        if not settings.warm_start_duals:
+            return {"initial": current.guess_from(solution, dynamics)}
+        initial, multipliers = current.warm_start_from(solution, dynamics)
+        return {"initial": initial, "multipliers": multipliers}
+
+    current, start = problem(substeps, settings), {}
+    if 0 < settings.coarse_rk4_substeps < substeps:
+        coarse, _ = solved(problem(settings.coarse_rk4_substeps, settings), {},
+                           COARSE_SOLVE_OPTIONS)
+        if coarse.stats["success"]:
+            start = warm(current, coarse)
+    while True:
+        solution, error = solved(current, start)
         if not solution.stats["success"]:
             return (*(best or (solution, substeps)), solves)
         best = solution, substeps
         if np.all(error <= tolerance) or substeps >= settings.max_rk4_substeps:
             return (*best, solves)
         substeps = min(substeps_for(error, tolerance, substeps), settings.max_rk4_substeps)
+        current = problem(substeps, settings)
+        start = warm(current, solution)
 
 
 def polished_plan(plan, symbolic, solution, stance: np.ndarray, stats: dict):

@@ -49,6 +49,10 @@ from ciplan.polish.model import SymbolicRobot
 from ciplan.solver import MUMPS_ORDERING
 
 RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
+WARM_START_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
+                      "ipopt.warm_start_bound_push": 1e-6,
+                      "ipopt.warm_start_mult_bound_push": 1e-6}
+"""IPOPT's options of a solve started from another solution's primal-dual point."""
 
 
 @dataclass(frozen=True)
@@ -59,6 +63,14 @@ class PolishSettings:
         swing_clearance: least height of a foot above the terrain under it at mid-swing, m.
         rk4_substeps: RK4 steps per interval of the plan's grid in the first solve (torques
             and forces held over the interval, as the full-robot verifier re-integrates it).
+        coarse_rk4_substeps: RK4 substeps of a first, coarser solve (0: none) whose solution
+            starts the solve with ``rk4_substeps`` (primal point, and with
+            ``warm_start_duals`` its multipliers). Its iterations cost about half as much
+            (two substeps against four); docs/polish.md has the measurements.
+        warm_start_duals: a solve started from another solution (the coarse one, or a
+            re-solve with more substeps) starts from its multipliers too
+            (:meth:`PolishProblem.warm_start_from`), IPOPT warm; otherwise from its primal
+            point alone.
         integration_tolerance_position, integration_tolerance_velocity: the largest
             integration error of a polished plan, positions (m, rad) and velocities (m/s,
             rad/s), estimated by re-integrating each interval with twice the substeps; a
@@ -129,6 +141,8 @@ class PolishSettings:
 
     swing_clearance: float = 0.05
     rk4_substeps: int = 4
+    coarse_rk4_substeps: int = 0
+    warm_start_duals: bool = False
     integration_tolerance_position: float = 7.5e-4
     integration_tolerance_velocity: float = 1.5e-2
     max_rk4_substeps: int = 8
@@ -240,6 +254,10 @@ class Solution:
     torque: np.ndarray
     force: np.ndarray
     stats: dict
+    substeps: int = 0
+    """The RK4 substeps of the problem it solves."""
+    multipliers: tuple[np.ndarray, np.ndarray] | None = None
+    """The NLP's multipliers (of the rows g, of the variables' bounds), to warm-start from."""
 
 
 FOOT_ROWS = 6
@@ -397,6 +415,7 @@ class PolishProblem:
             np.zeros((0, n * m)), layout.step_rows(steps),
             rk4_step_derivatives(symbolic, dt / m, accel_weight, inverse_dynamics_derivatives(
                 symbolic, settings.compiler, settings.compiled_cache or None)))
+        self._step, self._accel_weight = step, accel_weight
         node_parameters, input_parameters = self._parameters(terrain)
         node = Block(node_function(symbolic, settings, terrain), layout.state(m * nodes),
                      node_parameters, layout.node_rows(nodes))
@@ -411,6 +430,7 @@ class PolishProblem:
                          np.zeros((0, len(inside))), layout.substep_gap_rows(inside))
         if len(inside):
             blocks.append(substeps)
+        self._node, self._substeps = node, substeps
         self.structured = StructuredNLP(blocks, layout.n_w)
         node_lower, node_upper, input_lower, input_upper = self._row_bounds()
         substep_lower, substep_upper = self._substep_bounds(inside)
@@ -527,6 +547,82 @@ class PolishProblem:
         return self.pack(states, solution.torque, solution.force,
                          integration.accelerations.reshape(n * m, 72))
 
+    def warm_start_from(self, solution: Solution, dynamics) -> tuple[np.ndarray, tuple]:
+        """(start, multipliers) from another problem's solution (other substeps, same plan):
+        the start of :meth:`guess_from` and the solution's multipliers carried over. The
+        rows of the nodes, the inputs and the goal, and the defect that closes each interval
+        at its next node, are the same rows in both problems, as are the inputs' bounds;
+        the feet's gaps are moved to the nearest state in time, those of a swing's middle
+        to this problem's middle of that swing; the states' bounds are interpolated in time;
+        the multipliers of the RK4 rows inside an interval are those that make the
+        Lagrangian stationary in its stage accelerations and inner states
+        (:meth:`_inner_multipliers`)."""
+        source = StageLayout(self.n, solution.substeps, self.layout.goal_rows,
+                             self.layout.friction_rows)
+        target, n, m = self.layout, self.n, self.substeps
+        rows_source, bounds_source = solution.multipliers
+        rows, bounds = np.zeros(self.structured.n_g), np.zeros(target.n_w)
+        nodes, intervals = np.arange(1, n + 1), np.arange(n)
+        for table in ("node_rows", "input_rows"):
+            index = nodes if table == "node_rows" else intervals
+            rows[getattr(target, table)(index)] = rows_source[getattr(source, table)(index)]
+        rows[target.goal_row_indices()] = rows_source[source.goal_row_indices()]
+        gap_rows_source, gap_rows = _gap_rows(source), _gap_rows(target)
+        gaps = moved_gap_multipliers(self.schedule, np.where(
+            gap_rows_source >= 0, rows_source[gap_rows_source], 0.0), solution.substeps, m)
+        rows[gap_rows[:, 1:]] = gaps[:, 1:]
+        states_source, states = np.arange(n * source.m + 1), np.arange(n * m + 1)
+        bounds[target.state(states)] = np.array([
+            np.interp(states / m, states_source / source.m, row)
+            for row in bounds_source[source.state(states_source)]])
+        for variables in ("torque", "force"):
+            bounds[getattr(target, variables)(intervals)] = bounds_source[
+                getattr(source, variables)(intervals)]
+        start = self.guess_from(solution, dynamics)
+        closing = rows_source[source.step_rows(source.m * intervals + source.m - 1)[:36]]
+        rows[target.step_rows(np.arange(n * m))] = self._inner_multipliers(
+            start, closing, gaps, bounds[target.state(states)])
+        return start, (rows, bounds)
+
+    def _inner_multipliers(self, w: np.ndarray, closing: np.ndarray, gaps: np.ndarray,
+                           state_bounds: np.ndarray) -> np.ndarray:
+        """(108, N m) multipliers of every RK4 substep's rows (defect, equations of motion)
+        at `w`, backward through each interval from the multipliers of its closing defect
+        (36, N): a substep's equations of motion take those that make the Lagrangian
+        stationary in its stage accelerations (their 72 × 72 block is block triangular with
+        the mass matrices on its diagonal), the defect before it those that make it
+        stationary in the state between them, with the multipliers of its feet's gaps
+        (4, N m + 1) and of its bounds (36, N m + 1)."""
+        step, n, m = self._step, self.n, self.substeps
+        v, p = ca.SX.sym("v", 168), ca.SX.sym("p", 0)
+        jacobian, _ = step.derivatives(v, p, ca.SX.sym("sigma"), ca.SX.sym("lam", 108))
+        values = w[step.variables]  # (168, N m)
+        jacobians = np.asarray(ca.densify(ca.Function("step_jacobian", [v], [jacobian]).map(
+            n * m)(values))).reshape(108, n * m, 168)
+        cost_gradient = 2 * self._accel_weight ** 2 * values[96:]
+        states = np.arange(n * m + 1)
+        inside = states[states % m != 0]
+        inner = np.zeros((36, n * m + 1))  # the gaps' and bounds' gradient at inner states
+        if len(inside):
+            gap = self._substeps.function
+            symbol = ca.MX if gap.is_a("MXFunction") else ca.SX
+            x, q = symbol.sym("x", 36), symbol.sym("p", 0)
+            gap_jacobian = ca.Function("gap_jacobian", [x], [ca.jacobian(gap(x, q)[0], x)])
+            jac = np.asarray(ca.densify(gap_jacobian.map(len(inside))(
+                w[self.layout.state(inside)]))).reshape(4, len(inside), 36)
+            inner[:, inside] = np.einsum("rjc,rj->cj", jac, gaps[:, inside]) + \
+                state_bounds[:, inside]
+        multipliers = np.zeros((108, n * m))
+        for k in range(n):
+            defect = closing[:, k]
+            for j in range(k * m + m - 1, k * m - 1, -1):
+                jac = jacobians[:, j]
+                motion = np.linalg.solve(jac[36:, 96:].T,
+                                         -jac[:36, 96:].T @ defect - cost_gradient[:, j])
+                multipliers[:, j] = np.concatenate([defect, motion])
+                defect = -jac[:, :36].T @ multipliers[:, j] - inner[:, j]
+        return multipliers
+
     def pack(self, states: np.ndarray, torque: np.ndarray, force: np.ndarray,
              accelerations: np.ndarray) -> np.ndarray:
         """The NLP's variables of the states after every substep (N m + 1, 36), the
@@ -548,20 +644,25 @@ class PolishProblem:
         return (x[:, :18], x[:, 18:], w[layout.torque(np.arange(n))].T,
                 w[layout.force(np.arange(n))].T.reshape(n, 4, 3))
 
-    def solve(self, options: dict | None = None, initial: np.ndarray | None = None) -> Solution:
+    def solve(self, options: dict | None = None, initial: np.ndarray | None = None,
+              multipliers: tuple[np.ndarray, np.ndarray] | None = None) -> Solution:
         """Solve with ``settings.solver`` (see docs/polish.md for the choice); `options` are
         nlpsol options that replace the defaults, `initial` the start (default: the seed's,
-        :meth:`initial_guess`)."""
+        :meth:`initial_guess`), `multipliers` its multipliers (of g, of the bounds; IPOPT then
+        starts warm from the primal-dual point, :meth:`warm_start_from`)."""
         import time
 
         s = self.settings
         start = time.perf_counter()
-        opts = self._solver_options() | (options or {})
+        warm = multipliers is not None and s.solver == "ipopt"
+        opts = self._solver_options() | (WARM_START_OPTIONS if warm else {}) | (options or {})
         opts.update(self.structured.derivative_functions(s.solver))
         nlp = ca.nlpsol("polish", s.solver, self.nlp, opts)
         built = time.perf_counter() - start
         start_point = self.initial_guess() if initial is None else initial
-        result = nlp(x0=start_point, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
+        duals = {"lam_g0": multipliers[0], "lam_x0": multipliers[1]} if warm else {}
+        result = nlp(x0=start_point, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg,
+                     **duals)
         stats = nlp.stats()
         w = np.asarray(result["x"]).ravel()
         g = np.asarray(result["g"]).ravel()
@@ -574,7 +675,8 @@ class PolishProblem:
             "success": bool(stats.get("success")), "iterations": int(stats.get("iter_count", -1)),
             "cost": float(result["f"]), "constraint_violation": violation,
             "build_time": built, "solve_time": time.perf_counter() - start - built,
-            "function_cpu_time": evaluations})
+            "function_cpu_time": evaluations}, self.substeps,
+            (np.asarray(result["lam_g"]).ravel(), np.asarray(result["lam_x"]).ravel()))
 
     def _solver_options(self) -> dict:
         s = self.settings
@@ -609,6 +711,40 @@ class PolishProblem:
                     "convexify_strategy": "regularize"}
         raise ValueError(f"unknown polishing solver {s.solver!r}: use 'ipopt', 'fatrop' or "
                          "'sqpmethod'")
+
+
+def moved_gap_multipliers(schedule: Schedule, gaps: np.ndarray, source_substeps: int,
+                          substeps: int) -> np.ndarray:
+    """(4, N m + 1) multipliers of the feet's gap rows at every state of a problem with
+    `substeps` from those of one with `source_substeps` (4, N m' + 1; zero where a state has
+    no gap row): each at the nearest state in time, except those of a swing's middle (its
+    clearance rows, :meth:`Schedule.mid_swing_states`), whose sum is shared by the middle
+    states of that swing in the new problem."""
+    n = len(schedule.stance)
+    moved = np.zeros((4, n * substeps + 1))
+    in_middle = np.zeros(gaps.shape, bool)
+    for first, end, foot in schedule.swings:
+        before, after = ([state for state, f in schedule.mid_swing_states(m)
+                          if f == foot and first * m <= state <= end * m]
+                         for m in (source_substeps, substeps))
+        in_middle[foot, before] = True
+        moved[foot, after] += gaps[foot, before].sum() / len(after)
+    for foot, state in zip(*np.nonzero(~in_middle & (gaps != 0))):
+        moved[foot, int(round(state * substeps / source_substeps))] += gaps[foot, state]
+    return moved
+
+
+def _gap_rows(layout: StageLayout) -> np.ndarray:
+    """(4, N m + 1) the rows of the feet's gaps above the terrain at every state (node rows
+    and the inner states' rows; −1 at the start, which has none)."""
+    n, m = layout.n, layout.m
+    rows = np.full((4, n * m + 1), -1)
+    rows[:, m::m] = layout.node_rows(np.arange(1, n + 1))[::FOOT_ROWS]
+    states = np.arange(n * m + 1)
+    inside = states[states % m != 0]
+    if len(inside):
+        rows[:, inside] = layout.substep_gap_rows(inside)
+    return rows
 
 
 def rk4_step_function(symbolic: SymbolicRobot, h: float) -> ca.Function:
