@@ -143,9 +143,8 @@ def polished_standing():
 def test_polished_standing_plan_is_verified(polished_standing):
     plan = polished_standing
     assert plan.polished and plan.stages[-1]["success"], plan.stages[-1]
-    # at rest, four RK4 substeps are well within the integration tolerance: the coarse solve
-    # (two substeps) and the one it starts, no re-solve
-    assert [entry["rk4_substeps"] for entry in plan.stages[-1]["solves"]] == [2, 4]
+    # at rest, four RK4 substeps are well within the integration tolerance: one solve
+    assert [entry["rk4_substeps"] for entry in plan.stages[-1]["solves"]] == [4]
     report = verify(plan)
     assert report.passed, report.summary_line()
     names = {check.name for check in report.checks}

@@ -87,8 +87,8 @@ def test_substeps_follow_rk4s_fourth_order(error, substeps, expected):
 
 
 def test_a_plan_above_the_integration_tolerance_is_polished_again_with_more_substeps():
-    """A standing plan with a velocity tolerance no RK4 meets: solved coarse (two substeps),
-    then with four, then from that solution with the most substeps allowed, and verified."""
+    """A standing plan with a velocity tolerance no RK4 meets: solved with four substeps,
+    then from that solution with the most substeps allowed, and verified."""
     from ciplan.polish import PolishSettings, polish_plan
     from ciplan.testing import standing_plan
     from ciplan.verify import verify
@@ -96,7 +96,7 @@ def test_a_plan_above_the_integration_tolerance_is_polished_again_with_more_subs
     settings = PolishSettings(integration_tolerance_velocity=1e-15, max_rk4_substeps=5)
     polished = polish_plan(standing_plan("anymal_c", horizon=0.4, dt=0.04), settings)
     stage = polished.stages[-1]
-    assert [entry["rk4_substeps"] for entry in stage["solves"]] == [2, 4, 5]
+    assert [entry["rk4_substeps"] for entry in stage["solves"]] == [4, 5]
     assert stage["rk4_substeps"] == 5 and stage["success"]
     assert stage["iterations"] == sum(entry["iterations"] for entry in stage["solves"])
     report = verify(polished)

@@ -141,8 +141,8 @@ class PolishSettings:
 
     swing_clearance: float = 0.05
     rk4_substeps: int = 4
-    coarse_rk4_substeps: int = 2
-    warm_start_duals: bool = True
+    coarse_rk4_substeps: int = 0
+    warm_start_duals: bool = False
     integration_tolerance_position: float = 7.5e-4
     integration_tolerance_velocity: float = 1.5e-2
     max_rk4_substeps: int = 8
