@@ -45,7 +45,7 @@ def test_warm_start_of_the_same_problem_is_its_solution(standing):
     same = problem(2, PolishSettings())
     start, (rows, bounds) = same.warm_start_from(solution, dynamics)
     rows_solver, bounds_solver = solution.multipliers
-    q, qd, torque, force = same.unpack(start)
+    q, _, torque, _ = same.unpack(start)
     np.testing.assert_allclose(q, solution.q, atol=1e-12)
     np.testing.assert_allclose(torque, solution.torque, atol=1e-12)
     scale = np.abs(rows_solver).max()

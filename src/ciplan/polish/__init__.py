@@ -18,9 +18,6 @@ import numpy as np
 from ciplan.errors import InputError
 from ciplan.polish.problem import PolishProblem, PolishSettings, Schedule
 
-COARSE_SOLVE_OPTIONS: dict = {}
-"""IPOPT's options of the coarse solve (``coarse_rk4_substeps``) beyond the polish's."""
-
 STANCE_THRESHOLD = 0.5
 """A foot is in stance on an interval when the plan's contact mode exceeds this."""
 
@@ -93,8 +90,9 @@ def polishing_problems(plan, settings: PolishSettings):
 
 
 def solve_to_integration_tolerance(problem, symbolic, dt: float, settings: PolishSettings):
-    """(solution, its substeps, solves): the polish solved with ``settings.rk4_substeps``,
-    then again, from the solution, with more substeps while its integration error exceeds
+    """(solution, its substeps, solves): the polish solved with ``settings.rk4_substeps``
+    (with ``settings.coarse_rk4_substeps``, started from the solution of that coarser
+    problem when it succeeds), then again, from the solution, with more substeps while its integration error exceeds
     the settings' tolerance (:mod:`ciplan.polish.accuracy`). ``problem(substeps, settings)``
     builds the problem. A re-solve that does not succeed leaves the solution before it. Each
     solve's entry: substeps, status, iterations and the largest integration error
@@ -107,8 +105,8 @@ def solve_to_integration_tolerance(problem, symbolic, dt: float, settings: Polis
                           settings.integration_tolerance_velocity])
     substeps, solves, best = settings.rk4_substeps, [], None
 
-    def solved(current, start, options=None):
-        solution = current.solve(options, **start)
+    def solved(current, start):
+        solution = current.solve(**start)
         error = integration_error(dynamics, solution.q, solution.qd, solution.torque,
                                   solution.force, dt, current.substeps).max(axis=0)
         solves.append({"rk4_substeps": current.substeps,
@@ -127,8 +125,7 @@ def solve_to_integration_tolerance(problem, symbolic, dt: float, settings: Polis
 
     current, start = problem(substeps, settings), {}
     if 0 < settings.coarse_rk4_substeps < substeps:
-        coarse, _ = solved(problem(settings.coarse_rk4_substeps, settings), {},
-                           COARSE_SOLVE_OPTIONS)
+        coarse, _ = solved(problem(settings.coarse_rk4_substeps, settings), {})
         if coarse.stats["success"]:
             start = warm(current, coarse)
     while True:

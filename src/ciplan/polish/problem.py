@@ -430,7 +430,7 @@ class PolishProblem:
                          np.zeros((0, len(inside))), layout.substep_gap_rows(inside))
         if len(inside):
             blocks.append(substeps)
-        self._node, self._substeps = node, substeps
+        self._substeps = substeps
         self.structured = StructuredNLP(blocks, layout.n_w)
         node_lower, node_upper, input_lower, input_upper = self._row_bounds()
         substep_lower, substep_upper = self._substep_bounds(inside)
@@ -730,7 +730,7 @@ def moved_gap_multipliers(schedule: Schedule, gaps: np.ndarray, source_substeps:
         in_middle[foot, before] = True
         moved[foot, after] += gaps[foot, before].sum() / len(after)
     for foot, state in zip(*np.nonzero(~in_middle & (gaps != 0))):
-        moved[foot, int(round(state * substeps / source_substeps))] += gaps[foot, state]
+        moved[foot, int(np.rint(state * substeps / source_substeps))] += gaps[foot, state]
     return moved
 
 
