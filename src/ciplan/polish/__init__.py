@@ -16,6 +16,7 @@ from dataclasses import replace
 import numpy as np
 
 from ciplan.errors import InputError
+from ciplan.polish.edges import EdgeGuard
 from ciplan.polish.problem import PolishProblem, PolishSettings, Schedule
 
 STANCE_THRESHOLD = 0.5
@@ -60,19 +61,20 @@ def polish_plan(plan, settings: PolishSettings | None = None):
     schedule = Schedule.from_plan(stance, plan.foot_position)
     seed = seed_from_plan(plan, models, symbolic, schedule, settings.swing_clearance)
     terrain = terrain_from_description(plan.terrain)
-    def problem(substeps: int, settings: PolishSettings) -> PolishProblem:
+    def problem(substeps: int, settings: PolishSettings, edge_cuts=None) -> PolishProblem:
         return PolishProblem(symbolic, seed, schedule, float(plan.dt[0]),
                              float(plan.robot["mu"]), terrain, plan.goal or {},
-                             replace(settings, rk4_substeps=substeps))
+                             replace(settings, rk4_substeps=substeps), edge_cuts)
 
+    edges = None if terrain.is_level else EdgeGuard(terrain, symbolic, stance)
     solution, substeps, solves = solve_to_integration_tolerance(
-        problem, symbolic, float(plan.dt[0]), settings)
+        problem, symbolic, float(plan.dt[0]), settings, edges)
     if not solution.stats["success"] and settings.stance_force_fraction > 0:
         # the loaded stance feet can be out of reach within the torque limits (measured on
         # c_backward_1m_3s, docs/polish.md): polished without that bound instead
         settings = replace(settings, stance_force_fraction=0.0)
         solution, substeps, more = solve_to_integration_tolerance(
-            problem, symbolic, float(plan.dt[0]), settings)
+            problem, symbolic, float(plan.dt[0]), settings, edges)
         solves += more
     stats = solution.stats | {
         "stage": "polish", "wall_time": time.perf_counter() - start,
@@ -81,28 +83,43 @@ def polish_plan(plan, settings: PolishSettings | None = None):
     return polished_plan(plan, symbolic, solution, stance, stats)
 
 
-def solve_to_integration_tolerance(problem, symbolic, dt: float, settings: PolishSettings):
+def solve_to_integration_tolerance(problem, symbolic, dt: float, settings: PolishSettings,
+                                   edges=None):
     """(solution, its substeps, solves): the polish solved with ``settings.rk4_substeps``,
     then again, from the solution, with more substeps while its integration error exceeds
-    the settings' tolerance (:mod:`ciplan.polish.accuracy`). ``problem(substeps, settings)``
-    builds the problem. A re-solve that does not succeed leaves the solution before it. Each
-    solve's entry: substeps, status, iterations and the largest integration error
-    (positions m or rad, velocities m/s or rad/s).
+    the settings' tolerance (:mod:`ciplan.polish.accuracy`). With ``edges``
+    (:class:`ciplan.polish.edges.EdgeGuard`, on terrain that is not level), a solution whose
+    swing feet's chords between its states dip through an edge is first solved again with
+    the same substeps and those crossings cut (at most ``MAX_CUT_ROUNDS`` times; the cuts
+    stay for the solves after). ``problem(substeps, settings, edge_cuts)`` builds the
+    problem. A re-solve that does not succeed leaves the solution before it. Each solve's
+    entry: substeps, status, iterations, cuts and the largest integration error (positions
+    m or rad, velocities m/s or rad/s).
     """
-    from ciplan.polish.accuracy import ForwardDynamics, integration_error, substeps_for
+    from ciplan.polish.accuracy import (ForwardDynamics, integration_error, substep_states,
+                                        substeps_for)
+    from ciplan.polish.edges import MAX_CUT_ROUNDS
 
     dynamics = ForwardDynamics(symbolic)
     tolerance = np.array([settings.integration_tolerance_position,
                           settings.integration_tolerance_velocity])
     substeps, solves, best = settings.rk4_substeps, [], None
+    held, cut_rounds = [], 0
     while True:
-        current = problem(substeps, settings)
+        cuts = {}
+        if held:  # at the chords of the path this solve starts from
+            start = best[0]
+            states, _ = substep_states(dynamics, start.q, start.qd, start.torque, start.force,
+                                       dt, substeps)
+            cuts = edges.slots(states, held, substeps)
+        current = problem(substeps, settings, cuts)
         solution = current.solve(initial=None if best is None else
                                  current.guess_from(best[0], dynamics))
         error = integration_error(dynamics, solution.q, solution.qd, solution.torque,
                                   solution.force, dt, substeps).max(axis=0)
         solves.append({"rk4_substeps": substeps,
                        "stance_force_fraction": settings.stance_force_fraction,
+                       "edge_cuts": len(cuts),
                        "return_status": solution.stats["return_status"],
                        "iterations": solution.stats["iterations"],
                        "build_time": solution.stats["build_time"],
@@ -110,6 +127,12 @@ def solve_to_integration_tolerance(problem, symbolic, dt: float, settings: Polis
         if not solution.stats["success"]:
             return (*(best or (solution, substeps)), solves)
         best = solution, substeps
+        dips = [] if edges is None else [crossing for crossing in
+                                         edges.dips(solution.states, substeps)
+                                         if crossing not in held]
+        if dips and cut_rounds < MAX_CUT_ROUNDS:
+            held, cut_rounds = held + dips, cut_rounds + 1
+            continue
         if np.all(error <= tolerance) or substeps >= settings.max_rk4_substeps:
             return (*best, solves)
         substeps = min(substeps_for(error, tolerance, substeps), settings.max_rk4_substeps)

@@ -81,6 +81,20 @@ def integrate(dynamics: ForwardDynamics, nodes: np.ndarray, torque: np.ndarray,
     return Integration(np.stack(states, axis=1), np.stack(accelerations, axis=1))
 
 
+def substep_states(dynamics: ForwardDynamics, q: np.ndarray, qd: np.ndarray,
+                   torque: np.ndarray, force: np.ndarray, dt: float,
+                   substeps: int) -> tuple[np.ndarray, np.ndarray]:
+    """(states (N m + 1, 36), stage accelerations (N m, 72)) of RK4 with `substeps` steps
+    from each node of a solution (q, q̇ (N+1, 18), torques (N, 12), forces (N, 4, 3)); its
+    nodes are the solution's (RK4 ends near, not on, them)."""
+    n = len(torque)
+    nodes = np.concatenate([q, qd], axis=1)
+    integration = integrate(dynamics, nodes[:-1], torque, force.reshape(n, 12), dt, substeps)
+    states = np.concatenate([integration.states[:, :-1].reshape(n * substeps, 36), nodes[-1:]])
+    states[::substeps] = nodes
+    return states, integration.accelerations.reshape(n * substeps, 72)
+
+
 def integration_error(dynamics: ForwardDynamics, q: np.ndarray, qd: np.ndarray,
                       torque: np.ndarray, force: np.ndarray, dt: float,
                       substeps: int) -> np.ndarray:

@@ -57,6 +57,9 @@ class PolishSettings:
 
     Attributes:
         swing_clearance: least height of a foot above the terrain under it at mid-swing, m.
+        swing_sphere_margin: off level ground, how much wider sideways than the foot's
+            sphere the polish keeps a swing foot's sphere out of the terrain at every state,
+            m (:func:`ciplan.polish.edges.sphere_clearance_function` says why).
         rk4_substeps: RK4 steps per interval of the plan's grid in the first solve (torques
             and forces held over the interval, as the full-robot verifier re-integrates it).
         integration_tolerance_position, integration_tolerance_velocity: the largest
@@ -128,6 +131,7 @@ class PolishSettings:
     """
 
     swing_clearance: float = 0.05
+    swing_sphere_margin: float = 0.01
     rk4_substeps: int = 4
     integration_tolerance_position: float = 7.5e-4
     integration_tolerance_velocity: float = 1.5e-2
@@ -240,6 +244,8 @@ class Solution:
     torque: np.ndarray
     force: np.ndarray
     stats: dict
+    states: np.ndarray | None = None
+    """(N m + 1, 36) the states after every substep (node k is state k m)."""
 
 
 FOOT_ROWS = 6
@@ -248,8 +254,8 @@ offset from the foothold (2)."""
 NODE_PARAMETERS = 70
 """Parameters of a node: footholds (12), contact frames (36), CoM, Euler and joint
 references (18), its stance (4, 0/1)."""
-INPUT_PARAMETERS = 48
-"""Parameters of an interval's inputs: contact frames (36), reference forces (12)."""
+INPUT_PARAMETERS = 12
+"""Parameters of an interval's inputs: the SRB plan's forces (12)."""
 NODE_ROWS, STEP_ROWS = 4 * FOOT_ROWS, 36 + 72
 SUBSTEP_ROWS = 4
 """Rows of a state after an RK4 substep inside an interval: each foot's gap above the terrain."""
@@ -377,7 +383,10 @@ class PolishProblem:
     """
 
     def __init__(self, symbolic: SymbolicRobot, seed: Seed, schedule: Schedule, dt: float,
-                 mu: float, terrain, goal: dict, settings: PolishSettings):
+                 mu: float, terrain, goal: dict, settings: PolishSettings,
+                 edge_cuts: dict[tuple[int, int], np.ndarray] | None = None):
+        """``edge_cuts``: {(foot, state): cut slot} of the swing feet's chords held above an
+        edge (:mod:`ciplan.polish.edges`; their rows follow the layout's)."""
         self.sym, self.seed, self.schedule, self.settings = symbolic, seed, schedule, settings
         robot = symbolic.robot
         n = len(schedule.stance)
@@ -400,8 +409,11 @@ class PolishProblem:
         node_parameters, input_parameters = self._parameters(terrain)
         node = Block(node_function(symbolic, settings, terrain), layout.state(m * nodes),
                      node_parameters, layout.node_rows(nodes))
-        inputs = Block(input_function(symbolic, settings, mu),
-                       np.concatenate([layout.torque(intervals), layout.force(intervals)]),
+        # interval k's forces are judged in the contact frame at node k+1's feet (where the
+        # verifier pairs them), so the block sees that node's configuration
+        inputs = Block(input_function(symbolic, settings, mu, terrain),
+                       np.concatenate([layout.torque(intervals), layout.force(intervals),
+                                       layout.state(m * (intervals + 1))[:18]]),
                        input_parameters, layout.input_rows(intervals))
         final = Block(goal_rows, layout.state([n * m]), np.zeros((0, 1)),
                       layout.goal_row_indices())
@@ -411,7 +423,9 @@ class PolishProblem:
                          np.zeros((0, len(inside))), layout.substep_gap_rows(inside))
         if len(inside):
             blocks.append(substeps)
-        self.structured = StructuredNLP(blocks, layout.n_w)
+        terrain_blocks = self._terrain_blocks(terrain, edge_cuts or {},
+                                              int(layout.stage_rows().sum()))
+        self.structured = StructuredNLP(blocks + terrain_blocks, layout.n_w)
         node_lower, node_upper, input_lower, input_upper = self._row_bounds()
         substep_lower, substep_upper = self._substep_bounds(inside)
         self.lbg, self.ubg = np.zeros(self.structured.n_g), np.zeros(self.structured.n_g)
@@ -420,9 +434,38 @@ class PolishProblem:
                                     (substeps, substep_lower, substep_upper),
                                     (final, goal_lower[:, None], goal_upper[:, None])):
             self.lbg[block.rows], self.ubg[block.rows] = lower, upper
+        for block in terrain_blocks:  # rows ≥ 0
+            self.ubg[block.rows] = np.inf
         self.w = self.structured.w
         self.nlp = {"x": self.w, "f": self.structured.f, "g": self.structured.g}
         self.lbw, self.ubw = self._bounds(robot)
+
+    def _terrain_blocks(self, terrain, edge_cuts: dict, first_row: int) -> list[Block]:
+        """Rows off level ground, after the layout's (each ≥ 0): every swing foot's sphere
+        above the terrain at every state, and the edge cuts of held chords
+        (:mod:`ciplan.polish.edges`)."""
+        from ciplan.polish.edges import (CUT_ROWS, cut_parameters, edge_cut_function,
+                                         sphere_clearance_function, swing_sphere_instances)
+
+        if terrain.is_level:
+            return []
+        layout, blocks = self.layout, []
+        states, feet = swing_sphere_instances(self.schedule.stance, self.schedule.node_stance,
+                                              self.substeps)
+        sphere = sphere_clearance_function(self.sym, terrain, self.settings.swing_sphere_margin)
+        if len(states):
+            count = sphere.size1_out(0)
+            blocks.append(Block(sphere, layout.state(states)[:18], np.eye(4)[feet].T,
+                                first_row + np.arange(count * len(states)).reshape(-1, count).T))
+            first_row += count * len(states)
+        if edge_cuts:
+            states = np.array([state for _, state in edge_cuts], dtype=int)
+            blocks.append(Block(
+                edge_cut_function(self.sym),
+                np.concatenate([layout.state(states)[:18], layout.state(states + 1)[:18]]),
+                cut_parameters(edge_cuts),
+                first_row + np.arange(CUT_ROWS * len(states)).reshape(-1, CUT_ROWS).T))
+        return blocks
 
     def _parameters(self, terrain) -> tuple[np.ndarray, np.ndarray]:
         """(NODE_PARAMETERS, N) of nodes 1..N and (INPUT_PARAMETERS, N) of the intervals."""
@@ -431,12 +474,9 @@ class PolishProblem:
         frames = np.tile(np.eye(3), (n, 4, 1, 1))
         for k, i in zip(*np.nonzero(schedule.node_stance[1:])):
             frames[k, i] = terrain_frame(terrain, holds[k, i, 0], holds[k, i, 1])
-        # interval k's forces in node k+1's frame (a stance interval's end node is on its
-        # foothold; a swing interval's forces are zero)
         node = np.concatenate([holds.reshape(n, 12), frames.reshape(n, 36), seed.com[1:],
                                seed.euler[1:], seed.q[1:, 6:], schedule.node_stance[1:]], axis=1)
-        inputs = np.concatenate([frames.reshape(n, 36), seed.force.reshape(n, 12)], axis=1)
-        return node.T, inputs.T
+        return node.T, seed.force.reshape(n, 12).T
 
     def _row_bounds(self) -> tuple[np.ndarray, ...]:
         """(rows, N) lower and upper bounds of nodes 1..N's rows and of the intervals' rows."""
@@ -516,16 +556,12 @@ class PolishProblem:
         """A start from another solution (of other substeps): its nodes and inputs, the
         substep states and stage accelerations of RK4 from each node with this problem's
         substeps (``dynamics``: :class:`ciplan.polish.accuracy.ForwardDynamics`)."""
-        from ciplan.polish.accuracy import integrate
+        from ciplan.polish.accuracy import substep_states
 
-        n, m = self.n, self.substeps
-        nodes = np.concatenate([solution.q, solution.qd], axis=1)
-        integration = integrate(dynamics, nodes[:-1], solution.torque,
-                                solution.force.reshape(n, 12), self.dt, m)
-        states = np.concatenate([integration.states[:, :-1].reshape(n * m, 36), nodes[-1:]])
-        states[::m] = nodes  # the nodes are the solution's (RK4 ends near, not on, them)
-        return self.pack(states, solution.torque, solution.force,
-                         integration.accelerations.reshape(n * m, 72))
+        states, accelerations = substep_states(dynamics, solution.q, solution.qd,
+                                               solution.torque, solution.force, self.dt,
+                                               self.substeps)
+        return self.pack(states, solution.torque, solution.force, accelerations)
 
     def pack(self, states: np.ndarray, torque: np.ndarray, force: np.ndarray,
              accelerations: np.ndarray) -> np.ndarray:
@@ -574,7 +610,8 @@ class PolishProblem:
             "success": bool(stats.get("success")), "iterations": int(stats.get("iter_count", -1)),
             "cost": float(result["f"]), "constraint_violation": violation,
             "build_time": built, "solve_time": time.perf_counter() - start - built,
-            "function_cpu_time": evaluations})
+            "function_cpu_time": evaluations},
+            w[self.layout.state(np.arange(self.n * self.substeps + 1))].T)
 
     def _solver_options(self) -> dict:
         s = self.settings
@@ -764,24 +801,32 @@ def substep_function(symbolic: SymbolicRobot, terrain) -> ca.Function:
     return ca.Function("substep_block", [x, p], [rows, symbol(0, 1)])
 
 
-def input_function(symbolic: SymbolicRobot, settings: PolishSettings, mu: float) -> ca.Function:
-    """Friction rows and cost residuals of interval k's inputs ``v = (τ_k, f_k)`` (24).
+def input_function(symbolic: SymbolicRobot, settings: PolishSettings, mu: float,
+                   terrain) -> ca.Function:
+    """Friction rows and cost residuals of interval k's inputs.
 
-    Parameters ``p`` (``INPUT_PARAMETERS``): the contact frames and the SRB plan's forces.
-    Rows, per foot (``friction_rows``): the ``friction_faces`` faces of the regular polygon
-    inscribed in the friction cone of ``friction_margin · mu``, each ``≥ 0``, and the normal
-    force.
+    Inputs ``v = (τ_k, f_k, q_{k+1})`` (42) and the SRB plan's forces ``p``
+    (``INPUT_PARAMETERS``). Rows, per foot (``friction_rows``): the ``friction_faces`` faces
+    of the regular polygon inscribed in the friction cone of ``friction_margin · mu``, each
+    ``≥ 0``, and the normal force, all in the terrain's contact frame at the foot of node
+    k+1 (the verifier's pairing of interval k's force with a foot). The frame is taken where
+    the foot is, not at its foothold: within the foothold tolerance of a step's edge the
+    frame turns (it is blended over ``FRAME_SMOOTHING`` at kinks), and a force inside the
+    foothold's cone was measured 0.035 N outside the foot's. On level ground the frame is
+    constant and the configuration drops out of the rows.
     """
     robot = symbolic.robot
-    v, p = ca.SX.sym("v", 24), ca.SX.sym("p", INPUT_PARAMETERS)
-    tau, force, frames, force_ref = v[:12], v[12:], p[:36], p[36:48]
+    symbol = ca.MX if terrain.needs_mx else ca.SX
+    v, p = symbol.sym("v", 42), symbol.sym("p", INPUT_PARAMETERS)
+    tau, force, q_next, force_ref = v[:12], v[12:24], v[24:], p
     forces = ca.reshape(force, 3, 4)
+    feet = symbolic.feet(q_next)
     rows = []
     faces = settings.friction_faces
     radius = settings.friction_margin * mu * np.cos(np.pi / faces)  # per f_N
     angles = 2 * np.pi * (np.arange(faces) + 0.5) / faces  # corners on t1 and t2
     for i in range(4):
-        frame = ca.reshape(frames[9 * i:9 * i + 9], 3, 3).T
+        frame = terrain.frame(feet[0, i], feet[1, i])  # rows t1, t2, n
         local = frame @ forces[:, i]
         rows += [radius * local[2] - np.cos(a) * local[0] - np.sin(a) * local[1]
                  for a in angles] + [local[2]]

@@ -71,54 +71,69 @@ def add_edge_cuts(builder: NLPBuilder, X: ca.MX) -> None:
                            labels=FOOT_NAMES)
 
 
+def segment_dips(terrain: Terrain, p0: np.ndarray, p1: np.ndarray) -> dict[int, tuple]:
+    """Kink-line crossings of straight segments p0 → p1 (K, 3) that pass below the terrain as
+    written: {segment: (axis, c, gap)} with the lowest crossing of each dipping segment
+    (axis 0: the line x = c, 1: y = c; gap < 0 in m)."""
+    dips = {}
+    for axis, lines in enumerate(terrain.kink_lines):
+        for c in lines:
+            d0, d1 = p0[:, axis] - c, p1[:, axis] - c
+            crossing = np.flatnonzero(d0 * d1 < 0)
+            if crossing.size == 0:
+                continue
+            s = d0[crossing] / (d0[crossing] - d1[crossing])
+            point = p0[crossing] + s[:, None] * (p1[crossing] - p0[crossing])
+            point[:, axis] = c
+            gaps = point[:, 2] - terrain.height(point[:, 0], point[:, 1])
+            for segment, gap in zip(crossing, gaps):
+                if gap < -DIP_TOLERANCE and gap < dips.get(int(segment), (0, 0, 0.0))[2]:
+                    dips[int(segment)] = (axis, float(c), float(gap))
+    return dips
+
+
 def edge_dips(terrain: Terrain, states: np.ndarray) -> dict[tuple[int, int], tuple]:
     """Kink-line crossings of the feet's segments that pass below the terrain as written.
 
     ``states`` (nx, N+1). Returns {(foot, step): (axis, c, gap)} with the lowest crossing of
-    each dipping segment (axis 0: the line x = c, 1: y = c; gap < 0 in m).
+    each dipping segment (:func:`segment_dips`).
     """
     dips = {}
     for i in range(N_FEET):
         position = LAYOUT.foot(i, LAYOUT.foot_position)
-        p0, p1 = states[position, :-1], states[position, 1:]
-        for axis, lines in enumerate(terrain.kink_lines):
-            for c in lines:
-                d0, d1 = p0[axis] - c, p1[axis] - c
-                crossing = np.flatnonzero(d0 * d1 < 0)
-                if crossing.size == 0:
-                    continue
-                s = d0[crossing] / (d0[crossing] - d1[crossing])
-                point = p0[:, crossing] + s * (p1[:, crossing] - p0[:, crossing])
-                point[axis] = c
-                gaps = point[2] - terrain.height(point[0], point[1])
-                for step, gap in zip(crossing, gaps):
-                    if gap < -DIP_TOLERANCE and gap < dips.get((i, int(step)), (0, 0, 0.0))[2]:
-                        dips[(i, int(step))] = (axis, float(c), float(gap))
+        path = states[position].T
+        dips.update({(i, step): dip for step, dip in
+                     segment_dips(terrain, path[:-1], path[1:]).items()})
     return dips
+
+
+def cut_slot(terrain: Terrain, start: np.ndarray, end: np.ndarray, axis: int,
+             c: float) -> np.ndarray:
+    """The cut slot (a_x, a_y, c, h_c, active) (5,) that holds the crossing of the line
+    (``axis``, c) inside the segment start → end (3,) and above the edge there: the line is
+    oriented so that the segment goes from its negative to its positive side."""
+    sign = 1.0 if end[axis] >= start[axis] else -1.0
+    span = max(abs(end[axis] - start[axis]), 1e-12)
+    s = min(max(abs(c - start[axis]) / span, 0.0), 1.0)
+    along = 1 - axis
+    middle = start[along] + s * (end[along] - start[along])
+    window = middle + np.linspace(-CROSSING_HEIGHT_WINDOW, CROSSING_HEIGHT_WINDOW, 9)
+    on_line = np.full_like(window, c)
+    xy = (on_line, window) if axis == 0 else (window, on_line)
+    normal = np.zeros(2)
+    normal[axis] = sign
+    edge_height = float(np.max(terrain.height(*xy)))
+    return np.array([*normal, sign * c, edge_height + CUT_MARGIN, 1.0])
 
 
 def cut_parameters(terrain: Terrain, states: np.ndarray,
                    cuts: dict[tuple[int, int], tuple[int, float]]) -> np.ndarray:
-    """The ``edge_cut`` parameter (5, 4N) for held crossings {(foot, step): (axis, c)}.
-
-    Each line is oriented so that the segment goes from its negative to its positive side,
-    as it crosses in ``states``.
-    """
+    """The ``edge_cut`` parameter (5, 4N) for held crossings {(foot, step): (axis, c)}
+    (:func:`cut_slot` of each)."""
     n_steps = states.shape[1] - 1
     values = np.zeros((5, N_FEET * n_steps))
     for (foot, step), (axis, c) in cuts.items():
         position = LAYOUT.foot(foot, LAYOUT.foot_position)
-        start, end = states[position, step], states[position, step + 1]
-        sign = 1.0 if end[axis] >= start[axis] else -1.0
-        span = max(abs(end[axis] - start[axis]), 1e-12)
-        s = min(max(abs(c - start[axis]) / span, 0.0), 1.0)
-        along = 1 - axis
-        middle = start[along] + s * (end[along] - start[along])
-        window = middle + np.linspace(-CROSSING_HEIGHT_WINDOW, CROSSING_HEIGHT_WINDOW, 9)
-        on_line = np.full_like(window, c)
-        xy = (on_line, window) if axis == 0 else (window, on_line)
-        normal = np.zeros(2)
-        normal[axis] = sign
-        edge_height = float(np.max(terrain.height(*xy)))
-        values[:, foot + N_FEET * step] = (*normal, sign * c, edge_height + CUT_MARGIN, 1.0)
+        values[:, foot + N_FEET * step] = cut_slot(terrain, states[position, step],
+                                                   states[position, step + 1], axis, c)
     return values

@@ -512,7 +512,9 @@ def verify(plan: Plan, tolerances: Tolerances | None = None) -> VerificationRepo
             checks.add(*check)
     loaded = _check_contact(checks, plan, robot, terrain, tol, info, srb_limits=srb)
     _check_states(checks, plan, robot, terrain, tol, srb_limits=srb)
-    _check_foot_paths(checks, plan, terrain, tol)
+    if srb:  # a polished plan's feet move between the nodes as its RK4 dynamics take them,
+        # not on straight lines: the full-robot checks judge that path (swing_path_penetration)
+        _check_foot_paths(checks, plan, terrain, tol)
     if srb:
         _check_joint_torques(checks, plan, robot, terrain, tol, info)
         _check_shank_clearance(checks, plan, robot, terrain, tol, info)

@@ -26,6 +26,11 @@ the CoM Jacobian. Checks (strict, each ``value ≤ tolerance``):
   swing foot (the contact point after every converged substep), its depth below the
   terrain under it, m (the plan's motion between nodes is that integration, not a straight
   line);
+* ``swing_foot_sphere_penetration``: the same path, the swing feet's collision spheres
+  (the URDF's, pinocchio's) against the terrain: the deepest point of a sphere's surface
+  below the terrain under it, m. The contact point is a sphere's lowest point, so on level
+  ground this equals the line above; beside a step's steep edge ramp the sphere meets the
+  ramp while its lowest point is still centimetres above it;
 * ``swing_clearance``, ``swing_clearance_between_nodes``: the foot at the middle of every
   swing in time (a node, or the middle of an interval on the re-integrated path) against
   the clearance the plan was polished for (reported as the shortfall, m).
@@ -251,6 +256,20 @@ def full_robot_checks(plan, terrain, tolerances: FullRobotTolerances | None = No
                 depth = -heights[s]
                 where = f"k={k}, foot {i}, {(s + 1) / len(path):.2f} of the way to k={k + 1}"
     checks.append(("swing_path_penetration", depth, tol.path_margin, "m", where))
+
+    from ciplan.verify.shank_clearance import sphere_points
+
+    depth, where = 0.0, "—"
+    for k, path in enumerate(paths):
+        for i in np.flatnonzero(~stance[k]):
+            surface = (path[:, i] + [0.0, 0.0, robot.radius[i]])[:, None] + sphere_points(
+                robot.radius[i])[None]  # (P, M, 3)
+            below = terrain.height(surface[..., 0], surface[..., 1]) - surface[..., 2]
+            s = int(np.argmax(below.max(axis=1)))
+            if below[s].max() > depth:
+                depth = float(below[s].max())
+                where = f"k={k}, foot {i}, {(s + 1) / len(path):.2f} of the way to k={k + 1}"
+    checks.append(("swing_foot_sphere_penetration", depth, tol.path_margin, "m", where))
 
     clearance = _polished_clearance(plan)
     at_nodes, inside = [], []  # (shortfall, where) of each swing's middle

@@ -45,17 +45,22 @@ def _disc(radius: float) -> np.ndarray:
     return np.vstack([np.zeros((1, 2))] + rings)
 
 
+def sphere_points(radius: float) -> np.ndarray:
+    """(M, 3) points of the surface of a sphere of ``radius`` about its centre, rings of
+    latitude at most ``SURFACE_SPACING`` apart, m."""
+    rings = []
+    for polar in _steps(0.0, np.pi):
+        ring = _circle(radius * np.sin(polar))
+        rings.append(np.column_stack([ring, np.full(len(ring), radius * np.cos(polar))]))
+    return np.vstack(rings)
+
+
 def surface_points(geometry) -> np.ndarray:
     """(M, 3) points of the surface of a coal solid in its own frame, m: a sphere, a box, a
     cylinder or capsule (axis z); InputError for another shape."""
     kind = type(geometry).__name__
     if kind == "Sphere":
-        r = float(geometry.radius)
-        rings = []
-        for polar in _steps(0.0, np.pi):
-            ring = _circle(r * np.sin(polar))
-            rings.append(np.column_stack([ring, np.full(len(ring), r * np.cos(polar))]))
-        return np.vstack(rings)
+        return sphere_points(float(geometry.radius))
     if kind in ("Cylinder", "Capsule"):
         r, half = float(geometry.radius), float(geometry.halfLength)
         ring = _circle(r)
