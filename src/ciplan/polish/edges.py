@@ -23,13 +23,14 @@ import numpy as np
 
 from ciplan.refinement.swing_paths import cut_slot, edge_cut_rows, segment_dips
 
-SPHERE_POLAR_ANGLES = np.radians([30.0, 55.0, 75.0, 90.0])
+SPHERE_POLAR_ANGLES = np.radians(np.arange(10.0, 91.0, 10.0))
 """Polar angles (from straight down) of the points of a swing foot's sphere kept above the
 terrain besides its lowest point (the contact point, whose gap the polish already bounds).
 Next to a face of slope s the sphere first meets it at the polar angle atan(s) (a box's 3 cm
 edge ramp: 73° for a 0.1 m step, 81° for 0.2 m), round a ridge at any angle below the
-face's; between two sampled angles Δ apart the sphere can reach into the terrain by at most
-r(1 − cos(Δ/2)), 0.7 mm on ANYmal C's 3 cm feet for the widest gap (30°)."""
+face's: the ridge pokes between two sampled points Δ apart by at most r(1 − cos(Δ/2)),
+0.1 mm on ANYmal C's 3 cm feet at 10°. Measured with 30°, 55°, 75°, 90°: a 0.1 m step's
+ridge 1.6 mm into a polished swing sphere between the 30° and 55° points."""
 SPHERE_AZIMUTHS = np.radians([0.0, 90.0, 180.0, 270.0])
 """Azimuths of those points: along ±x and ±y, the directions in which the primitives'
 edges and ramps rise (an elevation map's slopes may lie between them)."""
