@@ -136,3 +136,21 @@ def test_edge_cut_rows_on_the_polish_chord(anymal):
     assert rows[0] > 0 and rows[1] > 0 and rows[2] < 0  # crossing held, below the ridge
     end[2] += 0.05
     assert np.array(block(ca.vertcat(start, end), parameters)[0]).ravel()[2] > 0
+
+
+@pytest.mark.slow
+def test_step_plan_polished_is_verified_and_tracked():
+    """A fixed trot up the 0.1 m step (1 m in 2 s), polished: strict by the verifier (its
+    swing spheres above the step's edge among the checks) and tracked in MuJoCo on the
+    step."""
+    import ciplan
+    from ciplan.polish import polish_plan
+    from ciplan.sim import simulate
+
+    srb = ciplan.plan((1.0, 0.0, 0.0), horizon=2.0, gait="trot", terrain=STEP, progress=False)
+    polished = polish_plan(srb)
+    report = ciplan.verify(polished)
+    assert report.passed, report.summary_line()
+    assert "swing_foot_sphere_penetration" in {check.name for check in report.checks}
+    tracking = simulate(polished)
+    assert tracking.success, tracking.failed_checks

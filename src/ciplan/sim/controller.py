@@ -625,8 +625,9 @@ class PolishedPlanController(WholeBodyController):
     (``support_bias``; measured on c_diagonal_2s: 108 ms of saturation and not tracked
     before, 5 ms and tracked with it, docs/polish.md). With the CoM and orientation
     gains at zero this is pure feed-forward plus joint PD, with the polished plans' own joint
-    gains (``SimSettings.kp_stance_polished`` ...). No swing bump is added: the polished
-    plan's swing feet already clear the terrain.
+    gains (``SimSettings.kp_stance_polished`` ...). A leg planned in stance that is not down
+    yet (not a support leg) gets the plan's torque without its planned force's term. No
+    swing bump is added: the polished plan's swing feet already clear the terrain.
     """
 
     def __init__(self, plan, models: RobotModels, settings: SimSettings, mu: float):
@@ -690,6 +691,12 @@ class PolishedPlanController(WholeBodyController):
             for leg in np.flatnonzero(out["stance"]):
                 legs = slice(3 * leg, 3 * leg + 3)
                 tau[legs] = support[legs] - jac[leg][:, self.kin.leg_v[leg]].T @ out["forces"][leg]
+            # a leg planned in stance but not down yet: the plan's torque without the force
+            # the ground was to give it (in the air that force's torque swung a late hind
+            # leg 11 cm forward within 50 ms on the 0.1 m step: 111 ms of saturation)
+            for leg in np.flatnonzero(out["planned_stance"] & ~out["stance"]):
+                legs = slice(3 * leg, 3 * leg + 3)
+                tau[legs] = support[legs]
         out.update(tau_ff=tau, q_ref=joints, dq_ref=rates)
         return out
 
