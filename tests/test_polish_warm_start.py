@@ -20,7 +20,7 @@ from ciplan.testing import standing_plan
 def standing():
     """The standing plan's problem factory, its forward dynamics and its solution with two
     RK4 substeps."""
-    problem, symbolic = polishing_problems(standing_plan("anymal_c", horizon=0.4, dt=0.04),
+    problem, symbolic, _ = polishing_problems(standing_plan("anymal_c", horizon=0.4, dt=0.04),
                                            PolishSettings())
     solution = problem(2, PolishSettings()).solve()
     assert solution.stats["success"], solution.stats
