@@ -91,7 +91,6 @@ def main() -> None:
     feet_y = nominal[:, 1]
     feet = np.column_stack([nominal[:, 0], feet_y, [wall_height(y) for y in feet_y]])
     base = feet[:, 2].mean() + robot.nominal_base_height
-    com = np.array([0.0, 0.0, base])
     print(f"standing pose in the trough (feet under their nominal stance, y = ±{abs(feet_y[0]):.3f}"
           f" m, on the walls at z = {feet[0, 2]:+.3f} m): CoM at z = {base:.3f} m")
     stances = {"four feet": [0, 1, 2, 3], "a lateral pair": [2, 3], "a diagonal pair": [2, 1],

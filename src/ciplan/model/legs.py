@@ -50,6 +50,7 @@ from ciplan.model.rotations import rotation_matrix
 from ciplan.model.srb import LAYOUT
 from ciplan.terrain import Terrain
 
+
 def sphere_normal(terrain: Terrain, radius: float, x, y):
     """The unit normal (3,) along which a sphere of ``radius`` m touching ``terrain`` at (x, y)
     has its centre: that of the terrain smoothed by the radius (``Terrain.smoothed``), which
