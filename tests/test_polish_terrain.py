@@ -122,7 +122,7 @@ def test_a_chord_over_the_step_edge_is_found_and_held():
 def test_edge_cut_rows_on_the_polish_chord(anymal):
     """The polish's cut block is MR's cut on the chosen foot's chord between two
     configurations: positive when the chord passes over the edge, negative through it."""
-    from ciplan.polish.edges import cut_parameters, edge_cut_function
+    from ciplan.polish.edges import cut_block_parameters, edge_cut_function
 
     symbolic, q = anymal
     front = _feet(symbolic, q)[2]
@@ -131,7 +131,7 @@ def test_edge_cut_rows_on_the_polish_chord(anymal):
     end[0], end[2] = 0.645 - front[0], q[2] + 0.1005
     block = edge_cut_function(symbolic)
     slot = {(2, 0): np.array([1.0, 0.0, 0.63, 0.1, 1.0])}
-    parameters = cut_parameters(slot)[:, 0]
+    parameters = cut_block_parameters(slot)[:, 0]
     rows = np.array(block(ca.vertcat(start, end), parameters)[0]).ravel()
     assert rows[0] > 0 and rows[1] > 0 and rows[2] < 0  # crossing held, below the ridge
     end[2] += 0.05

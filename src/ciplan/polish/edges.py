@@ -87,7 +87,7 @@ def cut_slots(terrain, feet: np.ndarray, held: list[HeldCrossing], substeps: int
     return slots
 
 
-def cut_parameters(slots: dict[tuple[int, int], np.ndarray]) -> np.ndarray:
+def cut_block_parameters(slots: dict[tuple[int, int], np.ndarray]) -> np.ndarray:
     """(CUT_PARAMETERS, cuts) of the slots, in their dictionary's order."""
     columns = []
     for (foot, _), slot in slots.items():

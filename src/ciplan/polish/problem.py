@@ -464,7 +464,7 @@ class PolishProblem:
         """Rows off level ground, after the layout's (each ≥ 0): every swing foot's sphere
         above the terrain at every state, and the edge cuts of held chords
         (:mod:`ciplan.polish.edges`)."""
-        from ciplan.polish.edges import (CUT_ROWS, cut_parameters, edge_cut_function,
+        from ciplan.polish.edges import (CUT_ROWS, cut_block_parameters, edge_cut_function,
                                          sphere_clearance_function, swing_sphere_instances)
 
         if terrain.is_level:
@@ -483,7 +483,7 @@ class PolishProblem:
             blocks.append(Block(
                 edge_cut_function(self.sym),
                 np.concatenate([layout.state(states)[:18], layout.state(states + 1)[:18]]),
-                cut_parameters(edge_cuts),
+                cut_block_parameters(edge_cuts),
                 first_row + np.arange(CUT_ROWS * len(states)).reshape(-1, CUT_ROWS).T))
         return blocks
 
