@@ -1,6 +1,7 @@
 """Levers on the pipeline's IPOPT iterations, each against the defaults in the same run.
 
     python -m benchmarks.pipeline_levers [--goals X,Y,YAW,T ...] [--only NAME ...]
+                                         [--preliminary-only]
                                          [--out benchmarks/results/pipeline_levers.md]
 
 Each lever of ``LEVERS`` is a set of IPOPT overrides for the solves whose name matches a
@@ -17,6 +18,8 @@ verifier's verdict and where the plan came from (MD → MR itself, or an attempt
 policy), and the process CPU time of the solves (IPOPT and its function evaluations; not the
 builds, the verifier or the start). Iterations do not depend on the machine's load; CPU times
 little. The wall time of whole plans, builds included, is measured by ``benchmarks.speed``.
+With ``--preliminary-only`` each plan stops after the MD preliminary solve (a screen of
+levers on that solve alone: its iterations, CPU and objective; no verdict).
 """
 
 from __future__ import annotations
@@ -97,14 +100,31 @@ LEVERS: dict[str, tuple[dict[str, dict], list[str]]] = {
         {r"MD preliminary|MD main \(w_CP=1000\)|MD main \(w_CP=10000\)": LOOSER}, []),
     "MR's ε solves: constraint rows regularized (perturb_always_cd, 1e-6)": (
         {r"^MR \(ε=": MD_REGULARIZED}, []),
+    "MD preliminary: mu_superlinear_decrease_power 1.2": (
+        {"MD preliminary": {"mu_superlinear_decrease_power": 1.2}}, []),
+    "MD preliminary: mu_linear_decrease_factor 0.5": (
+        {"MD preliminary": {"mu_linear_decrease_factor": 0.5}}, []),
+    "MD preliminary: barrier_tol_factor 1": ({"MD preliminary": {"barrier_tol_factor": 1}}, []),
+    "MD preliminary: mu_strategy adaptive, probing oracle": (
+        {"MD preliminary": {"mu_strategy": "adaptive", "mu_oracle": "probing"}}, []),
+    "MD preliminary: alpha_for_y full": ({"MD preliminary": {"alpha_for_y": "full"}}, []),
+    "MD: alpha_for_y full": ({MD: {"alpha_for_y": "full"}}, []),
 }
 """Lever name → (IPOPT overrides by solve-name pattern, settings overrides)."""
 
 
-def plan_with(planner: Planner, spec: str, rules: dict[str, dict], overrides: list[str]) -> dict:
-    """Plan ``spec`` with the lever's overrides; sub-stage iterations, verdict, solve CPU."""
+class PreliminaryDone(Exception):
+    """Raised after the MD preliminary solve when a plan stops there (``--preliminary-only``)."""
+
+
+def plan_with(planner: Planner, spec: str, rules: dict[str, dict], overrides: list[str],
+              preliminary_only: bool = False) -> dict:
+    """Plan ``spec`` with the lever's overrides; sub-stage iterations, verdict, solve CPU
+    (``preliminary_only``: the MD preliminary solve alone, its objective instead of a
+    verdict)."""
     settings = settings_from_overrides(overrides)
     solves: list[tuple[str, int, bool, float]] = []
+    objectives: list[float] = []
     solve = NLPBuilder.solve
 
     def solve_with_rules(builder, name, initial, multipliers=None, ipopt_overrides=None,
@@ -115,11 +135,18 @@ def plan_with(planner: Planner, spec: str, rules: dict[str, dict], overrides: li
         values, stats, lam = solve(builder, name, initial, multipliers,
                                    {**(ipopt_overrides or {}), **extra} or None, monitor)
         solves.append((name, stats.iterations, stats.success, time.process_time() - started))
+        objectives.append(stats.objective)
+        if preliminary_only and name == "MD preliminary":
+            raise PreliminaryDone
         return values, stats, lam
 
     x, y, yaw, horizon = (float(v) for v in spec.split(","))
     with mock.patch.object(NLPBuilder, "solve", solve_with_rules):
-        plan = planner.plan((x, y, yaw), horizon=horizon, config=settings)
+        try:
+            plan = planner.plan((x, y, yaw), horizon=horizon, config=settings)
+        except PreliminaryDone:
+            return {"solves": solves, "status": f"objective {objectives[0]:.4f}",
+                    "start": "MD preliminary only", "attempt": 0}
     return {"solves": solves, "status": plan.status, "start": plan.settings["start"],
             "attempt": plan.settings["attempt"]}
 
@@ -131,6 +158,8 @@ def main() -> None:
                         "negative x goes as --goals=-0.6,0,0,2")
     parser.add_argument("--only", nargs="+", choices=list(LEVERS), metavar="NAME",
                         help="levers to measure besides the defaults")
+    parser.add_argument("--preliminary-only", action="store_true",
+                        help="stop each plan after the MD preliminary solve")
     parser.add_argument("--out", default="benchmarks/results/pipeline_levers.md")
     args = parser.parse_args()
     args.goals = args.goals or GOALS
@@ -141,7 +170,7 @@ def main() -> None:
     for spec in args.goals:
         for name in names:
             rules, overrides = LEVERS[name]
-            result = plan_with(planner, spec, rules, overrides)
+            result = plan_with(planner, spec, rules, overrides, args.preliminary_only)
             results[name].append(result)
             print(f"{spec:>16} {name:50} {verdict(result):28} solve CPU "
                   f"{sum(s[3] for s in result['solves']):6.2f} s  it "
@@ -167,7 +196,9 @@ def main() -> None:
                  for r, seconds in zip(rows, cpu)]
         lines.append(f"| {name} | " + " | ".join(cells)
                      + f" | {sum(s[1] for r in rows for s in r['solves'])} | {sum(cpu):.1f} | "
-                     f"{statistics.median(cpu):.2f} | {sum(strict(r) for r in rows)}/{len(rows)} |")
+                     f"{statistics.median(cpu):.2f} | "
+                     + ("—" if args.preliminary_only else f"{sum(strict(r) for r in rows)}/{len(rows)}")
+                     + " |")
     text = "\n".join(lines) + "\n"
     print(text)
     write_text_atomic(args.out, text)
@@ -179,6 +210,8 @@ def strict(result: dict) -> bool:
 
 
 def verdict(result: dict) -> str:
+    if result["start"] == "MD preliminary only":
+        return result["status"]
     origin = "MD → MR" if result["start"] == "discovery" else result["start"]
     return ("strict" if result["status"] == "verified" else "NOT strict") + f", {origin}"
 
