@@ -108,6 +108,8 @@ LEVERS: dict[str, tuple[dict[str, dict], list[str]]] = {
     "MD preliminary: mu_strategy adaptive, probing oracle": (
         {"MD preliminary": {"mu_strategy": "adaptive", "mu_oracle": "probing"}}, []),
     "MD preliminary: alpha_for_y full": ({"MD preliminary": {"alpha_for_y": "full"}}, []),
+    "MD preliminary: mu_target 1e-4": ({"MD preliminary": {"mu_target": 1e-4}}, []),
+    "MD preliminary: mu_target 1e-3": ({"MD preliminary": {"mu_target": 1e-3}}, []),
     "MD: alpha_for_y full": ({MD: {"alpha_for_y": "full"}}, []),
 }
 """Lever name → (IPOPT overrides by solve-name pattern, settings overrides)."""
