@@ -11,7 +11,7 @@ for accuracy; "°": a solve without the stance force bound, docs/polish.md), the
 building the problems (of every solve), wall and CPU time (one thread; the CPU time is the one that
 does not depend on the other jobs of a shared machine), the C compiler's CPU time when the polish compiled the
 robot's derivatives (once per robot, then cached: 0), verifier verdict of
-the polished plan, and for each plan the tracking verdict, largest CoM tracking error,
+the polished plan and its largest stance-foot spread (the verifier's ``stance_foot_spread``), and for each plan the tracking verdict, largest CoM tracking error,
 time in torque saturation and the lowest mid-swing foot clearance in the simulation (the
 sole above the terrain). With
 ``--variants``, each goal's SRB plan is polished once per variant (PolishSettings fields
@@ -101,8 +101,10 @@ def polish_columns(polished) -> dict:
 def checked(label: str, polished, srb_tracking: dict) -> dict:
     """A row's verifier and tracking columns."""
     verdict = verify(polished)
+    spread = next(c.value for c in verdict.checks if c.name == "stance_foot_spread")
     out = {"goal": label, "polished_verified": verdict.passed,
-           "failed": ", ".join(c.name for c in verdict.failed())}
+           "failed": ", ".join(c.name for c in verdict.failed()),
+           "stance_spread_mm": 1e3 * spread}
     out |= {f"srb_{key}": value for key, value in srb_tracking.items()}
     out |= {f"polished_{key}": value for key, value in track(polished).items()}
     return out
@@ -160,8 +162,8 @@ def main() -> None:
     goals = {g["name"]: g for g in load_goals(GOALS)[0]}
     header = ("| goal | polish | iter | RK4 substeps | build s | polish s | polish CPU s | "
               "compile CPU s | "
-              "verified | SRB tracked | SRB CoM err m | SRB sat ms | SRB mid-swing clearance m | "
-              "pol. tracked | pol. CoM err m | pol. sat ms | pol. mid-swing clearance m |\n|" + "---|" * 17)
+              "verified | stance spread mm | SRB tracked | SRB CoM err m | SRB sat ms | SRB mid-swing clearance m | "
+              "pol. tracked | pol. CoM err m | pol. sat ms | pol. mid-swing clearance m |\n|" + "---|" * 18)
     stamp = (f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC · {platform.node()} · "
              f"{os.cpu_count()} cores · load average {os.getloadavg()[0]:.1f} at the start · "
              f"Python {platform.python_version()} · CasADi {casadi.__version__} · "
@@ -189,7 +191,7 @@ def main() -> None:
                 f"{r['build_s']:.1f} | "
                 f"{r['polish_s']:.0f} | {seconds(r['polish_cpu_s'])} | "
                 f"{seconds(r['compile_cpu_s'])} | "
-                f"{r['polished_verified']} {r['failed']} | "
+                f"{r['polished_verified']} {r['failed']} | {r['stance_spread_mm']:.1f} | "
                 f"{r['srb_tracked']} | {r['srb_com_error']:.3f} | {r['srb_saturation_ms']:.0f} | "
                 f"{r['srb_mid_swing_m']:.3f} | {r['polished_tracked']} | "
                 f"{r['polished_com_error']:.3f} | {r['polished_saturation_ms']:.0f} | "

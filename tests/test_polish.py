@@ -197,6 +197,42 @@ def test_zeroed_torques_fail_the_verifier(polished_standing):
     assert "rk4_dynamics_velocity" in failed
 
 
+def test_rows_without_bounds_left_out_polish_the_same_motion(polished_standing):
+    """``drop_unbounded_rows``: IPOPT does not see the rows without bounds (here the stance
+    feet's gaps inside the intervals), and the standing plan polishes to the same motion;
+    those rows' multipliers are zero."""
+    from ciplan.polish import PolishSettings, polishing_problems
+
+    settings = PolishSettings(drop_unbounded_rows=True)
+    problems, _, _ = polishing_problems(standing_plan("anymal_c", horizon=0.4, dt=0.04),
+                                        settings)
+    problem = problems(settings.rk4_substeps, settings)
+    left_out = np.setdiff1d(np.arange(len(problem.lbg)), problem.solver_rows)
+    assert len(left_out) and np.all(np.isinf(problem.lbg[left_out]))
+    solution = problem.solve()
+    assert solution.stats["success"], solution.stats
+    np.testing.assert_allclose(solution.q[:, 6:], polished_standing.joint_position, atol=1e-5)
+    np.testing.assert_allclose(solution.torque, polished_standing.joint_torque, atol=1e-3)
+    assert np.all(solution.multipliers[0][left_out] == 0)
+
+
+def test_sliding_stance_feet_fail_the_verifier(polished_standing):
+    """The standing plan's robot moved 6 mm forward over its second half, joints unchanged:
+    every stance foot slides with it (the plan's feet moved too, so the forward kinematics
+    agree), which ``stance_foot_spread`` judges from the joint angles."""
+    plan = polished_standing
+    checks = {check.name: check for check in verify(plan).checks}
+    assert checks["stance_foot_spread"].passed, checks["stance_foot_spread"]
+    slide = np.zeros((plan.n_intervals + 1, 3))
+    slide[plan.n_intervals // 2:, 0] = 0.006
+    sliding = replace(plan, base_position=plan.base_position + slide,
+                      foot_position=plan.foot_position + slide[:, None, :])
+    checks = {check.name: check for check in verify(sliding).checks}
+    assert checks["fk_feet"].passed
+    spread = checks["stance_foot_spread"]
+    assert not spread.passed and spread.value >= 0.006 - 1e-4, spread
+
+
 def test_polished_controller_keeps_its_commanded_support_torques_within_the_margin(
         polished_standing):
     """The wrench QP bounds the feed-forward torque the polished controller commands,
@@ -322,11 +358,23 @@ def default_plans():
     return srb, polish_plan(srb)
 
 
+SLIDING = ("polished stance feet still move several millimetres over a stance: with forces "
+           "and torques held over an interval the polish cannot hold them (docs/polish.md)")
+
+
 def test_default_plan_polished_passes_the_full_robot_verifier(default_plans):
+    """Every check of the verifier but the stance feet's spread (the next test)."""
     _, polished = default_plans
     assert polished.stages[-1]["success"], polished.stages[-1]
-    report = verify(polished)
-    assert report.passed, report.summary_line()
+    failed = {check.name for check in verify(polished).failed()}
+    assert failed <= {"stance_foot_spread"}, failed
+
+
+@pytest.mark.xfail(strict=True, reason=SLIDING)
+def test_default_plan_polished_stance_feet_do_not_slide(default_plans):
+    _, polished = default_plans
+    spread = next(c for c in verify(polished).checks if c.name == "stance_foot_spread")
+    assert spread.passed, spread
 
 
 def test_default_plan_polished_unloads_its_feet_before_lift_off(default_plans):
@@ -378,8 +426,8 @@ def test_other_robots_polished_plans_are_verified_and_tracked(robot, goal):
     from ciplan.sim import simulate
 
     polished = polish_plan(ciplan.plan(goal, robot=robot, progress=False))
-    report = verify(polished)
-    assert report.passed, report.summary_line()
+    failed = {check.name for check in verify(polished).failed()}
+    assert failed <= {"stance_foot_spread"}, failed  # the spread: SLIDING
     tracking = simulate(polished)
     assert tracking.success, tracking.failed_checks
 

@@ -73,16 +73,24 @@ class StructuredNLP:
         n_v, count = block.variables.shape
         return ca.reshape(w[block.variables.T.ravel().tolist()], n_v, count)
 
-    def derivative_functions(self, solver: str = "ipopt") -> dict:
+    def derivative_functions(self, solver: str = "ipopt", rows: np.ndarray | None = None
+                             ) -> dict:
         """The Jacobian and Hessian functions as nlpsol options for `solver`.
 
         IPOPT takes ``jac_g`` and ``hess_lag`` (upper triangle) options; FATROP and CasADi's
         ``sqpmethod`` have no such options, but take the same functions (the Hessian full,
         with the outputs each expects) under their internal names through the ``cache``
-        option.
+        option. `rows` (IPOPT only): the rows of ``g`` the solver sees, in order (default:
+        all); the others are left out of its constraints, Jacobian and Hessian.
         """
         w, p = self.w, ca.MX.sym("p", 0)
-        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
+        rows = np.arange(self.n_g) if rows is None else np.asarray(rows, int)
+        if solver != "ipopt" and len(rows) != self.n_g:
+            raise ValueError(f"only IPOPT's functions can leave rows out, not {solver}'s")
+        lam_f, lam_seen = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", len(rows))
+        # the multipliers of every row, zero for those the solver does not see
+        lam_g = ca.mtimes(ca.DM(ca.Sparsity.triplet(self.n_g, len(rows), rows.tolist(),
+                                                    list(range(len(rows)))), 1.0), lam_seen)
         jac_parts, hess_parts, grad_parts = [], [], []
         jac_sparsities, hess_sparsities, grad_sparsities = [], [], []
         for block in self.blocks:
@@ -123,18 +131,20 @@ class StructuredNLP:
         hess = self._assemble(hess_parts, hess_sparsities, (self.n_w, self.n_w), upper=upper)
         if upper:
             grad = self._assemble(grad_parts, grad_sparsities, (self.n_w, 1))
-            return {"jac_g": ca.Function("polish_jac_g", [w, p], [self.g, jac]),
+            seen = rows.tolist()
+            return {"jac_g": ca.Function("polish_jac_g", [w, p], [self.g[seen], jac[seen, :]]),
                     "grad_f": ca.Function("polish_grad_f", [w, p], [self.f, ca.densify(grad)]),
-                    "hess_lag": ca.Function("polish_hess_lag", [w, p, lam_f, lam_g], [hess])}
+                    "hess_lag": ca.Function("polish_hess_lag", [w, p, lam_f, lam_seen],
+                                            [hess])}
         if solver == "sqpmethod":
             return {"cache": {
                 "nlp_jac_fg": ca.Function("nlp_jac_fg", [w, p], [self.f, ca.gradient(self.f, w),
                                                                   self.g, jac]),
-                "nlp_hess_l": ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [hess])}}
+                "nlp_hess_l": ca.Function("nlp_hess_l", [w, p, lam_f, lam_seen], [hess])}}
         gradient = lam_f * ca.gradient(self.f, w) + ca.mtimes(jac.T, lam_g)
         return {"cache": {
             "nlp_jac_g": ca.Function("nlp_jac_g", [w, p], [self.g, jac]),
-            "nlp_hess_l": ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [gradient, hess])}}
+            "nlp_hess_l": ca.Function("nlp_hess_l", [w, p, lam_f, lam_seen], [gradient, hess])}}
 
     @staticmethod
     def _assemble(parts, positions, shape, upper: bool = False):

@@ -91,6 +91,8 @@ class PolishSettings:
             interval before and swing it at 2-3 m/s the interval after; in MuJoCo the foot
             leaves the ground a little late, its leg swings while still loaded, and its
             joint feedback saturated the drives (docs/polish.md).
+        w_stance_hold: a stance foot's offset along the terrain at every node of its stance
+            phase from where it stood at the phase's first node (1/m²; 0: no such terms).
         touchdown_at_rest: a foot's tangential velocity is zero at its touchdown node too,
             not only at the end of every stance interval (its normal velocity stays free).
             Without it the polished feet landed at up to 1.4 m/s along the ground and slid
@@ -121,6 +123,13 @@ class PolishSettings:
         w_posture: joint angles' deviation from the seed's (1/rad²); with ``w_velocity``
             (generalized velocities, s²/m², s²/rad²) it keeps the Gauss-Newton Hessian
             positive definite.
+        drop_unbounded_rows: leave the rows without bounds (a swing foot's velocity and
+            foothold offset, a landing foot's normal velocity, a stance foot's gaps inside
+            its intervals: 718 of the default goal's 24 403) out of IPOPT's problem. They
+            constrain nothing, but IPOPT keeps each as an inequality with a slack, in its
+            KKT system and in its constraint violation. Measured on three 2 s goals: 0.93-0.97
+            of the CPU time with all rows, but the default goal's plan then tracked with
+            0.59 of its SRB plan's CoM error (the target: at most half; docs/polish.md).
         max_iterations: IPOPT iterations.
         barrier_strategy: IPOPT's update of the barrier parameter (``mu_strategy``):
             "adaptive" or "monotone" (IPOPT's default). Measured on the default goal:
@@ -161,12 +170,14 @@ class PolishSettings:
     w_com: float = 100.0
     w_orientation: float = 10.0
     w_foothold: float = 100.0
+    w_stance_hold: float = 0.0
     w_torque: float = 1.0
     w_force: float = 1.0
     w_acceleration: float = 1e-4
     w_final_velocity: float = 10.0
     w_posture: float = 1e-2
     w_velocity: float = 1e-3
+    drop_unbounded_rows: bool = False
     max_iterations: int = 300
     barrier_strategy: str = "adaptive"
     tolerance: float = 1e-6
@@ -201,6 +212,8 @@ class Schedule:
     """(N+1, 4, 3): the foothold of a stance node (NaN elsewhere), m."""
     swings: list[tuple[int, int, int]]
     """(first interval, interval after the last, foot) of every swing."""
+    stances: list[tuple[int, int, int]]
+    """(first interval, interval after the last, foot) of every stance phase."""
 
     @classmethod
     def from_plan(cls, stance: np.ndarray, feet: np.ndarray) -> Schedule:
@@ -219,12 +232,7 @@ class Schedule:
                 if same:  # one foothold per stance phase: its mean planned position
                     footholds[k:end + 1, foot] = feet[k:end + 1, foot].mean(axis=0)
                 k = end + 1
-        swings = []
-        for foot in range(4):
-            swing = np.flatnonzero(~stance[:, foot])
-            for run in np.split(swing, np.flatnonzero(np.diff(swing) > 1) + 1) if len(swing) else []:
-                swings.append((int(run[0]), int(run[-1]) + 1, foot))
-        return cls(stance, node_stance, footholds, swings)
+        return cls(stance, node_stance, footholds, _runs(~stance), _runs(stance))
 
     def mid_swing_states(self, substeps: int) -> list[tuple[int, int]]:
         """(state, foot) at the middle of every swing in time: the states after every RK4
@@ -236,6 +244,17 @@ class Schedule:
             result += [(state, foot) for state in sorted({int(np.floor(middle)),
                                                           int(np.ceil(middle))})]
         return result
+
+
+def _runs(in_phase: np.ndarray) -> list[tuple[int, int, int]]:
+    """(first interval, interval after the last, foot) of every run of intervals where
+    `in_phase` (N, 4) holds."""
+    result = []
+    for foot in range(in_phase.shape[1]):
+        phase = np.flatnonzero(in_phase[:, foot])
+        for run in np.split(phase, np.flatnonzero(np.diff(phase) > 1) + 1) if len(phase) else []:
+            result.append((int(run[0]), int(run[-1]) + 1, foot))
+    return result
 
 
 @dataclass
@@ -443,8 +462,10 @@ class PolishProblem:
         if len(inside):
             blocks.append(substeps)
         self._substeps = substeps
-        terrain_blocks = self._terrain_blocks(terrain, edge_cuts or {},
-                                              int(layout.stage_rows().sum()))
+        first_row = int(layout.stage_rows().sum())
+        if settings.w_stance_hold > 0:
+            blocks.append(self._stance_hold_block(terrain))
+        terrain_blocks = self._terrain_blocks(terrain, edge_cuts or {}, first_row)
         self.structured = StructuredNLP(blocks + terrain_blocks, layout.n_w)
         node_lower, node_upper, input_lower, input_upper = self._row_bounds()
         substep_lower, substep_upper = self._substep_bounds(inside)
@@ -457,8 +478,29 @@ class PolishProblem:
         for block in terrain_blocks:  # rows ≥ 0
             self.ubg[block.rows] = np.inf
         self.w = self.structured.w
-        self.nlp = {"x": self.w, "f": self.structured.f, "g": self.structured.g}
+        unbounded = np.isneginf(self.lbg) & np.isposinf(self.ubg)
+        drop = settings.drop_unbounded_rows and settings.solver == "ipopt"
+        # the rows of g the solver sees
+        self.solver_rows = np.flatnonzero(~unbounded) if drop else np.arange(len(self.lbg))
+        self.nlp = {"x": self.w, "f": self.structured.f,
+                    "g": self.structured.g[self.solver_rows.tolist()]}
         self.lbw, self.ubw = self._bounds(robot)
+
+    def _stance_hold_block(self, terrain) -> Block:
+        """Cost terms, no rows: at every node k of a foot's stance phase but its first (f),
+        its displacement along the terrain (the contact frame's tangents at its foothold)
+        from node f (``w_stance_hold``)."""
+        schedule, layout, m = self.schedule, self.layout, self.substeps
+        pairs = [(first, k, foot) for first, end, foot in schedule.stances
+                 for k in range(first + 1, end + 1)]
+        firsts, nodes, feet = (np.array(column, dtype=int) for column in zip(*pairs))
+        tangents = np.array([terrain_frame(terrain, *schedule.footholds[k, i, :2])[:2]
+                             for k, i in zip(nodes, feet)]).reshape(-1, 6)
+        return Block(stance_hold_function(self.sym, self.settings.w_stance_hold),
+                     np.concatenate([layout.state(m * firsts)[:18],
+                                     layout.state(m * nodes)[:18]]),
+                     np.concatenate([np.eye(4)[feet], tangents], axis=1).T,
+                     np.zeros((0, len(pairs)), int))
 
     def _terrain_blocks(self, terrain, edge_cuts: dict, first_row: int) -> list[Block]:
         """Rows off level ground, after the layout's (each ≥ 0): every swing foot's sphere
@@ -693,17 +735,21 @@ class PolishProblem:
         start = time.perf_counter()
         warm = multipliers is not None and s.solver == "ipopt"
         opts = self._solver_options() | (WARM_START_OPTIONS if warm else {}) | (options or {})
-        opts.update(self.structured.derivative_functions(s.solver))
+        rows = self.solver_rows
+        opts.update(self.structured.derivative_functions(
+            s.solver, rows if s.solver == "ipopt" else None))
         nlp = ca.nlpsol("polish", s.solver, self.nlp, opts)
         built = time.perf_counter() - start
         start_point = self.initial_guess() if initial is None else initial
-        duals = {"lam_g0": multipliers[0], "lam_x0": multipliers[1]} if warm else {}
-        result = nlp(x0=start_point, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg,
-                     **duals)
+        duals = {"lam_g0": multipliers[0][rows], "lam_x0": multipliers[1]} if warm else {}
+        lower, upper = self.lbg[rows], self.ubg[rows]
+        result = nlp(x0=start_point, lbx=self.lbw, ubx=self.ubw, lbg=lower, ubg=upper, **duals)
         stats = nlp.stats()
         w = np.asarray(result["x"]).ravel()
         g = np.asarray(result["g"]).ravel()
-        violation = float(np.max(np.maximum(0, np.maximum(self.lbg - g, g - self.ubg))))
+        violation = float(np.max(np.maximum(0, np.maximum(lower - g, g - upper))))
+        row_multipliers = np.zeros(len(self.lbg))  # a row the solver did not see: zero
+        row_multipliers[rows] = np.asarray(result["lam_g"]).ravel()
         q, qd, torque, force = self.unpack(w)
         evaluations = {key[len("t_proc_"):]: value for key, value in stats.items()
                        if key.startswith("t_proc_nlp_")}
@@ -713,7 +759,7 @@ class PolishProblem:
             "cost": float(result["f"]), "constraint_violation": violation,
             "build_time": built, "solve_time": time.perf_counter() - start - built,
             "function_cpu_time": evaluations}, self.substeps,
-            (np.asarray(result["lam_g"]).ravel(), np.asarray(result["lam_x"]).ravel()),
+            (row_multipliers, np.asarray(result["lam_x"]).ravel()),
             w[self.layout.state(np.arange(self.n * self.substeps + 1))].T)
 
     def _solver_options(self) -> dict:
@@ -924,6 +970,19 @@ def node_function(symbolic: SymbolicRobot, settings: PolishSettings, terrain) ->
         np.sqrt(s.w_velocity) * x[18:],
         np.sqrt(s.w_foothold) * ca.vertcat(*offsets))
     return ca.Function("node_block", [x, p], [ca.vertcat(*rows), residual])
+
+
+def stance_hold_function(symbolic: SymbolicRobot, weight: float) -> ca.Function:
+    """A foot's weighted displacement along the terrain from one node to another (2
+    residuals, no rows).
+
+    Inputs ``v = (q_j, q_k)`` (36) and ``p`` (10): the foot (one-hot, 4) and the rows
+    t1, t2 of the contact frame at its foothold (6)."""
+    v, p = ca.SX.sym("v", 36), ca.SX.sym("p", 10)
+    tangents = ca.reshape(p[4:], 3, 2).T
+    displacement = (symbolic.feet(v[18:]) - symbolic.feet(v[:18])) @ p[:4]
+    return ca.Function("stance_hold_block", [v, p],
+                       [ca.SX(0, 1), np.sqrt(weight) * tangents @ displacement])
 
 
 def substep_function(symbolic: SymbolicRobot, terrain) -> ca.Function:

@@ -33,7 +33,11 @@ the CoM Jacobian. Checks (strict, each ``value ≤ tolerance``):
   ramp while its lowest point is still centimetres above it;
 * ``swing_clearance``, ``swing_clearance_between_nodes``: the foot at the middle of every
   swing in time (a node, or the middle of an interval on the re-integrated path) against
-  the clearance the plan was polished for (reported as the shortfall, m).
+  the clearance the plan was polished for (reported as the shortfall, m);
+* ``stance_foot_spread``: over every stance phase of a foot (its touchdown node to its
+  lift-off node), the largest distance between two of its contact points, at the nodes
+  (from the joint angles) and after every converged substep of the re-integration between
+  them, m: a stance foot does not slide (the tolerance says why it is not zero).
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.distance import pdist
 
 from ciplan.errors import InputError
 
@@ -66,6 +71,13 @@ class FullRobotTolerances:
         path_margin: allowed penetration of a swing foot between the nodes and shortfall of
             a mid-swing clearance between them, m (1e-3: those points come from the RK4
             re-integration, which matches the plan's next node only to ``rk4_position``).
+        stance_spread: the largest distance between two contact points of one foot over
+            one stance phase, m (2e-3). Physically it is zero: the plan's stance forces lie
+            in the friction cone (checked), where Coulomb friction admits no sliding, and
+            the plan's foot is a sphere whose centre does not roll. What it allows is what
+            the check cannot resolve: the points between the nodes come from the
+            re-integration, known to ``rk4_position`` (1 mm), so the distance between two
+            of them to 2 mm; a fifteenth of ANYmal C's 3 cm foot radius.
     """
 
     fk_feet: float = 1e-6
@@ -77,6 +89,7 @@ class FullRobotTolerances:
     limit_margin: float = 1e-6
     clearance_margin: float = 1e-4
     path_margin: float = 1e-3
+    stance_spread: float = 2e-3
 
 
 def _euler_zyx_matrix(euler: np.ndarray) -> np.ndarray:
@@ -185,14 +198,15 @@ class _PinocchioRobot:
                 rotation @ v[3:6], v[self.v_index])
 
 
-def _swings(stance: np.ndarray) -> list[tuple[int, int, int]]:
-    """(first interval, interval after the last, foot) of every swing of the plan."""
+def _phases(in_phase: np.ndarray) -> list[tuple[int, int, int]]:
+    """(first interval, interval after the last, foot) of every run of intervals where
+    `in_phase` (N, feet) holds: the plan's swings for ``~stance``, its stances for ``stance``."""
     result = []
-    for foot in range(stance.shape[1]):
-        swing = np.flatnonzero(~stance[:, foot])
-        if len(swing):
+    for foot in range(in_phase.shape[1]):
+        phase = np.flatnonzero(in_phase[:, foot])
+        if len(phase):
             result += [(int(run[0]), int(run[-1]) + 1, foot)
-                       for run in np.split(swing, np.flatnonzero(np.diff(swing) > 1) + 1)]
+                       for run in np.split(phase, np.flatnonzero(np.diff(phase) > 1) + 1)]
     return result
 
 
@@ -209,8 +223,8 @@ def full_robot_checks(plan, terrain, tolerances: FullRobotTolerances | None = No
                                 plan.base_angular_velocity[k], plan.joint_velocity[k])
           for k in range(n + 1)]
 
-    fk_error = np.array([np.abs(robot.contact_points(q) - plan.foot_position[k]).max()
-                         for k, q in enumerate(qs)])
+    node_points = np.array([robot.contact_points(q) for q in qs])  # (N+1, 4, 3)
+    fk_error = np.abs(node_points - plan.foot_position).max(axis=(1, 2))
     k = int(np.argmax(fk_error))
     checks.append(("fk_feet", fk_error[k], tol.fk_feet, "m", f"k={k}"))
 
@@ -273,7 +287,7 @@ def full_robot_checks(plan, terrain, tolerances: FullRobotTolerances | None = No
 
     clearance = _polished_clearance(plan)
     at_nodes, inside = [], []  # (shortfall, where) of each swing's middle
-    for first, end, i in _swings(stance):
+    for first, end, i in _phases(~stance):
         k, half = divmod(first + end, 2)
         if not half:  # the middle is node k: the plan's own foot
             value = height(plan.foot_position[k, i])
@@ -290,6 +304,15 @@ def full_robot_checks(plan, terrain, tolerances: FullRobotTolerances | None = No
         shortfall, where = max(inside)
         checks.append(("swing_clearance_between_nodes", shortfall, tol.path_margin, "m short",
                        where))
+
+    spread, where = 0.0, "—"
+    for first, end, i in _phases(stance):
+        points = np.concatenate([node_points[first:end + 1, i],
+                                 *[path[:, i] for path in paths[first:end]]])
+        value = float(pdist(points).max())
+        if value > spread:
+            spread, where = value, f"foot {i}, stance k={first}..{end}"
+    checks.append(("stance_foot_spread", spread, tol.stance_spread, "m", where))
     return checks, info
 
 
