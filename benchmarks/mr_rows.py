@@ -30,8 +30,10 @@ TIME_LABEL = re.compile(r"t=([-0-9.]+) s")
 
 
 def violated_rows(builder: NLPBuilder, values: dict, threshold: float) -> dict:
-    """{group: [(excess, label, column time or None), ...] worst first} of the rows of
-    ``builder``'s constraints violated by more than ``threshold`` at ``values``."""
+    """{group: [(excess, "label, t=… s"), ...] worst first} of the rows of ``builder``'s
+    constraints violated by more than ``threshold`` at ``values``. Reads the builder's
+    constraint groups as its own ``violations`` does (which keeps only each group's worst
+    row); a diagnosis, so it stays here rather than in the builder's interface."""
     w = builder._pack(values, "init")
     g = np.asarray(builder._g_function(w, builder._parameter_vector())).ravel()
     found = {}
