@@ -60,6 +60,87 @@ def sphere_normal(terrain: Terrain, radius: float, x, y):
     return terrain.smoothed(radius).normal(x, y)
 
 
+CONTACT_NEWTON_STEPS = 3
+"""Newton steps of :meth:`FootSphere.contact_point`, from the foot point the normal at the
+centre gives (exact on a plane). Measured on 5000 random foot points each of the 0.1 m and
+0.2 m steps, TOWR's stairs and slope and a box's corner: largest error 3e-5 to 2e-4 m from
+that start, after one step 3e-9 to 2.5e-7, after two 1e-16 to 3e-13 (quadratic), so the
+third leaves it at rounding, well inside the verifier's 1e-6 for the feet of the joints.
+A fixed point iteration instead (the foot point from the normal at the last one) converged
+by 0.2-0.66 per iteration (TOWR's slope at its top), 40 iterations for 1e-9 there."""
+
+
+class FootSphere:
+    """A foot sphere of ``radius`` m on ``terrain`` (None: level ground), placed as MR's leg
+    postures and the verifiers place it: touching the terrain at the foot point, its centre
+    ``foot + radius · n`` (``sphere_normal``; ``e_z`` on level ground).
+
+    Symbolic (CasADi 3-vectors) or NumPy (..., 3). The polish and the simulator know the
+    centre (the joints give it) and need the foot point: :meth:`contact_point` inverts the
+    placement. Where the terrain is concave more sharply than the sphere (the bottom of the
+    V trough, 1.05 m down, or of a gap) a centre touches two faces and has no single foot
+    point: no foot reaches there."""
+
+    def __init__(self, terrain: Terrain | None, radius: float):
+        self.terrain, self.radius = terrain, float(radius)
+        self.level = terrain is None or terrain.is_level
+
+    def offset(self, foot):
+        """radius · n at ``foot``: the centre's offset from the foot point, m."""
+        if self.level:
+            if _is_symbolic(foot):
+                return ca.DM([0.0, 0.0, self.radius])
+            return np.broadcast_to([0.0, 0.0, self.radius], np.shape(foot))
+        if _is_symbolic(foot):
+            return self.radius * sphere_normal(self.terrain, self.radius, foot[0], foot[1])
+        foot = np.asarray(foot, dtype=float)
+        if not foot.size:
+            return np.zeros(foot.shape)
+        return self.radius * sphere_normal(self.terrain, self.radius, foot[..., 0], foot[..., 1])
+
+    def centre(self, foot):
+        """The sphere's centre when it touches the terrain at ``foot``, m."""
+        return foot + self.offset(foot)
+
+    def contact_point(self, centre):
+        """The foot point of a sphere centred at ``centre``: the p with
+        ``p + radius · n(p) = centre`` (Newton's method in p's x and y), m."""
+        if self.level:
+            drop = ca.DM([0.0, 0.0, self.radius]) if _is_symbolic(centre) else np.array(
+                [0.0, 0.0, self.radius])
+            return centre - drop
+        if _is_symbolic(centre):
+            return self._contact_function(centre)
+        centre = np.asarray(centre, dtype=float)
+        if not centre.size:
+            return centre.copy()
+        flat = centre.reshape(-1, 3)
+        points = np.asarray(self._contact_function.map(len(flat))(flat.T), dtype=float)
+        return points.T.reshape(centre.shape)
+
+    @cached_property
+    def _contact_function(self) -> ca.Function:
+        """centre (3) → foot point (3): :meth:`contact_point`'s expression, built once."""
+        symbol = ca.MX if self.terrain.needs_mx else ca.SX
+        xy, target = symbol.sym("xy", 2), symbol.sym("centre_xy", 2)
+        smoothed = self.terrain.smoothed(self.radius)
+        normal = smoothed.normal(xy[0], xy[1])
+        residual = xy + self.radius * normal[:2] - target
+        newton = ca.Function("sphere_newton_step", [xy, target], [
+            xy - ca.solve(ca.jacobian(residual, xy), residual)])
+        normal_at = ca.Function("sphere_normal", [xy], [normal])
+        centre = symbol.sym("centre", 3)
+        point = centre[:2] - self.radius * normal_at(centre[:2])[:2]
+        for _ in range(CONTACT_NEWTON_STEPS):
+            point = newton(point, centre[:2])
+        return ca.Function("sphere_contact_point", [centre],
+                           [centre - self.radius * normal_at(point)])
+
+
+def _is_symbolic(value) -> bool:
+    return isinstance(value, ca.SX | ca.MX)
+
+
 IK_TOLERANCE = 1e-9
 """Largest foot error of :meth:`Legs.joint_angles`, m."""
 
@@ -108,15 +189,14 @@ class Legs:
     def centre_targets(self, x, terrain: Terrain | None = None):
         """(3, 4) where the plan state x (36,) puts each foot-sphere centre in the base frame:
         Rᵀ (r_i + radius·n_i − c) + c_B, n_i the normal a sphere of the foot's radius meets
-        under foot i (``sphere_normal``; e_z on level ground or without a terrain), m
+        under foot i (:class:`FootSphere`; e_z on level ground or without a terrain), m
         (symbolic)."""
         rotation = rotation_matrix(x[LAYOUT.base_euler])
+        sphere = FootSphere(terrain, self.foot_radius)
         columns = []
         for i in range(4):
-            foot = x[LAYOUT.foot(i, LAYOUT.foot_position)]
-            up = (ca.DM([0.0, 0.0, 1.0]) if terrain is None or terrain.is_level
-                  else sphere_normal(terrain, self.foot_radius, foot[0], foot[1]))
-            lifted = foot + self.foot_radius * up - x[LAYOUT.base_position]
+            lifted = (sphere.centre(x[LAYOUT.foot(i, LAYOUT.foot_position)])
+                      - x[LAYOUT.base_position])
             columns.append(rotation.T @ lifted + ca.DM(self.com_in_base))
         return ca.horzcat(*columns)
 

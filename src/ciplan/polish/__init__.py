@@ -78,12 +78,12 @@ def polishing_problems(plan, settings: PolishSettings):
         raise InputError("the plan names no robot; polishing needs the robot's URDF")
     symbolic_robot, full_robot = _import_model()
     robot = full_robot(plan.robot)  # the plan's own robot entry, as the simulation builds it
-    symbolic = symbolic_robot(robot)
+    terrain = terrain_from_description(plan.terrain)
+    symbolic = symbolic_robot(robot, terrain)  # its feet where the spheres touch the terrain
     models = load_models(plan.robot)
     stance = plan.contact > STANCE_THRESHOLD
     schedule = Schedule.from_plan(stance, plan.foot_position)
     seed = seed_from_plan(plan, models, symbolic, schedule, settings.swing_clearance)
-    terrain = terrain_from_description(plan.terrain)
 
     def problem(substeps: int, settings: PolishSettings, edge_cuts=None) -> PolishProblem:
         return PolishProblem(symbolic, seed, schedule, float(plan.dt[0]),

@@ -99,11 +99,12 @@ def edge_cut_function(symbolic) -> ca.Function:
     """The block of one cut: ``v = (q_s, q_{s+1})`` (36), the configurations at the chord's
     ends, ``p`` (``CUT_PARAMETERS``); rows (``CUT_ROWS``, each ≥ 0) of MR's edge cut on the
     chosen foot's chord (:func:`ciplan.refinement.swing_paths.edge_cut_rows`); no cost."""
-    v, p = ca.SX.sym("v", 36), ca.SX.sym("p", CUT_PARAMETERS)
+    symbol = ca.MX if symbolic.feet.is_a("MXFunction") else ca.SX  # over an elevation map
+    v, p = symbol.sym("v", 36), symbol.sym("p", CUT_PARAMETERS)
     start = symbolic.feet(v[:18]) @ p[5:9]
     end = symbolic.feet(v[18:]) @ p[5:9]
     rows = edge_cut_rows(start, end, p[:5])
-    return ca.Function("edge_cut_block", [v, p], [ca.vertcat(*rows), ca.SX(0, 1)])
+    return ca.Function("edge_cut_block", [v, p], [ca.vertcat(*rows), symbol(0, 1)])
 
 
 MAX_CUT_ROUNDS = 3
@@ -148,8 +149,8 @@ def sphere_clearance_function(symbolic, terrain, margin: float) -> ca.Function:
     (:func:`sphere_directions`), its horizontal offsets from the centre widened by
     ``margin`` m (each ≥ 0); no cost.
 
-    Why: the polish's feet are points (the spheres' lowest points), MuJoCo's and the robot's
-    are spheres. On level ground and gentle slopes the two agree (on a plane of slope s a
+    Why: the polish's feet are points (where the spheres touch the terrain), MuJoCo's and
+    the robot's are spheres. On level ground and gentle slopes the two agree (on a plane of slope s a
     sphere whose lowest point is g above it is clear when g ≥ r(√(1 + s²) − 1): 0.5 mm on
     10°), but beside a step's edge ramp (73° for a 0.1 m step) the point can pass 7 cm above
     the ramp's face while the sphere cuts into it: a 0.1 m step's polished plan put a
@@ -163,7 +164,7 @@ def sphere_clearance_function(symbolic, terrain, margin: float) -> ca.Function:
     symbol = ca.MX if terrain.needs_mx else ca.SX
     v, p = symbol.sym("v", 18), symbol.sym("p", 4)
     radius = symbolic.robot.foot_radius
-    centre = symbolic.feet(v) @ p + ca.DM([0.0, 0.0, radius])
+    centre = symbolic.centres(v) @ p
     widened = sphere_directions() * np.array([[radius + margin], [radius + margin], [radius]])
     points = [centre + ca.DM(d) for d in widened.T]
     rows = ca.vertcat(*[terrain.gap(point) for point in points])

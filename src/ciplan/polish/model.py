@@ -155,7 +155,12 @@ def full_robot(robot) -> FullRobot:
 class SymbolicRobot:
     """CasADi functions of the full robot (see the module docstring for q and the EOM).
 
-    * ``feet(q) -> (3, 4)``: foot contact points (sphere centre − radius · e_z), world, m;
+    * ``feet(q) -> (3, 4)``: foot contact points, world, m: where each foot sphere touches
+      ``terrain`` when it does (``ciplan.model.legs.FootSphere``: the centre is the contact
+      point plus the radius along the normal of the terrain smoothed by the radius, as MR's
+      leg postures and the verifiers place it; on level ground, or without a terrain, the
+      centre − radius · e_z, the sphere's lowest point);
+    * ``centres(q) -> (3, 4)``: the foot-sphere centres, world, m;
     * ``com(q) -> (3,)``: whole-body CoM, world, m;
     * ``joint_frames(q) -> ((3, 12), (3, 36))``: each leg joint's origin (world, m) and the
       rotation of the body it moves (3x3 blocks side by side), leg order;
@@ -164,8 +169,10 @@ class SymbolicRobot:
       twelve are the joint torques).
     """
 
-    def __init__(self, robot: FullRobot):
-        self.robot = robot
+    def __init__(self, robot: FullRobot, terrain=None):
+        from ciplan.model.legs import FootSphere
+
+        self.robot, self.terrain = robot, terrain
         q = ca.SX.sym("q", 18)
         qd = ca.SX.sym("qd", 18)
         qdd = ca.SX.sym("qdd", 18)
@@ -185,9 +192,13 @@ class SymbolicRobot:
         mass = robot.mass
         centres = [o + r @ ca.DM(c) for o, r, c in zip(body_origin, body_rotation, robot.body_com)]
         com = sum((m * c for m, c in zip(robot.body_mass, centres)), ca.SX.zeros(3)) / mass
-        feet = ca.horzcat(*[
-            origins[j] + rotations[j] @ ca.DM(offset) - ca.DM([0, 0, robot.foot_radius])
-            for j, offset in zip(robot.foot_joint, robot.foot_offset)])
+        sphere_centres = [origins[j] + rotations[j] @ ca.DM(offset)
+                          for j, offset in zip(robot.foot_joint, robot.foot_offset)]
+        # the ground forces act through the sphere centres (the verifier's pinocchio frames):
+        # the equations of motion take the Jacobians of these points, whose offset from the
+        # centres is constant
+        lowest = ca.horzcat(*[centre - ca.DM([0, 0, robot.foot_radius])
+                              for centre in sphere_centres])
 
         # Recursive Newton-Euler in world axes: gravity enters as an upward acceleration of
         # the base; velocities and accelerations outward, wrenches (about each joint origin)
@@ -222,14 +233,27 @@ class SymbolicRobot:
         generalized = ca.vertcat(force[0], euler_map.T @ moment[0],
                                  *[ca.dot(axes[k], moment[k + 1]) for k in range(12)])
         for i in range(4):
-            generalized -= ca.jacobian(feet[:, i], q).T @ forces[:, i]
+            generalized -= ca.jacobian(lowest[:, i], q).T @ forces[:, i]
 
-        self.feet = ca.Function("feet", [q], [feet])
+        self.centres = ca.Function("centres", [q], [ca.horzcat(*sphere_centres)])
+        self.feet, self.feet_velocity = self._contact_functions(
+            FootSphere(terrain, robot.foot_radius), q, qd, lowest)
         self.com = ca.Function("com", [q], [com])
         self.joint_frames = ca.Function("joint_frames", [q],
                                         [ca.horzcat(*origins), ca.horzcat(*rotations)])
         self.com_velocity = ca.Function("com_velocity", [q, qd], [ca.jtimes(com, q, qd)])
-        self.feet_velocity = ca.Function("feet_velocity", [q, qd],
-                                         [ca.reshape(ca.jtimes(ca.vec(feet), q, qd), 3, 4)])
         self.inverse_dynamics = ca.Function("inverse_dynamics", [q, qd, qdd, forces],
                                             [generalized])
+
+    def _contact_functions(self, sphere, q, qd, lowest) -> tuple[ca.Function, ca.Function]:
+        """(feet, feet_velocity): the contact points of ``sphere`` (a FootSphere) as functions
+        of q (and q̇); on level ground the spheres' lowest points ``lowest`` (SX of q)."""
+        points = lowest
+        if not sphere.level:  # MX over an elevation map (its interpolant is an MX operation)
+            symbol = ca.MX if sphere.terrain.needs_mx else ca.SX
+            q, qd = symbol.sym("q", 18), symbol.sym("qd", 18)
+            centres = self.centres(q)
+            points = ca.horzcat(*[sphere.contact_point(centres[:, i]) for i in range(4)])
+        return (ca.Function("feet", [q], [points]),
+                ca.Function("feet_velocity", [q, qd],
+                            [ca.reshape(ca.jtimes(ca.vec(points), q, qd), 3, 4)]))

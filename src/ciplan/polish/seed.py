@@ -4,7 +4,9 @@ The base link's pose follows from the plan's CoM and orientation (``p = c − R 
 the CoM in the base frame at the standing joint angles); the joint angles from inverse
 kinematics (the simulation's leg IK) of the schedule's footholds in stance and of the plan's
 feet in swing, lifted by ``1.2 · swing_clearance · sin²(π s)`` (s the swing phase) so that
-the guess already clears the terrain; velocities and accelerations by finite differences.
+the guess already clears the terrain, each foot sphere's centre where the polish's feet put
+it (touching the terrain at the foot: ``ciplan.model.legs.FootSphere``); velocities and
+accelerations by finite differences.
 Forces and torques then follow from the equations of motion at the guess: on each interval
 the stance forces closest to the plan's that make the base rows vanish (least squares; the
 SRB plan's forces do not balance the full robot's motion exactly), and the torques the
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ciplan.model.legs import FootSphere
 from ciplan.polish.problem import Schedule, Seed
 from ciplan.sim.controller import Kinematics, euler_zyx_matrix
 
@@ -50,7 +53,7 @@ def seed_from_plan(plan, models, symbolic, schedule: Schedule, clearance: float)
     feet = np.where(schedule.node_stance[:, :, None], schedule.footholds, plan.foot_position)
     feet[0] = plan.foot_position[0]  # the start is the plan's (a foothold is a phase's mean)
     feet[:, :, 2] += swing_lift(schedule.node_stance, SEED_LIFT * clearance)
-    centres = feet + np.array([0.0, 0.0, robot.foot_radius])
+    centres = FootSphere(symbolic.terrain, robot.foot_radius).centre(feet)
     q = np.zeros((n + 1, 18))
     joints = robot.standing.copy()
     for k in range(n + 1):

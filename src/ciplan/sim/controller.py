@@ -8,7 +8,8 @@ Per control tick (``SimSettings.control_rate``):
    configuration. Swing feet get a clearance bump over their planned height; after the
    plan's end the final stance carries the weight.
 2. **Inverse kinematics** of each leg (damped Newton on the 3 joints, warm-started): the
-   foot-sphere centre (plan foot point + radius · e_z) relative to the base. Stance legs use
+   foot-sphere centre relative to the base, the sphere touching the terrain at the plan's
+   foot point (``ciplan.model.legs.FootSphere``: radius · e_z above it on level ground). Stance legs use
    the reference base pose (so their PD pushes the base toward the plan); swing legs use the
    measured base pose (so the foot lands where planned).
 3. **Wrench QP** over the stance feet: the plan's net force and moment about the CoM plus a
@@ -214,8 +215,10 @@ class PlanReference:
             duration = self.swing_end[k, swing] - self.swing_start[k, swing]
             phase = np.clip((t - self.swing_start[k, swing]) / duration, 0.0, 1.0)
             h = self.clearance
-            if self.ground is not None:
-                sphere_floor = self.ground.rest_height(feet[swing, :2]) - self.ground.radius
+            if self.ground is not None:  # the sphere's centre at least where it rests
+                offset = self.ground.sphere.offset(feet[swing])
+                sphere_floor = (self.ground.rest_height(feet[swing, :2] + offset[:, :2])
+                                - offset[:, 2])
                 feet[swing, 2] = np.maximum(feet[swing, 2], sphere_floor)
             feet[swing, 2] += h * np.sin(np.pi * phase) ** 2
             feet_velocity[swing, 2] += h * np.pi / duration * np.sin(2 * np.pi * phase)
@@ -337,12 +340,15 @@ class WholeBodyController:
         self.settings = settings
         self.ground = FootGround(terrain_from_description(plan.terrain), models.foot_radius,
                                  plan.foot_position[..., :2])
+        # each foot sphere touching the terrain at the plan's foot, as the planner and the
+        # verifier place it (on the V trough's walls a centre r·e_z above the foot put the
+        # sphere 2 cm into the wall; level ground: r·e_z)
+        self.sphere = self.ground.sphere
         self.reference = PlanReference(plan, settings.stance_threshold,
                                        settings.swing_clearance, self.ground)
         self.kin = Kinematics(models)
         self.mu = mu * settings.friction_margin
         self.max_normal_force = float(plan.robot.get("max_normal_force", 1e4)) * 1.5
-        self.foot_lift = np.array([0.0, 0.0, models.foot_radius])
         self.joint_ref = models.standing_q.copy()
         self.last_forces = np.zeros((4, 3))
         self.lifting = np.zeros(4, bool)
@@ -362,7 +368,7 @@ class WholeBodyController:
     def initial_joints(self, ref: Reference) -> tuple[np.ndarray, np.ndarray]:
         """Joint angles and velocities that put the feet at the plan's initial feet."""
         base, base_velocity = self.base_reference(ref)
-        joints = self.kin.leg_ik(base, ref.rotation, ref.feet + self.foot_lift,
+        joints = self.kin.leg_ik(base, ref.rotation, self.sphere.centre(ref.feet),
                                  self.models.standing_q, iterations=50)
         q = self.kin.configuration(base, ref.rotation, joints)
         self.kin.update(q, np.zeros(self.kin.model.nv))
@@ -402,11 +408,13 @@ class WholeBodyController:
         # foothold by the terrain (a foot caught on a step edge is not down where planned)
         planned = ref.stance
         touching = np.ones(4, bool) if in_contact is None else np.asarray(in_contact, bool)
-        # the sphere's lowest point over the terrain right under it (not over where it would
-        # rest: next to a step edge that would count a foot still in the air beside the edge)
-        near = (feet[:, 2] - self.models.foot_radius - self.ground.height(feet[:, :2])
-                < s.touchdown_height)
-        targets = ref.feet + self.foot_lift
+        # the sphere's foot point (where the plan's foot would be for this centre: on level
+        # ground its lowest point) over the terrain right under it (not the centre over where
+        # the sphere would rest: next to a step edge that would count a foot still in the air
+        # beside the edge)
+        points = self.sphere.contact_point(feet)
+        near = points[:, 2] - self.ground.height(points[:, :2]) < s.touchdown_height
+        targets = self.sphere.centre(ref.feet)
         far = np.linalg.norm(targets[:, :2] - feet[:, :2], axis=1) > self.models.foot_radius
         lifted = self._lift_over_terrain(feet, targets, far)
         blocked = ~np.isnan(lifted[:, 0])
@@ -711,7 +719,7 @@ class PolishedPlanController(WholeBodyController):
         times ``stance_foothold_correction``, phased in over ``STANCE_CORRECTION_RAMP``.
         """
         joints = joints.copy()
-        planned = out["reference"].feet + self.foot_lift
+        planned = self.sphere.centre(out["reference"].feet)
         support = out["stance"]
         touchdown = support & np.isnan(self._support_since)
         self._support_since[touchdown] = t
@@ -743,7 +751,7 @@ class PolishedPlanController(WholeBodyController):
         joints = joints.copy()
         reference = self.reference
         k = reference.interval(t)
-        planned = out["reference"].feet + self.foot_lift
+        planned = self.sphere.centre(out["reference"].feet)
         measured = q[self.models.pin_q_index]
         for leg in np.flatnonzero(~reference.stance[k] & ~out["stance"]):
             start, end = reference.swing_start[k, leg], reference.swing_end[k, leg]

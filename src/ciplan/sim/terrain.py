@@ -73,7 +73,11 @@ class FootGround:
     """
 
     def __init__(self, terrain, radius: float, feet_xy: np.ndarray):
+        from ciplan.model.legs import FootSphere
+
         self.radius = float(radius)
+        self.sphere = FootSphere(terrain, radius)
+        """Where the planner puts a foot sphere touching the terrain at a foot point."""
         self.level = float(terrain.level_height) if terrain.is_level else None
         if self.level is not None:
             return

@@ -77,8 +77,19 @@ class Terrain:
         return float(sum(p.height for p in self.primitives))
 
     def smoothed(self, sigma: float) -> Terrain:
-        """The same terrain with its edges smoothed by σ m (motion discovery's continuation)."""
-        return Terrain(self.primitives, self.name, sigma, self.frame_smoothing)
+        """The same terrain with its edges smoothed by σ m (motion discovery's continuation),
+        built once per σ (its compiled functions with it: the simulator asks for the foot
+        sphere's normal at every control step)."""
+        sigma = float(sigma)
+        if sigma not in self._smoothed:
+            self._smoothed[sigma] = Terrain(self.primitives, self.name, sigma,
+                                            self.frame_smoothing)
+        return self._smoothed[sigma]
+
+    @cached_property
+    def _smoothed(self) -> dict[float, Terrain]:
+        """The terrains :meth:`smoothed` has built, by σ."""
+        return {}
 
     def faces(self) -> Terrain:
         """The same terrain with the exact normal of its faces (no blend at kinks): for

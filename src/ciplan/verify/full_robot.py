@@ -10,8 +10,13 @@ rebuilt: the base link origin is ``p = c − R c_B(θ)`` with ``c_B(θ)`` the Co
 frame at joint angles θ; the base's linear velocity follows from the CoM velocity through
 the CoM Jacobian. Checks (strict, each ``value ≤ tolerance``):
 
-* ``fk_feet``: the plan's feet against the contact points (foot-sphere centre − radius ·
-  e_z) of the joint angles, m;
+* ``fk_feet``: the plan's feet against the joint angles, m: on level ground the foot-sphere
+  centre − radius · e_z (its lowest point) against the plan's foot; elsewhere the centre
+  against the plan's foot + radius · n, n the normal of the terrain smoothed by the radius
+  there, where the planner puts a sphere touching the terrain at the foot (as
+  ``joint_torques`` checks MR's legs: on a slope-3 wall the lowest point is 6.5 cm above
+  the wall when the sphere touches it, or the sphere 2 cm inside it when its lowest point
+  touches);
 * ``rk4_dynamics``: from each node, the plan's torques and forces held over the interval,
   the forward dynamics integrated by RK4 (on the configuration manifold) to the next node:
   the largest difference to the plan's next node, in position (m, rad) and velocity (m/s,
@@ -137,11 +142,24 @@ class _PinocchioRobot:
         v[:3] = np.linalg.solve(jacobian[:, :3], rest)
         return v
 
-    def contact_points(self, q):
+    def centres(self, q):
+        """(4, 3) foot-sphere centres of configuration q, world, m."""
         pin = self.pin
         pin.framesForwardKinematics(self.model, self.data, q)
-        centres = np.array([self.data.oMf[f].translation for f in self.contact_frames])
-        return centres - self.radius[:, None] * np.array([0.0, 0.0, 1.0])
+        return np.array([self.data.oMf[f].translation for f in self.contact_frames])
+
+    def contact_points(self, q):
+        """(4, 3) the spheres' lowest points, world, m."""
+        return self.centres(q) - self.radius[:, None] * np.array([0.0, 0.0, 1.0])
+
+    def fk_error(self, q, feet, terrain) -> float:
+        """Largest distance (per axis) of the joints' feet from the plan's ``feet`` (4, 3),
+        m (``fk_feet`` in the module docstring)."""
+        if terrain.is_level:
+            return float(np.abs(self.contact_points(q) - feet).max())
+        normals = np.stack([terrain.smoothed(float(r)).normal(foot[0], foot[1])
+                            for r, foot in zip(self.radius, feet)])
+        return float(np.abs(self.centres(q) - (feet + self.radius[:, None] * normals)).max())
 
     def acceleration(self, q, v, torque, forces):
         """Forward dynamics with joint torques and ground forces on the contact points."""
@@ -209,7 +227,7 @@ def full_robot_checks(plan, terrain, tolerances: FullRobotTolerances | None = No
                                 plan.base_angular_velocity[k], plan.joint_velocity[k])
           for k in range(n + 1)]
 
-    fk_error = np.array([np.abs(robot.contact_points(q) - plan.foot_position[k]).max()
+    fk_error = np.array([robot.fk_error(q, plan.foot_position[k], terrain)
                          for k, q in enumerate(qs)])
     k = int(np.argmax(fk_error))
     checks.append(("fk_feet", fk_error[k], tol.fk_feet, "m", f"k={k}"))
