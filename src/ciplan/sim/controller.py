@@ -360,6 +360,20 @@ class WholeBodyController:
         kd_sw = np.tile(settings.kd_swing if level else settings.kd_swing_terrain, 4)
         self._gains = (kp_st, kd_st, kp_sw, kd_sw)
 
+    def sphere_centres(self, feet: np.ndarray) -> np.ndarray:
+        """(4, 3) foot-sphere centres for the plan's feet (4, 3): touching the terrain at
+        each foot, along the normal (``FootSphere``), and at least at the height where the
+        sphere rests there (``FootGround.rest_height``), m. The second matters only beside
+        an edge, where the smoothed normal is not the terrain's and a sphere so placed lies
+        in it (up to 2 cm on a 0.1 m step's edge ramp, docs/terrain.md). Measured on the
+        0.2 m step's SRB plan: CoM error 0.020 m with the centres r·e_z above the feet,
+        0.062 m along the normal alone, 0.036 m with this floor (benchmarks/results/
+        terrain_v_trough.md)."""
+        centres = self.sphere.centre(feet)
+        if self.ground.level is None:
+            centres[:, 2] = np.maximum(centres[:, 2], self.ground.rest_height(centres[:, :2]))
+        return centres
+
     def base_reference(self, ref: Reference) -> tuple[np.ndarray, np.ndarray]:
         """Base-link position and linear velocity for the plan's CoM reference."""
         arm = ref.rotation @ self.models.com_offset
@@ -368,7 +382,7 @@ class WholeBodyController:
     def initial_joints(self, ref: Reference) -> tuple[np.ndarray, np.ndarray]:
         """Joint angles and velocities that put the feet at the plan's initial feet."""
         base, base_velocity = self.base_reference(ref)
-        joints = self.kin.leg_ik(base, ref.rotation, self.sphere.centre(ref.feet),
+        joints = self.kin.leg_ik(base, ref.rotation, self.sphere_centres(ref.feet),
                                  self.models.standing_q, iterations=50)
         q = self.kin.configuration(base, ref.rotation, joints)
         self.kin.update(q, np.zeros(self.kin.model.nv))
@@ -414,7 +428,7 @@ class WholeBodyController:
         # beside the edge)
         points = self.sphere.contact_point(feet)
         near = points[:, 2] - self.ground.height(points[:, :2]) < s.touchdown_height
-        targets = self.sphere.centre(ref.feet)
+        targets = self.sphere_centres(ref.feet)
         far = np.linalg.norm(targets[:, :2] - feet[:, :2], axis=1) > self.models.foot_radius
         lifted = self._lift_over_terrain(feet, targets, far)
         blocked = ~np.isnan(lifted[:, 0])
@@ -719,7 +733,7 @@ class PolishedPlanController(WholeBodyController):
         times ``stance_foothold_correction``, phased in over ``STANCE_CORRECTION_RAMP``.
         """
         joints = joints.copy()
-        planned = self.sphere.centre(out["reference"].feet)
+        planned = self.sphere_centres(out["reference"].feet)
         support = out["stance"]
         touchdown = support & np.isnan(self._support_since)
         self._support_since[touchdown] = t
@@ -751,7 +765,7 @@ class PolishedPlanController(WholeBodyController):
         joints = joints.copy()
         reference = self.reference
         k = reference.interval(t)
-        planned = self.sphere.centre(out["reference"].feet)
+        planned = self.sphere_centres(out["reference"].feet)
         measured = q[self.models.pin_q_index]
         for leg in np.flatnonzero(~reference.stance[k] & ~out["stance"]):
             start, end = reference.swing_start[k, leg], reference.swing_end[k, leg]
