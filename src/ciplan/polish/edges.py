@@ -150,11 +150,11 @@ def sphere_clearance_function(symbolic, terrain, margin: float) -> ca.Function:
     ``margin`` m (each ≥ 0); no cost.
 
     Why: the polish's feet are points (where the spheres touch the terrain), MuJoCo's and
-    the robot's are spheres. On level ground and gentle slopes the two agree (on a plane of slope s a
-    sphere whose lowest point is g above it is clear when g ≥ r(√(1 + s²) − 1): 0.5 mm on
-    10°), but beside a step's edge ramp (73° for a 0.1 m step) the point can pass 7 cm above
-    the ramp's face while the sphere cuts into it: a 0.1 m step's polished plan put a
-    swing sphere 1.5 cm into the step, and MuJoCo's front foot caught the edge there.
+    the robot's are spheres. On level ground and gentle slopes the two agree (on a plane of
+    slope s a sphere whose lowest point is g above it is clear when g ≥ r(√(1 + s²) − 1):
+    0.5 mm on 10°), but beside a step's edge ramp (73° for a 0.1 m step) the point can pass
+    7 cm above the ramp's face while the sphere cuts into it: a 0.1 m step's polished plan
+    put a swing sphere 1.5 cm into the step, and MuJoCo's front foot caught the edge there.
 
     Why the margin, sideways only: the rows hold at the polish's states (0.01 s apart);
     between two of them a foot moving at 1.5 m/s cut 2.7 mm into the rounded reach of a

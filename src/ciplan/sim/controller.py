@@ -9,9 +9,9 @@ Per control tick (``SimSettings.control_rate``):
    plan's end the final stance carries the weight.
 2. **Inverse kinematics** of each leg (damped Newton on the 3 joints, warm-started): the
    foot-sphere centre relative to the base, the sphere touching the terrain at the plan's
-   foot point (``ciplan.model.legs.FootSphere``: radius · e_z above it on level ground). Stance legs use
-   the reference base pose (so their PD pushes the base toward the plan); swing legs use the
-   measured base pose (so the foot lands where planned).
+   foot point (``ciplan.model.legs.FootSphere``: radius · e_z above it on level ground).
+   Stance legs use the reference base pose (so their PD pushes the base toward the plan);
+   swing legs use the measured base pose (so the foot lands where planned).
 3. **Wrench QP** over the stance feet: the plan's net force and moment about the CoM plus a
    PD correction (CoM position/velocity, orientation/angular velocity) scaled by the
    robot's mass and centroidal inertia, distributed with friction pyramids and normal force
