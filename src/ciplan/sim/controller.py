@@ -8,9 +8,10 @@ Per control tick (``SimSettings.control_rate``):
    configuration. Swing feet get a clearance bump over their planned height; after the
    plan's end the final stance carries the weight.
 2. **Inverse kinematics** of each leg (damped Newton on the 3 joints, warm-started): the
-   foot-sphere centre (plan foot point + radius · e_z) relative to the base. Stance legs use
-   the reference base pose (so their PD pushes the base toward the plan); swing legs use the
-   measured base pose (so the foot lands where planned).
+   foot-sphere centre relative to the base, the sphere touching the terrain at the plan's
+   foot point (``ciplan.model.legs.FootSphere``: radius · e_z above it on level ground).
+   Stance legs use the reference base pose (so their PD pushes the base toward the plan);
+   swing legs use the measured base pose (so the foot lands where planned).
 3. **Wrench QP** over the stance feet: the plan's net force and moment about the CoM plus a
    PD correction (CoM position/velocity, orientation/angular velocity) scaled by the
    robot's mass and centroidal inertia, distributed with friction pyramids and normal force
@@ -214,8 +215,10 @@ class PlanReference:
             duration = self.swing_end[k, swing] - self.swing_start[k, swing]
             phase = np.clip((t - self.swing_start[k, swing]) / duration, 0.0, 1.0)
             h = self.clearance
-            if self.ground is not None:
-                sphere_floor = self.ground.rest_height(feet[swing, :2]) - self.ground.radius
+            if self.ground is not None:  # the sphere's centre at least where it rests
+                offset = self.ground.sphere.offset(feet[swing])
+                sphere_floor = (self.ground.rest_height(feet[swing, :2] + offset[:, :2])
+                                - offset[:, 2])
                 feet[swing, 2] = np.maximum(feet[swing, 2], sphere_floor)
             feet[swing, 2] += h * np.sin(np.pi * phase) ** 2
             feet_velocity[swing, 2] += h * np.pi / duration * np.sin(2 * np.pi * phase)
@@ -337,12 +340,15 @@ class WholeBodyController:
         self.settings = settings
         self.ground = FootGround(terrain_from_description(plan.terrain), models.foot_radius,
                                  plan.foot_position[..., :2])
+        # each foot sphere touching the terrain at the plan's foot, as the planner and the
+        # verifier place it (on the V trough's walls a centre r·e_z above the foot put the
+        # sphere 2 cm into the wall; level ground: r·e_z)
+        self.sphere = self.ground.sphere
         self.reference = PlanReference(plan, settings.stance_threshold,
                                        settings.swing_clearance, self.ground)
         self.kin = Kinematics(models)
         self.mu = mu * settings.friction_margin
         self.max_normal_force = float(plan.robot.get("max_normal_force", 1e4)) * 1.5
-        self.foot_lift = np.array([0.0, 0.0, models.foot_radius])
         self.joint_ref = models.standing_q.copy()
         self.last_forces = np.zeros((4, 3))
         self.lifting = np.zeros(4, bool)
@@ -354,6 +360,20 @@ class WholeBodyController:
         kd_sw = np.tile(settings.kd_swing if level else settings.kd_swing_terrain, 4)
         self._gains = (kp_st, kd_st, kp_sw, kd_sw)
 
+    def sphere_centres(self, feet: np.ndarray) -> np.ndarray:
+        """(4, 3) foot-sphere centres for the plan's feet (4, 3): touching the terrain at
+        each foot, along the normal (``FootSphere``), and at least at the height where the
+        sphere rests there (``FootGround.rest_height``), m. The second matters only beside
+        an edge, where the smoothed normal is not the terrain's and a sphere so placed lies
+        in it (up to 2 cm on a 0.1 m step's edge ramp, docs/terrain.md). Measured on the
+        0.2 m step's SRB plan: CoM error 0.020 m with the centres r·e_z above the feet,
+        0.062 m along the normal alone, 0.036 m with this floor (benchmarks/results/
+        terrain_v_trough.md)."""
+        centres = self.sphere.centre(feet)
+        if self.ground.level is None:
+            centres[:, 2] = np.maximum(centres[:, 2], self.ground.rest_height(centres[:, :2]))
+        return centres
+
     def base_reference(self, ref: Reference) -> tuple[np.ndarray, np.ndarray]:
         """Base-link position and linear velocity for the plan's CoM reference."""
         arm = ref.rotation @ self.models.com_offset
@@ -362,7 +382,7 @@ class WholeBodyController:
     def initial_joints(self, ref: Reference) -> tuple[np.ndarray, np.ndarray]:
         """Joint angles and velocities that put the feet at the plan's initial feet."""
         base, base_velocity = self.base_reference(ref)
-        joints = self.kin.leg_ik(base, ref.rotation, ref.feet + self.foot_lift,
+        joints = self.kin.leg_ik(base, ref.rotation, self.sphere_centres(ref.feet),
                                  self.models.standing_q, iterations=50)
         q = self.kin.configuration(base, ref.rotation, joints)
         self.kin.update(q, np.zeros(self.kin.model.nv))
@@ -402,11 +422,13 @@ class WholeBodyController:
         # foothold by the terrain (a foot caught on a step edge is not down where planned)
         planned = ref.stance
         touching = np.ones(4, bool) if in_contact is None else np.asarray(in_contact, bool)
-        # the sphere's lowest point over the terrain right under it (not over where it would
-        # rest: next to a step edge that would count a foot still in the air beside the edge)
-        near = (feet[:, 2] - self.models.foot_radius - self.ground.height(feet[:, :2])
-                < s.touchdown_height)
-        targets = ref.feet + self.foot_lift
+        # the sphere's foot point (where the plan's foot would be for this centre: on level
+        # ground its lowest point) over the terrain right under it (not the centre over where
+        # the sphere would rest: next to a step edge that would count a foot still in the air
+        # beside the edge)
+        points = self.sphere.contact_point(feet)
+        near = points[:, 2] - self.ground.height(points[:, :2]) < s.touchdown_height
+        targets = self.sphere_centres(ref.feet)
         far = np.linalg.norm(targets[:, :2] - feet[:, :2], axis=1) > self.models.foot_radius
         lifted = self._lift_over_terrain(feet, targets, far)
         blocked = ~np.isnan(lifted[:, 0])
@@ -711,7 +733,7 @@ class PolishedPlanController(WholeBodyController):
         times ``stance_foothold_correction``, phased in over ``STANCE_CORRECTION_RAMP``.
         """
         joints = joints.copy()
-        planned = out["reference"].feet + self.foot_lift
+        planned = self.sphere_centres(out["reference"].feet)
         support = out["stance"]
         touchdown = support & np.isnan(self._support_since)
         self._support_since[touchdown] = t
@@ -743,7 +765,7 @@ class PolishedPlanController(WholeBodyController):
         joints = joints.copy()
         reference = self.reference
         k = reference.interval(t)
-        planned = out["reference"].feet + self.foot_lift
+        planned = self.sphere_centres(out["reference"].feet)
         measured = q[self.models.pin_q_index]
         for leg in np.flatnonzero(~reference.stance[k] & ~out["stance"]):
             start, end = reference.swing_start[k, leg], reference.swing_end[k, leg]
