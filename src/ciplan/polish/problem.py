@@ -46,6 +46,7 @@ import numpy as np
 
 from ciplan.polish.blocks import Block, StructuredNLP
 from ciplan.polish.model import SymbolicRobot
+from ciplan.refinement.footholds import stance_phases
 from ciplan.solver import MUMPS_ORDERING
 
 RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
@@ -249,12 +250,7 @@ class Schedule:
 def _runs(in_phase: np.ndarray) -> list[tuple[int, int, int]]:
     """(first interval, interval after the last, foot) of every run of intervals where
     `in_phase` (N, 4) holds."""
-    result = []
-    for foot in range(in_phase.shape[1]):
-        phase = np.flatnonzero(in_phase[:, foot])
-        for run in np.split(phase, np.flatnonzero(np.diff(phase) > 1) + 1) if len(phase) else []:
-            result.append((int(run[0]), int(run[-1]) + 1, foot))
-    return result
+    return [(first, end, foot) for foot, first, end in stance_phases(in_phase)]
 
 
 @dataclass

@@ -53,6 +53,7 @@ import numpy as np
 from scipy.spatial.distance import pdist
 
 from ciplan.errors import InputError
+from ciplan.verify.gait import phases
 
 
 @dataclass(frozen=True)
@@ -219,13 +220,8 @@ class _PinocchioRobot:
 def _phases(in_phase: np.ndarray) -> list[tuple[int, int, int]]:
     """(first interval, interval after the last, foot) of every run of intervals where
     `in_phase` (N, feet) holds: the plan's swings for ``~stance``, its stances for ``stance``."""
-    result = []
-    for foot in range(in_phase.shape[1]):
-        phase = np.flatnonzero(in_phase[:, foot])
-        if len(phase):
-            result += [(int(run[0]), int(run[-1]) + 1, foot)
-                       for run in np.split(phase, np.flatnonzero(np.diff(phase) > 1) + 1)]
-    return result
+    return [(first, end, foot) for foot in range(in_phase.shape[1])
+            for value, first, end in phases(in_phase[:, foot]) if value]
 
 
 def full_robot_checks(plan, terrain, tolerances: FullRobotTolerances | None = None):
