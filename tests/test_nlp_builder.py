@@ -130,10 +130,32 @@ def test_a_row_bound_that_crosses_the_variable_bound_stays_a_row():
     assert stats.violations["gate"]["value"] > 0.1
 
 
+def assert_derivatives_equal_casadis(builder: NLPBuilder, points: int = 3,
+                                     parameters: np.ndarray | None = None) -> None:
+    """The derivatives the builder hands IPOPT (∇f, the Jacobian, the upper triangle of the
+    Lagrangian's Hessian) have the values, to 1e-12 of each matrix's largest entry, of those
+    CasADi's nlpsol builds itself from the same NLP, at random points and multipliers (and
+    random parameters, or ``parameters``)."""
+    reference = ca.nlpsol("reference", "ipopt", builder._nlp,
+                          {"expand": True, "print_time": False, "ipopt": {"print_level": 0}})
+    rng = np.random.default_rng(0)
+    n_p = builder._nlp["p"].numel()
+    for _ in range(points):
+        point = [rng.normal(size=builder.n_variables),
+                 rng.normal(size=n_p) if parameters is None else parameters,
+                 rng.normal(size=1), rng.normal(size=builder.n_constraints)]
+        for name in ("nlp_grad_f", "nlp_jac_g", "nlp_hess_l"):
+            ours, theirs = builder._solver.get_function(name), reference.get_function(name)
+            arguments = point[:ours.n_in()]
+            for mine, casadis in zip(ours.call(arguments), theirs.call(arguments)):
+                assert mine.shape == casadis.shape, name
+                difference = np.abs(np.asarray((mine - casadis).nonzeros()))
+                scale = max(np.abs(np.asarray(casadis.nonzeros())).max(initial=0.0), 1.0)
+                assert difference.max(initial=0.0) <= 1e-12 * scale, (name, difference.max())
+
+
 def test_built_derivatives_equal_casadis_own():
-    """The derivatives the builder hands IPOPT (∇f, the Jacobian in reverse mode, the upper
-    triangle of the Lagrangian's Hessian) have the values of those CasADi's nlpsol builds
-    itself, at random points, parameters and multipliers."""
+    """Rows and costs as one SX graph: reverse-mode Jacobian, upper-triangle Hessian."""
     builder = NLPBuilder()
     x = builder.variable("x", 3, 2)
     a = builder.parameter("a", 2, 1, [[0.5], [-1.0]])
@@ -141,17 +163,43 @@ def test_built_derivatives_equal_casadis_own():
     builder.constraint("link", x[:, 1] - ca.exp(x[:, 0] * a[1]), lb=0.0, ub=0.0)
     builder.cost("effort", ca.sumsqr(x) + a[1] * ca.sum1(ca.cos(x[:, 1])))
     builder.build()
-    reference = ca.nlpsol("reference", "ipopt", builder._nlp,
-                          {"expand": True, "print_time": False, "ipopt": {"print_level": 0}})
-    rng = np.random.default_rng(0)
-    for _ in range(3):
-        point = [rng.normal(size=6), rng.normal(size=2), rng.normal(size=1), rng.normal(size=5)]
-        for name in ("nlp_grad_f", "nlp_jac_g", "nlp_hess_l"):
-            ours, theirs = builder._solver.get_function(name), reference.get_function(name)
-            arguments = point[:ours.n_in()]
-            for mine, casadis in zip(ours.call(arguments), theirs.call(arguments)):
-                np.testing.assert_allclose(ca.densify(mine).full(), ca.densify(casadis).full(),
-                                           rtol=1e-12, atol=1e-12)
+    assert not builder._row_blocks
+    assert_derivatives_equal_casadis(builder)
+
+
+def _mapped_problem() -> NLPBuilder:
+    """Rows mapped over columns: of variables in another order and numbers (derived
+    blockwise), of a combination of variables and of a parameter (left to the SX graph),
+    beside other rows and a cost."""
+    builder = NLPBuilder()
+    x = builder.variable("x", 2, 5)
+    u = builder.variable("u", 1, 4)
+    a = builder.parameter("a", 1, 4, 0.5)
+    xs, us, c = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("c")
+    step = ca.Function("step", [xs, us, c], [ca.vertcat(ca.sin(xs[0]) * xs[1] + c * us ** 3,
+                                                        ca.exp(xs[1] * us) - xs[0] ** 2)])
+    numbers = ca.DM(np.linspace(0.5, 2.0, 4)).T
+    builder.mapped_constraint("step", step, (x[::-1, 1:], u, numbers), lb=-1.0, ub=1.0)
+    builder.mapped_constraint("midpoint", step, (0.5 * (x[:, :-1] + x[:, 1:]), u, numbers))
+    builder.mapped_constraint("scaled", step, (x[:, 1:], u, a))
+    builder.constraint("sum", ca.sum2(u) + x[0, 0] * x[1, 4], lb=0.0, ub=2.0)
+    builder.cost("effort", ca.sumsqr(u) + ca.sum1(ca.sum2(ca.cos(x))))
+    builder.build()
+    return builder
+
+
+def test_mapped_rows_of_variables_and_numbers_are_derived_blockwise():
+    """Only the mapped rows whose arguments are variables and numbers become blocks."""
+    builder = _mapped_problem()
+    names = [builder._groups[i].name for i in builder._row_blocks]
+    assert names == ["step"]
+    block = builder._row_blocks[0]
+    np.testing.assert_array_equal(block.variables[:, 0], [3, 2, 10])  # x[1, 1], x[0, 1], u[0]
+    np.testing.assert_array_equal(block.rows, np.arange(8).reshape(4, 2).T)
+
+
+def test_blockwise_derivatives_equal_casadis_own():
+    assert_derivatives_equal_casadis(_mapped_problem())
 
 
 def _distance_problem(target: float, cache, compiler: str = "") -> NLPBuilder:

@@ -159,3 +159,20 @@ def test_md_to_mr_hand_off_turns_the_discovered_motion_into_a_valid_schedule(set
     pattern = discovery_contact(discovery, times, model.robot, settings)
     expected[15:24, LF], expected[16:25, LF] = 1.0, 0.0
     np.testing.assert_array_equal(pattern, expected)
+
+
+@pytest.mark.parametrize("horizon, fixed_modes", [(2.0, True), (0.4, False)])
+def test_blockwise_derivatives_equal_casadis_own_on_mr(setup, horizon, fixed_modes):
+    """MR's problems (the fixed trot's of 2 s, a relaxed one) built blockwise hand IPOPT the
+    derivatives CasADi derives from the whole NLP, to 1e-12 (the dynamics and the kinematic
+    box as blocks)."""
+    from tests.test_nlp_builder import assert_derivatives_equal_casadis
+
+    model = setup[0]
+    settings = PlannerSettings()
+    problem = RefinementProblem(model, FlatGround(), horizon, settings.refinement,
+                                settings.costs, settings.solver, fixed_modes=fixed_modes)
+    builder = problem.builder
+    blocks = {builder._groups[i].name for i in builder._row_blocks}
+    assert {"dynamics", "kinematic_box"} <= blocks
+    assert_derivatives_equal_casadis(builder, points=2, parameters=builder._parameter_vector())

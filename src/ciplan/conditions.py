@@ -209,12 +209,17 @@ def _shank_gaps(legs: Legs, terrain: Terrain, x, theta):
 
 # ---- the forms a stage imposes --------------------------------------------------------------
 
-def residual_on(condition: Condition, samples: Samples) -> ca.MX:
-    """The residual on every sample (rows × samples)."""
+def residual_arguments(condition: Condition, samples: Samples) -> tuple:
+    """The arguments of the residual on every sample: states, inputs (and postures)."""
     postures = (samples.postures,) if condition.posture else ()
     if condition.posture and samples.postures is None:
         raise ValueError(f"condition '{condition.name}' needs the samples' leg joint angles")
-    return condition.residual.map(samples.count)(samples.states, samples.inputs, *postures)
+    return (samples.states, samples.inputs, *postures)
+
+
+def residual_on(condition: Condition, samples: Samples) -> ca.MX:
+    """The residual on every sample (rows × samples)."""
+    return condition.residual.map(samples.count)(*residual_arguments(condition, samples))
 
 
 def _tiled(values: np.ndarray, count: int) -> np.ndarray:
@@ -235,9 +240,10 @@ def add_hard(builder: NLPBuilder, condition: Condition, samples: Samples, name: 
             builder.set_bounds(block, lb=(lower + rows.offset)[:, None],
                                ub=(upper + rows.offset)[:, None], rows=rows.rows)
         return
-    builder.constraint(name or condition.name, residual_on(condition, samples),
-                       lb=_tiled(lower, samples.count), ub=_tiled(upper, samples.count),
-                       grid=samples.grid, labels=condition.labels)
+    builder.mapped_constraint(name or condition.name, condition.residual,
+                              residual_arguments(condition, samples),
+                              lb=_tiled(lower, samples.count), ub=_tiled(upper, samples.count),
+                              grid=samples.grid, labels=condition.labels)
 
 
 def penalty(condition: Condition, samples: Samples, weight) -> ca.MX:

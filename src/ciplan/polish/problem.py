@@ -12,7 +12,7 @@ Transcription (multiple shooting on the plan's grid, N intervals of length dt):
   a step are variables tied to their stage states by the equations of motion
   ``ID(q_s, q̇_s, a_s, f_k) = (0, τ_k)`` (18 rows each; the first six say the base is
   unactuated), so a step is exactly the explicit RK4 step of the forward dynamics, and
-  every function stays small, sparse and cheap to differentiate (:mod:`ciplan.polish.blocks`).
+  every function stays small, sparse and cheap to differentiate (:mod:`ciplan.transcription.blocks`).
 
 Constraints (the paper's Sec. V-C list, plus limits): forces zero in swing; in stance the
 friction polygon of the terrain's contact frame (``friction_faces``, ``friction_margin``:
@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ciplan.polish.blocks import Block, StructuredNLP
+from ciplan.transcription.blocks import Block, StructuredNLP
 from ciplan.polish.model import SymbolicRobot
 from ciplan.refinement.footholds import stance_phases
 from ciplan.solver import MUMPS_ORDERING
@@ -411,7 +411,7 @@ class PolishProblem:
     """The NLP above for one plan; ``solve()`` runs ``settings.solver`` (IPOPT by default).
 
     Every RK4 substep, node and interval's inputs is one CasADi function mapped over the
-    grid (:mod:`ciplan.polish.blocks`); what differs between instances (stance or swing,
+    grid (:mod:`ciplan.transcription.blocks`); what differs between instances (stance or swing,
     footholds, references) enters as their numeric parameters and row bounds.
     """
 

@@ -34,10 +34,16 @@ class ForwardEuler:
         self._step, self._labels = step, state_labels
 
     def add_dynamics(self) -> None:
-        """The constraint X(k+1) − f_dt(X(k), U(k), dt) = 0 of every step."""
-        X, U = self.X, self.U
-        x_next = self._step.map(self.n_steps)(X[:, :-1], U, self.dt)
-        self.builder.constraint("dynamics", X[:, 1:] - x_next, grid="step", labels=self._labels)
+        """The constraint X(k+1) − f_dt(X(k), U(k), dt) = 0 of every step, one function of
+        (X(k), U(k), X(k+1)) mapped over the steps."""
+        step = self._step
+        symbol = ca.MX if step.is_a("MXFunction") else ca.SX
+        x, u, x_next = (symbol.sym(name, step.size1_in(i)) for name, i in
+                        (("x", 0), ("u", 1), ("x_next", 0)))
+        defect = ca.Function("dynamics", [x, u, x_next], [x_next - step(x, u, self.dt)])
+        X = self.X
+        self.builder.mapped_constraint("dynamics", defect, (X[:, :-1], self.U, X[:, 1:]),
+                                       grid="step", labels=self._labels)
 
     def samples(self, grid: str) -> Samples:
         """The samples of a condition's grid: for "sample" each step's input with the state it

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from ciplan.transcription.blocks import Block, Scattered, assemble, block_derivatives, gather
 from ciplan.transcription.derivative_cache import (
     FUNCTION_NAMES,
     DerivativeCache,
@@ -182,6 +183,7 @@ class NLPBuilder:
         self._gub: list[np.ndarray] = []
         self._g_size = 0
         self._costs: dict[str, ca.MX] = {}
+        self._row_blocks: dict[int, Block] = {}  # group index -> its rows as a mapped block
         self._grids: dict[str, np.ndarray] = {}
         self._solver = None
 
@@ -215,6 +217,13 @@ class NLPBuilder:
                 value = value.reshape(target_shape)
             array[rows, cols] = value
 
+    def indices(self, name: str) -> np.ndarray:
+        """The positions in the NLP's variable vector of a variable block's entries, shaped
+        as the block (rows, cols)."""
+        block = self._blocks[name]
+        size = block.shape[0] * block.shape[1]
+        return np.arange(block.offset, block.offset + size).reshape(block.shape, order="F")
+
     def bounds(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         block = self._blocks[name]
         return block.lb, block.ub
@@ -245,6 +254,49 @@ class NLPBuilder:
         self._glb.append(np.broadcast_to(np.asarray(lb, float), shape).ravel(order="F"))
         self._gub.append(np.broadcast_to(np.asarray(ub, float), shape).ravel(order="F"))
         self._g_size += size
+
+    def mapped_constraint(self, name: str, function: ca.Function, arguments, lb=0.0, ub=0.0,
+                          grid: str = "", labels: tuple[str, ...] | None = None) -> None:
+        """Add g = function(a_1(k), a_2(k), ...) on every column k of the ``arguments``
+        (matrices with one column per instance), one column of rows per instance, as
+        ``constraint`` does with the mapped function.
+
+        Where every argument is entries of the variables (slices of them) or numbers, an
+        expanded build derives the function once for one instance and maps its Jacobian and
+        Hessian over the instances (``blocks.py``) instead of deriving every instance's rows
+        in one SX graph; other arguments (a parameter, a combination of variables) leave
+        the rows to that graph."""
+        count = arguments[0].size2()
+        positions = [self._positions(argument) for argument in arguments]
+        if all(position is not None for position in positions):
+            rows = self._g_size + np.arange(function.size1_out(0) * count).reshape(count, -1).T
+            variables = [position for position in positions if position.size]
+            constants = [np.asarray(ca.DM(argument)) for argument, position
+                         in zip(arguments, positions) if not position.size]
+            self._row_blocks[len(self._groups)] = Block(
+                _as_block_function(function, [position.size > 0 for position in positions]),
+                np.vstack(variables), np.vstack(constants + [np.zeros((0, count))]), rows)
+        self.constraint(name, function.map(count)(*arguments), lb, ub, grid, labels)
+
+    def _positions(self, argument) -> np.ndarray | None:
+        """The positions in the NLP's variables of the entries of ``argument`` (shaped like
+        it) when each entry is one variable; an empty (0, count) table for numbers; else
+        None."""
+        if isinstance(argument, ca.DM | np.ndarray):
+            return np.zeros((0, ca.DM(argument).size2()), dtype=int)
+        w = ca.vertcat(*[ca.vec(s) for s in self._symbols])
+        params = [ca.vec(s) for s, _ in self._params.values()]
+        p = ca.vertcat(*params) if params else ca.MX(0, 1)
+        x, q = ca.SX.sym("x", w.numel()), ca.SX.sym("p", p.numel())
+        entries = ca.vec(ca.Function("entries", [w, p], [ca.vec(argument)]).expand()(x, q))
+        if not (entries.is_dense() and entries.is_valid_input()):  # not each a symbol
+            return None
+        row, col = ca.jacobian_sparsity(entries, x).get_triplet()
+        if len(row) != entries.numel():  # a parameter among them
+            return None
+        positions = np.empty(entries.numel(), dtype=int)
+        positions[np.asarray(row, int)] = col
+        return positions.reshape(argument.shape, order="F")
 
     def cost(self, name: str, expr: ca.MX) -> None:
         """Add a named cost term (already weighted); values are reported after each solve."""
@@ -297,7 +349,11 @@ class NLPBuilder:
         here: ∇f, the constraint Jacobian in reverse mode (the fixed trot of 2 s: 138k
         instructions against 144k in forward mode, ``nlpsol``'s choice) and the upper
         triangle of the Lagrangian's Hessian (docs/speed.md); read from ``cache`` when it
-        holds them, else derived (and stored there, compiled later by ``compiler``)."""
+        holds them, else derived (and stored there, compiled later by ``compiler``). Without
+        a cache, a problem with mapped constraint groups is derived blockwise
+        (``_blockwise_solver``)."""
+        if cache is None and self._row_blocks:
+            return self._blockwise_solver(options)
         nlp = ca.Function("nlp", [self._nlp["x"], self._nlp["p"]],
                           [self._nlp["f"], self._nlp["g"]]).expand()
         x, p = ca.SX.sym("x", self._offset), ca.SX.sym("p", nlp.size1_in(1))
@@ -330,6 +386,62 @@ class NLPBuilder:
         x_mx, p_mx = ca.MX.sym("x", self._offset), ca.MX.sym("p", nlp.size1_in(1))
         problem = {"x": x_mx, "p": p_mx, "f": ca.densify(f_function(x_mx, p_mx)),
                    "g": g_function(x_mx, p_mx)}  # f dense, also without costs
+        return ca.nlpsol("nlp", "ipopt", problem, {**options, "expand": False, **derivatives})
+
+    def _blockwise_solver(self, options: dict):
+        """The IPOPT solver of an expanded NLP with mapped constraint groups
+        (``mapped_constraint``): each group's Jacobian and Hessian derived once for one
+        instance and mapped (``blocks.py``), the other rows and the cost as one SX graph
+        derived as in ``_expanded_solver``; the pieces scattered into the NLP's matrices.
+        The same NLP, its derivatives equal to rounding (docs/speed.md)."""
+        n_x, n_p, n_g = self._offset, self._nlp["p"].numel(), self._g_size
+        rest_groups = [i for i in range(len(self._groups)) if i not in self._row_blocks]
+        rest_rows = np.concatenate(
+            [np.arange(self._groups[i].offset, self._groups[i].offset + self._groups[i].size)
+             for i in rest_groups] + [np.zeros(0, int)]).astype(int)
+        rest = ca.Function("rest", [self._nlp["x"], self._nlp["p"]],
+                           [self._nlp["f"], ca.vertcat(*[self._g[i] for i in rest_groups])]
+                           ).expand()
+        x, p = ca.SX.sym("x", n_x), ca.SX.sym("p", n_p)
+        f, g_rest = rest(x, p)
+        g_rest = ca.reshape(g_rest, len(rest_rows), 1)
+        lam_f, lam_rest = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", len(rest_rows))
+        rest_g_function = ca.Function("rest_g", [x, p], [g_rest], ["x", "p"], ["g"],
+                                      {"ad_weight": 1.0, "ad_weight_sp": 1.0})
+        jacobian = rest_g_function.factory("rest_jac_g", ["x", "p"], ["jac:g:x"])(x, p)
+        hessian = ca.triu(ca.hessian(lam_f * f + ca.dot(lam_rest, g_rest), x)[0])
+
+        x_mx, p_mx = ca.MX.sym("x", n_x), ca.MX.sym("p", n_p)
+        lam_f_mx, lam_g_mx = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)
+        jr, jc = (np.asarray(i, int) for i in jacobian.sparsity().get_triplet())
+        hr, hc = (np.asarray(i, int) for i in hessian.sparsity().get_triplet())
+        jacobians = [Scattered(ca.Function("rest_jacobian", [x, p], [jacobian.nz[:]])(
+            x_mx, p_mx), rest_rows[jr], jc)]
+        hessians = [Scattered(ca.Function("rest_hessian", [x, p, lam_f, lam_rest],
+                                          [hessian.nz[:]])(
+            x_mx, p_mx, lam_f_mx, lam_g_mx[rest_rows.tolist()]), hr, hc)]
+        values, placed = [rest_g_function(x_mx, p_mx)], [rest_rows]
+        for block in self._row_blocks.values():
+            jac, hess, _ = block_derivatives(block, x_mx, lam_f_mx, lam_g_mx)
+            jacobians.append(jac)
+            hessians.append(hess)
+            rows, _ = block.function.map(block.instances)(gather(x_mx, block.variables),
+                                                          ca.DM(block.parameters))
+            values.append(ca.vec(rows))
+            placed.append(block.rows.T.ravel())
+        g = ca.vertcat(*values)[np.argsort(np.concatenate(placed)).tolist()]
+        derivatives = {
+            "grad_f": ca.Function(FUNCTION_NAMES["grad_f"], [x, p], [f, ca.gradient(f, x)],
+                                  ["x", "p"], ["f", "grad_f_x"]),
+            "jac_g": ca.Function(FUNCTION_NAMES["jac_g"], [x_mx, p_mx],
+                                 [g, assemble(jacobians, (n_g, n_x))], ["x", "p"],
+                                 ["g", "jac_g_x"]),
+            "hess_lag": ca.Function(FUNCTION_NAMES["hess_lag"],
+                                    [x_mx, p_mx, lam_f_mx, lam_g_mx],
+                                    [assemble(hessians, (n_x, n_x), upper=True)],
+                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])}
+        f_function = ca.Function("nlp_f", [x, p], [f])
+        problem = {"x": x_mx, "p": p_mx, "f": ca.densify(f_function(x_mx, p_mx)), "g": g}
         return ca.nlpsol("nlp", "ipopt", problem, {**options, "expand": False, **derivatives})
 
     def _variant(self, ipopt_overrides: dict, rows: np.ndarray | None):
@@ -525,3 +637,14 @@ class NLPBuilder:
                     quantity, _, component = block.labels[row].partition(" ")
                 return f"{quantity}[{self._at(component, block.grid, col, block.shape[1])}]"
         return "?"
+
+
+def _as_block_function(function: ca.Function, is_variable: list[bool]) -> ca.Function:
+    """A block's ``(v, p) -> (c, r)`` form (``blocks.Block``) of rows ``function(a_1, ...)``:
+    v the arguments that are variables stacked, p those that are numbers; no residuals."""
+    symbol = ca.MX if function.is_a("MXFunction") else ca.SX
+    arguments = [symbol.sym(f"a{i}", function.size1_in(i)) for i in range(function.n_in())]
+    v = ca.vertcat(*[a for a, variable in zip(arguments, is_variable) if variable])
+    p = ca.vertcat(*[a for a, variable in zip(arguments, is_variable) if not variable]
+                   + [symbol(0, 1)])
+    return ca.Function(function.name(), [v, p], [function(*arguments), symbol(0, 1)])

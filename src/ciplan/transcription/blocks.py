@@ -12,6 +12,12 @@ A block is ``F(v, p) -> (c, r)``: ``v`` its variables (gathered from the NLP's `
 index table), ``p`` numeric parameters of the instance, ``c`` constraint rows (placed in ``g``
 by a second index table, so that rows of different blocks can interleave stage by stage, as
 a structure-exploiting solver needs) and ``r`` residuals whose squares are summed in the cost.
+
+Two NLPs are built from blocks: the polish's (:class:`StructuredNLP`, blocks only) and the
+expanded problems of :class:`ciplan.transcription.nlp.NLPBuilder` (MR's and MD's), whose
+mapped constraint groups are blocks and whose other rows and cost are one SX function of
+their own; both scatter each block's mapped derivatives with :func:`block_derivatives` and
+:func:`assemble`.
 """
 
 from __future__ import annotations
@@ -57,7 +63,7 @@ class StructuredNLP:
             # rows and residuals as two functions: the cost then evaluates only what its
             # residuals need (not, say, an RK4 step's inverse dynamics)
             rows, residual = _split(block.function)
-            v, p = self._gather(w, block), ca.DM(block.parameters)
+            v, p = gather(w, block.variables), ca.DM(block.parameters)
             constraints.append(ca.vec(rows.map(block.instances)(v, p)))
             residuals.append(ca.vec(residual.map(block.instances)(v, p)))
         placed = np.concatenate([b.rows.T.ravel() for b in blocks])
@@ -67,11 +73,6 @@ class StructuredNLP:
         self.g = ca.vertcat(*constraints)[np.argsort(placed).tolist()]
         self.residual = ca.vertcat(*residuals)
         self.f = ca.sumsqr(self.residual)
-
-    @staticmethod
-    def _gather(w, block: Block):
-        n_v, count = block.variables.shape
-        return ca.reshape(w[block.variables.T.ravel().tolist()], n_v, count)
 
     def derivative_functions(self, solver: str = "ipopt", rows: np.ndarray | None = None
                              ) -> dict:
@@ -91,46 +92,12 @@ class StructuredNLP:
         # the multipliers of every row, zero for those the solver does not see
         lam_g = ca.mtimes(ca.DM(ca.Sparsity.triplet(self.n_g, len(rows), rows.tolist(),
                                                     list(range(len(rows)))), 1.0), lam_seen)
-        jac_parts, hess_parts, grad_parts = [], [], []
-        jac_sparsities, hess_sparsities, grad_sparsities = [], [], []
-        for block in self.blocks:
-            f = block.function
-            symbol = ca.MX if f.is_a("MXFunction") else ca.SX
-            v, q = symbol.sym("v", f.size1_in(0)), symbol.sym("p", f.size1_in(1))
-            c, r = f(v, q)
-            n_c, count = c.numel(), block.instances
-            sigma, lam = symbol.sym("sigma"), symbol.sym("lam", n_c)
-            if block.derivatives is None:
-                jac = ca.jacobian(c, v)
-                hess = ca.hessian(sigma * ca.sumsqr(r) + ca.dot(lam, c), v)[0]
-            else:
-                jac, hess = block.derivatives(v, q, sigma, lam)
-            jac_values = ca.Function("block_jacobian", [v, q], [jac.nz[:]]).map(count)(
-                self._gather(w, block), ca.DM(block.parameters))
-            lam_block = ca.reshape(lam_g[block.rows.T.ravel().tolist()], n_c, count)
-            hess_values = ca.Function("block_hessian", [v, q, sigma, lam], [hess.nz[:]]).map(
-                count)(self._gather(w, block), ca.DM(block.parameters),
-                       ca.repmat(lam_f, 1, count), lam_block)
-            jr, jc = jac.sparsity().get_triplet()
-            jr, jc = np.asarray(jr, int), np.asarray(jc, int)
-            jac_sparsities.append((block.rows[jr, :], block.variables[jc, :]))
-            hr, hc = hess.sparsity().get_triplet()
-            hr, hc = np.asarray(hr, int), np.asarray(hc, int)
-            hess_sparsities.append((block.variables[hr, :], block.variables[hc, :]))
-            gradient = ca.jacobian(ca.sumsqr(r), v).T  # sparse: the residuals' variables
-            grad_values = ca.Function("block_gradient", [v, q], [gradient.nz[:]]).map(count)(
-                self._gather(w, block), ca.DM(block.parameters))
-            gr, _ = gradient.sparsity().get_triplet()
-            gr = np.asarray(gr, int)
-            grad_sparsities.append((block.variables[gr, :], np.zeros((len(gr), count), int)))
-            jac_parts.append(ca.vec(jac_values))
-            hess_parts.append(ca.vec(hess_values))
-            grad_parts.append(ca.vec(grad_values))
-        jac = self._assemble(jac_parts, jac_sparsities, (self.n_g, self.n_w))
+        parts = [block_derivatives(block, w, lam_f, lam_g) for block in self.blocks]
+        jac = assemble([jac for jac, _, _ in parts], (self.n_g, self.n_w))
         upper = solver == "ipopt"
-        hess = self._assemble(hess_parts, hess_sparsities, (self.n_w, self.n_w), upper=upper)
+        hess = assemble([hess for _, hess, _ in parts], (self.n_w, self.n_w), upper=upper)
         if upper:
-            grad = self._assemble(grad_parts, grad_sparsities, (self.n_w, 1))
+            grad = assemble([grad for _, _, grad in parts], (self.n_w, 1))
             seen = rows.tolist()
             return {"jac_g": ca.Function("polish_jac_g", [w, p], [self.g[seen], jac[seen, :]]),
                     "grad_f": ca.Function("polish_grad_f", [w, p], [self.f, ca.densify(grad)]),
@@ -146,22 +113,72 @@ class StructuredNLP:
             "nlp_jac_g": ca.Function("nlp_jac_g", [w, p], [self.g, jac]),
             "nlp_hess_l": ca.Function("nlp_hess_l", [w, p, lam_f, lam_seen], [gradient, hess])}}
 
-    @staticmethod
-    def _assemble(parts, positions, shape, upper: bool = False):
-        """The global sparse matrix of the blocks' mapped nonzeros (summed where they meet)."""
-        rows = np.concatenate([r.T.ravel() for r, _ in positions])
-        cols = np.concatenate([c.T.ravel() for _, c in positions])
-        values = ca.vertcat(*parts)
-        source = np.arange(len(rows))
-        if upper:
-            keep = rows <= cols
-            rows, cols, source = rows[keep], cols[keep], source[keep]
-        pattern, mapping = ca.Sparsity.triplet(shape[0], shape[1], rows.tolist(), cols.tolist(),
-                                               True)
-        mapping = np.asarray(mapping, dtype=int)
-        assembly = ca.DM(ca.Sparsity.triplet(pattern.nnz(), values.numel(), mapping.tolist(),
-                                             source.tolist()), 1.0)
-        return ca.MX(pattern, ca.mtimes(assembly, values))
+
+@dataclass
+class Scattered:
+    """Nonzeros of a sparse matrix: ``values`` (an MX column) and each one's place."""
+
+    values: ca.MX
+    rows: np.ndarray
+    cols: np.ndarray
+
+
+def gather(w, variables: np.ndarray):
+    """The entries ``variables`` (n, instances) of the column ``w``, as an (n, instances) MX."""
+    n_v, count = variables.shape
+    return ca.reshape(w[variables.T.ravel().tolist()], n_v, count)
+
+
+def block_derivatives(block: Block, w, lam_f, lam_g) -> tuple[Scattered, Scattered, Scattered]:
+    """The block's constraint Jacobian, its part of the Lagrangian's Hessian (the cost weighted
+    by ``lam_f``, the rows by their multipliers in ``lam_g``, a column over every row of g)
+    and its cost gradient, each built once in SX for one instance, mapped over the instances
+    at ``w`` and placed in the NLP's matrices."""
+    f = block.function
+    symbol = ca.MX if f.is_a("MXFunction") else ca.SX
+    v, q = symbol.sym("v", f.size1_in(0)), symbol.sym("p", f.size1_in(1))
+    c, r = f(v, q)
+    n_c, count = c.numel(), block.instances
+    sigma, lam = symbol.sym("sigma"), symbol.sym("lam", n_c)
+    if block.derivatives is None:
+        jac = ca.jacobian(c, v)
+        hess = ca.hessian(sigma * ca.sumsqr(r) + ca.dot(lam, c), v)[0]
+    else:
+        jac, hess = block.derivatives(v, q, sigma, lam)
+    v_all, q_all = gather(w, block.variables), ca.DM(block.parameters)
+    jac_values = ca.Function("block_jacobian", [v, q], [jac.nz[:]]).map(count)(v_all, q_all)
+    lam_block = ca.reshape(lam_g[block.rows.T.ravel().tolist()], n_c, count)
+    hess_values = ca.Function("block_hessian", [v, q, sigma, lam], [hess.nz[:]]).map(count)(
+        v_all, q_all, ca.repmat(lam_f, 1, count), lam_block)
+    gradient = ca.jacobian(ca.sumsqr(r), v).T  # sparse: the residuals' variables
+    grad_values = ca.Function("block_gradient", [v, q], [gradient.nz[:]]).map(count)(
+        v_all, q_all)
+    jr, jc = (np.asarray(i, int) for i in jac.sparsity().get_triplet())
+    hr, hc = (np.asarray(i, int) for i in hess.sparsity().get_triplet())
+    gr, _ = (np.asarray(i, int) for i in gradient.sparsity().get_triplet())
+    return (Scattered(ca.vec(jac_values), block.rows[jr, :], block.variables[jc, :]),
+            Scattered(ca.vec(hess_values), block.variables[hr, :], block.variables[hc, :]),
+            Scattered(ca.vec(grad_values), block.variables[gr, :],
+                      np.zeros((len(gr), count), int)))
+
+
+def assemble(parts: list[Scattered], shape: tuple[int, int], upper: bool = False):
+    """The sparse matrix (MX) of the parts' nonzeros, summed where they meet; ``upper``:
+    its upper triangle only. A part's ``rows`` and ``cols`` are (nonzeros, instances) tables
+    of a mapped block's values (instance after instance) or flat for one instance."""
+    rows = np.concatenate([np.asarray(part.rows).T.ravel() for part in parts])
+    cols = np.concatenate([np.asarray(part.cols).T.ravel() for part in parts])
+    values = ca.vertcat(*[part.values for part in parts])
+    source = np.arange(len(rows))
+    if upper:
+        keep = rows <= cols
+        rows, cols, source = rows[keep], cols[keep], source[keep]
+    pattern, mapping = ca.Sparsity.triplet(shape[0], shape[1], rows.tolist(), cols.tolist(),
+                                           True)
+    mapping = np.asarray(mapping, dtype=int)
+    assembly = ca.DM(ca.Sparsity.triplet(pattern.nnz(), values.numel(), mapping.tolist(),
+                                         source.tolist()), 1.0)
+    return ca.MX(pattern, ca.mtimes(assembly, values))
 
 
 def _split(function: ca.Function) -> tuple[ca.Function, ca.Function]:
