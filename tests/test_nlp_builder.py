@@ -162,8 +162,8 @@ def test_built_derivatives_equal_casadis_own():
     builder.constraint("curve", ca.sin(x[0, :]) * x[1, :] + a[0] * x[2, :] ** 2, lb=-1.0, ub=1.0)
     builder.constraint("link", x[:, 1] - ca.exp(x[:, 0] * a[1]), lb=0.0, ub=0.0)
     builder.cost("effort", ca.sumsqr(x) + a[1] * ca.sum1(ca.cos(x[:, 1])))
-    builder.build()
-    assert not builder._row_blocks
+    builder.build({"blockwise": True})
+    assert not builder.blocks
     assert_derivatives_equal_casadis(builder)
 
 
@@ -184,16 +184,16 @@ def _mapped_problem() -> NLPBuilder:
     builder.mapped_constraint("scaled", step, (x[:, 1:], u, a))
     builder.constraint("sum", ca.sum2(u) + x[0, 0] * x[1, 4], lb=0.0, ub=2.0)
     builder.cost("effort", ca.sumsqr(u) + ca.sum1(ca.sum2(ca.cos(x))))
-    builder.build()
+    builder.build({"blockwise": True})
     return builder
 
 
 def test_mapped_rows_of_variables_and_numbers_are_derived_blockwise():
     """Only the mapped rows whose arguments are variables and numbers become blocks."""
     builder = _mapped_problem()
-    names = [builder._groups[i].name for i in builder._row_blocks]
+    names = [builder._groups[i].name for i in builder.blocks]
     assert names == ["step"]
-    block = builder._row_blocks[0]
+    block = builder.blocks[0]
     np.testing.assert_array_equal(block.variables[:, 0], [3, 2, 10])  # x[1, 1], x[0, 1], u[0]
     np.testing.assert_array_equal(block.rows, np.arange(8).reshape(4, 2).T)
 

@@ -170,9 +170,10 @@ def test_blockwise_derivatives_equal_casadis_own_on_mr(setup, horizon, fixed_mod
 
     model = setup[0]
     settings = PlannerSettings()
+    solver = settings.solver.model_copy(update={"blockwise_derivatives": "always"})
     problem = RefinementProblem(model, FlatGround(), horizon, settings.refinement,
-                                settings.costs, settings.solver, fixed_modes=fixed_modes)
+                                settings.costs, solver, fixed_modes=fixed_modes)
     builder = problem.builder
-    blocks = {builder._groups[i].name for i in builder._row_blocks}
+    blocks = {builder._groups[i].name for i in builder.blocks}
     assert {"dynamics", "kinematic_box"} <= blocks
     assert_derivatives_equal_casadis(builder, points=2, parameters=builder._parameter_vector())

@@ -39,7 +39,7 @@ def intermediate_options(solver: SolverSettings) -> dict:
 def ipopt_options(solver: SolverSettings, modes_fixed: bool = False, refinement: bool = False,
                   **overrides) -> dict:
     """The build options of a problem solved with ``solver`` (``NLPBuilder.build``: nlpsol
-    options, ``row_bounds``, ``derivative_cache`` and ``derivative_compiler``), IPOPT options
+    options, ``row_bounds``, ``blockwise``, ``derivative_cache`` and ``derivative_compiler``), IPOPT options
     replaced by ``overrides``; ``modes_fixed``: the problem's contact modes are fixed (MR's
     fixed-mode problem), ``refinement``: the problem is one of MR's (relaxed or with fixed
     modes), see ``solver.row_bounds``, ``solver.constraint_regularization`` and
@@ -59,6 +59,7 @@ def ipopt_options(solver: SolverSettings, modes_fixed: bool = False, refinement:
         options["min_refinement_steps"] = 0
     options.update(overrides)
     return {"ipopt": options, "row_bounds": applies(solver.row_bounds, modes_fixed, refinement),
+            "blockwise": applies(solver.blockwise_derivatives, modes_fixed, refinement),
             "derivative_cache": solver.derivative_cache,
             "derivative_compiler": solver.derivative_compiler}
 

@@ -129,11 +129,13 @@ def gather(w, variables: np.ndarray):
     return ca.reshape(w[variables.T.ravel().tolist()], n_v, count)
 
 
-def block_derivatives(block: Block, w, lam_f, lam_g) -> tuple[Scattered, Scattered, Scattered]:
+def block_derivatives(block: Block, w, lam_f, lam_g, reverse: bool = False
+                      ) -> tuple[Scattered, Scattered, Scattered]:
     """The block's constraint Jacobian, its part of the Lagrangian's Hessian (the cost weighted
     by ``lam_f``, the rows by their multipliers in ``lam_g``, a column over every row of g)
     and its cost gradient, each built once in SX for one instance, mapped over the instances
-    at ``w`` and placed in the NLP's matrices."""
+    at ``w`` and placed in the NLP's matrices. ``reverse``: the Jacobian in reverse mode
+    (else CasADi's choice of mode)."""
     f = block.function
     symbol = ca.MX if f.is_a("MXFunction") else ca.SX
     v, q = symbol.sym("v", f.size1_in(0)), symbol.sym("p", f.size1_in(1))
@@ -141,7 +143,7 @@ def block_derivatives(block: Block, w, lam_f, lam_g) -> tuple[Scattered, Scatter
     n_c, count = c.numel(), block.instances
     sigma, lam = symbol.sym("sigma"), symbol.sym("lam", n_c)
     if block.derivatives is None:
-        jac = ca.jacobian(c, v)
+        jac = _reverse_jacobian(c, v, q) if reverse else ca.jacobian(c, v)
         hess = ca.hessian(sigma * ca.sumsqr(r) + ca.dot(lam, c), v)[0]
     else:
         jac, hess = block.derivatives(v, q, sigma, lam)
@@ -160,6 +162,13 @@ def block_derivatives(block: Block, w, lam_f, lam_g) -> tuple[Scattered, Scatter
             Scattered(ca.vec(hess_values), block.variables[hr, :], block.variables[hc, :]),
             Scattered(ca.vec(grad_values), block.variables[gr, :],
                       np.zeros((len(gr), count), int)))
+
+
+def _reverse_jacobian(c, v, q):
+    """dc/dv in reverse mode (``ad_weight`` 1), as an expression of v and q."""
+    rows = ca.Function("rows", [v, q], [c], ["v", "q"], ["c"],
+                       {"ad_weight": 1.0, "ad_weight_sp": 1.0})
+    return rows.factory("rows_jacobian", ["v", "q"], ["jac:c:v"])(v, q)
 
 
 def assemble(parts: list[Scattered], shape: tuple[int, int], upper: bool = False):

@@ -183,7 +183,8 @@ class NLPBuilder:
         self._gub: list[np.ndarray] = []
         self._g_size = 0
         self._costs: dict[str, ca.MX] = {}
-        self._row_blocks: dict[int, Block] = {}  # group index -> its rows as a mapped block
+        self._mapped: dict[int, tuple] = {}  # group index -> (function, arguments)
+        self.blocks: dict[int, Block] = {}  # the mapped groups built blockwise, by index
         self._grids: dict[str, np.ndarray] = {}
         self._solver = None
 
@@ -261,22 +262,32 @@ class NLPBuilder:
         (matrices with one column per instance), one column of rows per instance, as
         ``constraint`` does with the mapped function.
 
-        Where every argument is entries of the variables (slices of them) or numbers, an
-        expanded build derives the function once for one instance and maps its Jacobian and
-        Hessian over the instances (``blocks.py``) instead of deriving every instance's rows
-        in one SX graph; other arguments (a parameter, a combination of variables) leave
-        the rows to that graph."""
-        count = arguments[0].size2()
-        positions = [self._positions(argument) for argument in arguments]
-        if all(position is not None for position in positions):
-            rows = self._g_size + np.arange(function.size1_out(0) * count).reshape(count, -1).T
+        Where every argument is entries of the variables (slices of them) or numbers, a
+        blockwise build (``build``) derives the function once for one instance and maps its
+        Jacobian and Hessian over the instances (``blocks.py``) instead of deriving every
+        instance's rows in one SX graph; other arguments (a parameter, a combination of
+        variables) leave the rows to that graph."""
+        self._mapped[len(self._groups)] = (function, tuple(arguments))
+        self.constraint(name, function.map(arguments[0].size2())(*arguments), lb, ub, grid,
+                        labels)
+
+    def _row_blocks(self) -> dict[int, Block]:
+        """The mapped constraint groups whose arguments are variables and numbers, as blocks
+        (by group index)."""
+        blocks = {}
+        for index, (function, arguments) in self._mapped.items():
+            positions = [self._positions(argument) for argument in arguments]
+            if any(position is None for position in positions):
+                continue
+            group, count = self._groups[index], arguments[0].size2()
+            rows = group.offset + np.arange(group.size).reshape(count, -1).T
             variables = [position for position in positions if position.size]
             constants = [np.asarray(ca.DM(argument)) for argument, position
                          in zip(arguments, positions) if not position.size]
-            self._row_blocks[len(self._groups)] = Block(
+            blocks[index] = Block(
                 _as_block_function(function, [position.size > 0 for position in positions]),
                 np.vstack(variables), np.vstack(constants + [np.zeros((0, count))]), rows)
-        self.constraint(name, function.map(count)(*arguments), lb, ub, grid, labels)
+        return blocks
 
     def _positions(self, argument) -> np.ndarray | None:
         """The positions in the NLP's variables of the entries of ``argument`` (shaped like
@@ -308,7 +319,9 @@ class NLPBuilder:
 
         ``options`` are nlpsol options, and ``row_bounds`` (default False): hand each
         constraint row that bounds a single free variable to IPOPT as that variable's bounds
-        (``row_bounds.py``); the reports still judge every row; ``derivative_cache``: a
+        (``row_bounds.py``); the reports still judge every row; ``blockwise`` (default
+        False): derive the mapped constraint groups blockwise (``mapped_constraint``; an
+        expanded problem without ``derivative_cache`` only); ``derivative_cache``: a
         folder where the derivatives of an expanded problem are kept across processes
         (``derivative_cache.py``; "" or absent: none); ``derivative_compiler``: the C compiler
         that compiles them there for a faster load ("" or absent: kept serialized).
@@ -321,6 +334,7 @@ class NLPBuilder:
         opts = {"expand": expand, "print_time": False, "ipopt": {"print_level": 0, "sb": "yes"}}
         options = dict(options or {})
         self._use_row_bounds = bool(options.pop("row_bounds", False))
+        blockwise = bool(options.pop("blockwise", False))
         cache_folder = options.pop("derivative_cache", "")
         compiler = options.pop("derivative_compiler", "")
         for key, value in options.items():
@@ -337,6 +351,7 @@ class NLPBuilder:
         self._variants = {}
         self._jacobian_structure = None
         self._jacobian_dependency = None  # d vec(J)/dx's sparsity, when the cache holds it
+        self.blocks = self._row_blocks() if expand and blockwise and not cache_folder else {}
         self._solver = (self._expanded_solver(
             opts, DerivativeCache(cache_folder) if cache_folder else None, compiler) if expand
             else ca.nlpsol("nlp", "ipopt", self._nlp, opts))
@@ -352,7 +367,7 @@ class NLPBuilder:
         holds them, else derived (and stored there, compiled later by ``compiler``). Without
         a cache, a problem with mapped constraint groups is derived blockwise
         (``_blockwise_solver``)."""
-        if cache is None and self._row_blocks:
+        if self.blocks:
             return self._blockwise_solver(options)
         nlp = ca.Function("nlp", [self._nlp["x"], self._nlp["p"]],
                           [self._nlp["f"], self._nlp["g"]]).expand()
@@ -393,9 +408,11 @@ class NLPBuilder:
         (``mapped_constraint``): each group's Jacobian and Hessian derived once for one
         instance and mapped (``blocks.py``), the other rows and the cost as one SX graph
         derived as in ``_expanded_solver``; the pieces scattered into the NLP's matrices.
-        The same NLP, its derivatives equal to rounding (docs/speed.md)."""
+        The same NLP; the Jacobian in reverse mode, as ``_expanded_solver`` derives it, has
+        the same bits (the fixed trot of 2 s), the Hessian's sums differ in rounding only
+        (docs/speed.md)."""
         n_x, n_p, n_g = self._offset, self._nlp["p"].numel(), self._g_size
-        rest_groups = [i for i in range(len(self._groups)) if i not in self._row_blocks]
+        rest_groups = [i for i in range(len(self._groups)) if i not in self.blocks]
         rest_rows = np.concatenate(
             [np.arange(self._groups[i].offset, self._groups[i].offset + self._groups[i].size)
              for i in rest_groups] + [np.zeros(0, int)]).astype(int)
@@ -421,8 +438,8 @@ class NLPBuilder:
                                           [hessian.nz[:]])(
             x_mx, p_mx, lam_f_mx, lam_g_mx[rest_rows.tolist()]), hr, hc)]
         values, placed = [rest_g_function(x_mx, p_mx)], [rest_rows]
-        for block in self._row_blocks.values():
-            jac, hess, _ = block_derivatives(block, x_mx, lam_f_mx, lam_g_mx)
+        for block in self.blocks.values():
+            jac, hess, _ = block_derivatives(block, x_mx, lam_f_mx, lam_g_mx, reverse=True)
             jacobians.append(jac)
             hessians.append(hess)
             rows, _ = block.function.map(block.instances)(gather(x_mx, block.variables),
