@@ -100,3 +100,22 @@ def test_main_sub_stage_solves_are_capped_off_level_ground(model):
     assert caps["flat", True] == caps["ramp", True] == discovery.preliminary_max_iterations
     assert caps["flat", False] == settings.solver.max_iterations
     assert caps["ramp", False] == discovery.main_max_iterations_off_level
+
+
+@pytest.mark.parametrize("preliminary", [True, False])
+def test_blockwise_derivatives_equal_casadis_own_on_md(model, preliminary):
+    """MD's problems built blockwise (``solver.blockwise_derivatives = "always"``: the
+    conditions on the collocation points as blocks, the collocation in the SX graph) hand
+    IPOPT the derivatives CasADi derives from the whole NLP, to 1e-12."""
+    from ciplan.discovery.problem import DiscoveryProblem
+    from ciplan.settings import PlannerSettings
+    from ciplan.terrain import FlatGround
+    from tests.test_nlp_builder import assert_derivatives_equal_casadis
+
+    settings = PlannerSettings()
+    solver = settings.solver.model_copy(update={"blockwise_derivatives": "always"})
+    problem = DiscoveryProblem(model, FlatGround(), 0.5, settings.discovery, settings.costs,
+                               solver, preliminary)
+    builder = problem.builder
+    assert "friction_pyramid" in {builder._groups[i].name for i in builder.blocks}
+    assert_derivatives_equal_casadis(builder, points=2, parameters=builder._parameter_vector())
