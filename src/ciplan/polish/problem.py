@@ -44,10 +44,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ciplan.transcription.blocks import Block, StructuredNLP
 from ciplan.polish.model import SymbolicRobot
 from ciplan.refinement.footholds import stance_phases
 from ciplan.solver import MUMPS_ORDERING
+from ciplan.transcription.blocks import Block, StructuredNLP
 
 RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
 WARM_START_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,

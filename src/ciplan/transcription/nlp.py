@@ -364,9 +364,9 @@ class NLPBuilder:
         here: ∇f, the constraint Jacobian in reverse mode (the fixed trot of 2 s: 138k
         instructions against 144k in forward mode, ``nlpsol``'s choice) and the upper
         triangle of the Lagrangian's Hessian (docs/speed.md); read from ``cache`` when it
-        holds them, else derived (and stored there, compiled later by ``compiler``). Without
-        a cache, a problem with mapped constraint groups is derived blockwise
-        (``_blockwise_solver``)."""
+        holds them, else derived (and stored there, compiled later by ``compiler``). A
+        problem built blockwise (``build``) with blocks is derived by
+        ``_blockwise_solver`` instead."""
         if self.blocks:
             return self._blockwise_solver(options)
         nlp = ca.Function("nlp", [self._nlp["x"], self._nlp["p"]],
