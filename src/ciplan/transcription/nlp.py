@@ -274,40 +274,51 @@ class NLPBuilder:
     def _row_blocks(self) -> dict[int, Block]:
         """The mapped constraint groups whose arguments are variables and numbers, as blocks
         (by group index)."""
+        mapped = list(self._mapped.items())
+        positions = self._positions([argument for _, (_, arguments) in mapped
+                                     for argument in arguments])
         blocks = {}
-        for index, (function, arguments) in self._mapped.items():
-            positions = [self._positions(argument) for argument in arguments]
-            if any(position is None for position in positions):
+        for index, (function, arguments) in mapped:
+            found, positions = positions[:len(arguments)], positions[len(arguments):]
+            if any(position is None for position in found):
                 continue
             group, count = self._groups[index], arguments[0].size2()
             rows = group.offset + np.arange(group.size).reshape(count, -1).T
-            variables = [position for position in positions if position.size]
+            variables = [position for position in found if position.size]
             constants = [np.asarray(ca.DM(argument)) for argument, position
-                         in zip(arguments, positions) if not position.size]
+                         in zip(arguments, found) if not position.size]
             blocks[index] = Block(
-                _as_block_function(function, [position.size > 0 for position in positions]),
+                _as_block_function(function, [position.size > 0 for position in found]),
                 np.vstack(variables), np.vstack(constants + [np.zeros((0, count))]), rows)
         return blocks
 
-    def _positions(self, argument) -> np.ndarray | None:
-        """The positions in the NLP's variables of the entries of ``argument`` (shaped like
-        it) when each entry is one variable; an empty (0, count) table for numbers; else
-        None."""
-        if isinstance(argument, ca.DM | np.ndarray):
-            return np.zeros((0, ca.DM(argument).size2()), dtype=int)
+    def _positions(self, arguments: list) -> list[np.ndarray | None]:
+        """For each argument, the positions in the NLP's variables of its entries (shaped
+        like it) when each entry is one variable; an empty (0, count) table for numbers;
+        else None. One SX expansion of all symbolic arguments."""
+        symbolic = [argument for argument in arguments
+                    if not isinstance(argument, ca.DM | np.ndarray)]
         w = ca.vertcat(*[ca.vec(s) for s in self._symbols])
         params = [ca.vec(s) for s, _ in self._params.values()]
         p = ca.vertcat(*params) if params else ca.MX(0, 1)
         x, q = ca.SX.sym("x", w.numel()), ca.SX.sym("p", p.numel())
-        entries = ca.vec(ca.Function("entries", [w, p], [ca.vec(argument)]).expand()(x, q))
-        if not (entries.is_dense() and entries.is_valid_input()):  # not each a symbol
-            return None
-        row, col = ca.jacobian_sparsity(entries, x).get_triplet()
-        if len(row) != entries.numel():  # a parameter among them
-            return None
-        positions = np.empty(entries.numel(), dtype=int)
-        positions[np.asarray(row, int)] = col
-        return positions.reshape(argument.shape, order="F")
+        expanded = iter(ca.Function("entries", [w, p], [ca.vec(a) for a in symbolic]
+                                    ).expand()(x, q) if symbolic else [])
+        found = []
+        for argument in arguments:
+            if isinstance(argument, ca.DM | np.ndarray):
+                found.append(np.zeros((0, ca.DM(argument).size2()), dtype=int))
+                continue
+            entries = next(expanded)
+            row, col = ca.jacobian_sparsity(entries, x).get_triplet()
+            if not (entries.is_dense() and entries.is_valid_input()) or (
+                    len(row) != entries.numel()):  # not each a symbol, or a parameter
+                found.append(None)
+                continue
+            positions = np.empty(entries.numel(), dtype=int)
+            positions[np.asarray(row, int)] = col
+            found.append(positions.reshape(argument.shape, order="F"))
+        return found
 
     def cost(self, name: str, expr: ca.MX) -> None:
         """Add a named cost term (already weighted); values are reported after each solve."""
