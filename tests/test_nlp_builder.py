@@ -167,10 +167,11 @@ def test_built_derivatives_equal_casadis_own():
     assert_derivatives_equal_casadis(builder)
 
 
-def _mapped_problem() -> NLPBuilder:
+def _mapped_problem(curved_graph: bool = False) -> NLPBuilder:
     """Rows mapped over columns: of variables in another order and numbers (derived
-    blockwise), of a combination of variables and of a parameter (left to the SX graph),
-    beside other rows and a cost."""
+    blockwise), of a combination of variables and of a parameter (left to the SX graph:
+    linear, or with ``curved_graph`` the same nonlinear function), beside another row and
+    a cost."""
     builder = NLPBuilder()
     x = builder.variable("x", 2, 5)
     u = builder.variable("u", 1, 4)
@@ -178,11 +179,13 @@ def _mapped_problem() -> NLPBuilder:
     xs, us, c = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("c")
     step = ca.Function("step", [xs, us, c], [ca.vertcat(ca.sin(xs[0]) * xs[1] + c * us ** 3,
                                                         ca.exp(xs[1] * us) - xs[0] ** 2)])
+    linear = ca.Function("linear", [xs, us, c], [c * xs - us])
     numbers = ca.DM(np.linspace(0.5, 2.0, 4)).T
     builder.mapped_constraint("step", step, (x[::-1, 1:], u, numbers), lb=-1.0, ub=1.0)
-    builder.mapped_constraint("midpoint", step, (0.5 * (x[:, :-1] + x[:, 1:]), u, numbers))
-    builder.mapped_constraint("scaled", step, (x[:, 1:], u, a))
-    builder.constraint("sum", ca.sum2(u) + x[0, 0] * x[1, 4], lb=0.0, ub=2.0)
+    in_graph = step if curved_graph else linear
+    builder.mapped_constraint("midpoint", in_graph, (0.5 * (x[:, :-1] + x[:, 1:]), u, numbers))
+    builder.mapped_constraint("scaled", in_graph, (x[:, 1:], u, a))
+    builder.constraint("sum", ca.sum2(u) + x[0, 0], lb=0.0, ub=2.0)
     builder.cost("effort", ca.sumsqr(u) + ca.sum1(ca.sum2(ca.cos(x))))
     builder.build({"blockwise": True})
     return builder
@@ -198,8 +201,57 @@ def test_mapped_rows_of_variables_and_numbers_are_derived_blockwise():
     np.testing.assert_array_equal(block.rows, np.arange(8).reshape(4, 2).T)
 
 
+def test_a_block_whose_second_derivatives_meet_the_graphs_rows_joins_the_graph():
+    assert not _mapped_problem(curved_graph=True).blocks
+
+
 def test_blockwise_derivatives_equal_casadis_own():
     assert_derivatives_equal_casadis(_mapped_problem())
+    assert_derivatives_equal_casadis(_mapped_problem(curved_graph=True))
+
+
+def assert_same_bits(blockwise: NLPBuilder, whole: NLPBuilder, points: int = 2) -> None:
+    """The derivatives of two builds of one NLP have the same bits at random points and
+    multipliers (the builders' own parameter values)."""
+    rng = np.random.default_rng(1)
+    for _ in range(points):
+        point = [rng.normal(size=whole.n_variables), whole._parameter_vector(),
+                 rng.normal(size=1), rng.normal(size=whole.n_constraints)]
+        for name in ("nlp_grad_f", "nlp_jac_g", "nlp_hess_l"):
+            ours, theirs = (b._solver.get_function(name) for b in (blockwise, whole))
+            arguments = point[:ours.n_in()]
+            for mine, reference in zip(ours.call(arguments), theirs.call(arguments)):
+                assert mine.sparsity() == reference.sparsity(), name
+                np.testing.assert_array_equal(mine.nonzeros(), reference.nonzeros(), name)
+
+
+def _stages(blockwise: bool) -> NLPBuilder:
+    """Two mapped groups whose second derivatives meet in each column's x (one of them
+    over one column more), a linear one, a cost over the same x."""
+    builder = NLPBuilder()
+    x = builder.variable("x", 2, 6)
+    u = builder.variable("u", 1, 5)
+    xs, us, ys = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("y", 2)
+    step = ca.Function("step", [xs, us, ys], [ys - xs * ca.cos(xs[::-1] * us)])
+    box = ca.Function("box", [xs], [ca.vertcat(ca.sin(xs[0] * xs[1]), ca.exp(xs[1]) * xs[0])])
+    builder.mapped_constraint("step", step, (x[:, :-1], u, x[:, 1:]))
+    builder.mapped_constraint("linear", ca.Function("linear", [xs, us], [xs[0] - us]),
+                              (x[:, 1:], u), lb=-1.0, ub=1.0)
+    builder.mapped_constraint("box", box, (x,), lb=-2.0, ub=2.0)
+    builder.cost("effort", ca.sumsqr(ca.sin(x)) + ca.sumsqr(u))
+    builder.build({"blockwise": blockwise})
+    return builder
+
+
+def test_blocks_that_meet_give_the_whole_builds_bits():
+    """Blocks whose second derivatives meet in a variable are merged instance by instance
+    (``blocks.merge_overlapping``), so the Hessian is summed as the whole graph sums it."""
+    from ciplan.transcription.blocks import merge_overlapping
+
+    blockwise = _stages(blockwise=True)
+    merged = merge_overlapping(list(blockwise.blocks.values()))
+    assert sorted(block.instances for block in merged) == [1, 5, 5]  # step+box, linear, box
+    assert_same_bits(blockwise, _stages(blockwise=False))
 
 
 def _distance_problem(target: float, cache, compiler: str = "") -> NLPBuilder:

@@ -177,3 +177,17 @@ def test_blockwise_derivatives_equal_casadis_own_on_mr(setup, horizon, fixed_mod
     blocks = {builder._groups[i].name for i in builder.blocks}
     assert {"dynamics", "kinematic_box"} <= blocks
     assert_derivatives_equal_casadis(builder, points=2, parameters=builder._parameter_vector())
+
+
+def test_blockwise_fixed_trot_has_the_whole_builds_bits(setup):
+    """The fixed trot's problem of 2 s (the default, blockwise) hands IPOPT derivatives with
+    the same bits as the same problem derived whole, so the plans are the same."""
+    from tests.test_nlp_builder import assert_same_bits
+
+    model = setup[0]
+    settings = PlannerSettings()
+    problems = [RefinementProblem(model, FlatGround(), 2.0, settings.refinement, settings.costs,
+                                  settings.solver.model_copy(update={"blockwise_derivatives": mode}),
+                                  fixed_modes=True).builder for mode in ("fixed_modes", "never")]
+    assert problems[0].blocks and not problems[1].blocks
+    assert_same_bits(*problems)

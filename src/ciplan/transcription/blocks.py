@@ -164,6 +164,102 @@ def block_derivatives(block: Block, w, lam_f, lam_g, reverse: bool = False
                       np.zeros((len(gr), count), int)))
 
 
+def merge_overlapping(blocks: list[Block]) -> list[Block]:
+    """The blocks (in the NLP's row order), those whose second derivatives meet in a variable
+    merged instance by instance, so that each second derivative is summed inside one
+    instance in that order, as deriving the whole NLP at once sums it (the same bits:
+    measured on the fixed trot, whose dynamics and kinematic box meet in each knot's state;
+    summed block by block, 254 of its Hessian's entries differed in the last bits and moved
+    two goals' IPOPT paths). An instance of a later block joins the one instance of an
+    earlier block its second derivatives meet; where that is not one instance each, or the
+    shared variables sit differently from pair to pair, the blocks stay apart."""
+    merged: list[Block] = []
+    for block in blocks:
+        pending = block
+        for earlier in merged.copy():
+            if pending is None or earlier.derivatives or pending.derivatives:
+                continue
+            pairs = _meeting_instances(_curved_variables(earlier), _curved_variables(pending))
+            joined = _joined(earlier, pending, pairs) if pairs else None
+            if joined is not None:
+                at = next(i for i, m in enumerate(merged) if m is earlier)
+                *merged[at:at + 1], pending = joined
+        if pending is not None:
+            merged.append(pending)
+    return merged
+
+
+def _curved_variables(block: Block) -> list[set[int]]:
+    """Per instance, the variables (indices into w) with a second derivative in the block."""
+    f = block.function
+    v, q = ca.SX.sym("v", f.size1_in(0)), ca.SX.sym("p", f.size1_in(1))
+    c, r = f(v, q)
+    lam = ca.SX.sym("lam", c.numel())
+    rows, _ = ca.hessian(ca.sumsqr(r) + ca.dot(lam, c), v)[0].sparsity().get_triplet()
+    local = sorted(set(rows))
+    return [set(block.variables[local, k].tolist()) for k in range(block.instances)]
+
+
+def _meeting_instances(earlier: list[set[int]], later: list[set[int]]
+                       ) -> list[tuple[int, int]] | None:
+    """(earlier instance, later instance) of every later instance whose curved variables
+    meet an earlier one's; None when one meets several or several meet one; [] for none."""
+    owner = {}
+    for a, variables in enumerate(earlier):
+        for variable in variables:
+            owner[variable] = a
+    pairs, taken = [], set()
+    for b, variables in enumerate(later):
+        met = {owner[v] for v in variables if v in owner}
+        if len(met) > 1 or (met and next(iter(met)) in taken):
+            return None
+        if met:
+            a = met.pop()
+            taken.add(a)
+            pairs.append((a, b))
+    return pairs
+
+
+def _joined(earlier: Block, later: Block, pairs: list[tuple[int, int]]):
+    """[earlier's unpaired instances (if any), the paired instances as one block, later's
+    unpaired instances (or None)], or None when the shared variables sit differently."""
+    a_index, b_index = (np.array(i, dtype=int) for i in zip(*pairs))
+    # where each of the later block's variables sits in the earlier's (−1: its own)
+    a_vars, b_vars = earlier.variables[:, a_index], later.variables[:, b_index]
+    sits = np.full(b_vars.shape, -1)
+    for j in range(b_vars.shape[0]):
+        for i in range(a_vars.shape[0]):
+            hit = (sits[j] < 0) & (a_vars[i] == b_vars[j])
+            sits[j, hit] = i
+    if not (sits == sits[:, :1]).all():
+        return None
+    sits = sits[:, 0]
+    own = np.flatnonzero(sits < 0)
+    f, g = earlier.function, later.function
+    v_a, v_own = ca.SX.sym("v", f.size1_in(0)), ca.SX.sym("w", len(own))
+    q_a, q_b = ca.SX.sym("p", f.size1_in(1)), ca.SX.sym("q", g.size1_in(1))
+    v_b = ca.vertcat(*[v_a[i] if i >= 0 else v_own[int(np.flatnonzero(own == j)[0])]
+                       for j, i in enumerate(sits)] + [ca.SX(0, 1)])
+    c_a, r_a = f(v_a, q_a)
+    c_b, r_b = g(v_b, q_b)
+    function = ca.Function(f"{f.name()}_{g.name()}", [ca.vertcat(v_a, v_own),
+                                                       ca.vertcat(q_a, q_b)],
+                           [ca.vertcat(c_a, c_b), ca.vertcat(r_a, r_b)])
+    both = Block(function, np.vstack([a_vars, b_vars[own]]),
+                 np.vstack([earlier.parameters[:, a_index], later.parameters[:, b_index]]),
+                 np.vstack([earlier.rows[:, a_index], later.rows[:, b_index]]))
+    rest_a = np.setdiff1d(np.arange(earlier.instances), a_index)
+    rest_b = np.setdiff1d(np.arange(later.instances), b_index)
+    return ([_instances(earlier, rest_a)] if len(rest_a) else []) + [both] + [
+        _instances(later, rest_b) if len(rest_b) else None]
+
+
+def _instances(block: Block, which: np.ndarray) -> Block:
+    """The block over some of its instances."""
+    return Block(block.function, block.variables[:, which], block.parameters[:, which],
+                 block.rows[:, which], block.derivatives)
+
+
 def _reverse_jacobian(c, v, q):
     """dc/dv in reverse mode (``ad_weight`` 1), as an expression of v and q."""
     rows = ca.Function("rows", [v, q], [c], ["v", "q"], ["c"],

@@ -20,7 +20,14 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ciplan.transcription.blocks import Block, Scattered, assemble, block_derivatives, gather
+from ciplan.transcription.blocks import (
+    Block,
+    Scattered,
+    assemble,
+    block_derivatives,
+    gather,
+    merge_overlapping,
+)
 from ciplan.transcription.derivative_cache import (
     FUNCTION_NAMES,
     DerivativeCache,
@@ -273,7 +280,8 @@ class NLPBuilder:
 
     def _row_blocks(self) -> dict[int, Block]:
         """The mapped constraint groups whose arguments are variables and numbers, as blocks
-        (by group index)."""
+        (by group index), but for those whose second derivatives meet another constraint
+        row's that stays in the SX graph (``_apart_from_the_graph``)."""
         mapped = list(self._mapped.items())
         positions = self._positions([argument for _, (_, arguments) in mapped
                                      for argument in arguments])
@@ -290,6 +298,32 @@ class NLPBuilder:
             blocks[index] = Block(
                 _as_block_function(function, [position.size > 0 for position in found]),
                 np.vstack(variables), np.vstack(constants + [np.zeros((0, count))]), rows)
+        return self._apart_from_the_graph(blocks)
+
+    def _apart_from_the_graph(self, blocks: dict[int, Block]) -> dict[int, Block]:
+        """The blocks whose rows' second derivatives meet no variable that a row of the SX
+        graph has second derivatives in; the others join the graph, until none meets it.
+
+        A variable's second derivative is then summed from the cost's graph and the blocks'
+        (merged where they meet, ``blocks.merge_overlapping``) in the order the whole NLP's
+        graph sums it: the same bits (tests). Summed from a block and other rows of the graph
+        it was not (MD main: the kinematic box and the collocation rows in the states, 122 of
+        the Hessian's entries on the trot of 2 s, in the last bits)."""
+        in_graph = np.zeros(self._offset, dtype=bool)
+        rest = [self._g[i] for i in range(len(self._groups)) if i not in blocks]
+        if rest:
+            x, p = ca.SX.sym("x", self._offset), ca.SX.sym("p", self._nlp["p"].numel())
+            g = ca.Function("rest", [self._nlp["x"], self._nlp["p"]], [ca.vertcat(*rest)]
+                            ).expand()(x, p)
+            in_graph[np.asarray(ca.which_depends(g, x, 2, False), dtype=bool)] = True
+        curved = {index: _curved(block) for index, block in blocks.items()}
+        blocks = dict(blocks)
+        meeting = True
+        while meeting:
+            meeting = [index for index in blocks if in_graph[curved[index]].any()]
+            for index in meeting:
+                del blocks[index]
+                in_graph[curved[index]] = True
         return blocks
 
     def _positions(self, arguments: list) -> list[np.ndarray | None]:
@@ -419,9 +453,10 @@ class NLPBuilder:
         (``mapped_constraint``): each group's Jacobian and Hessian derived once for one
         instance and mapped (``blocks.py``), the other rows and the cost as one SX graph
         derived as in ``_expanded_solver``; the pieces scattered into the NLP's matrices.
-        The same NLP; the Jacobian in reverse mode, as ``_expanded_solver`` derives it, has
-        the same bits (the fixed trot of 2 s), the Hessian's sums differ in rounding only
-        (docs/speed.md)."""
+        The same NLP and, with the blocks' Jacobians in reverse mode as ``_expanded_solver``
+        derives the whole one, the blocks that meet merged (``blocks.merge_overlapping``)
+        and those that meet the graph's rows left in it (``_apart_from_the_graph``), the
+        same bits as ``_expanded_solver``'s derivatives (tests; docs/speed.md)."""
         n_x, n_p, n_g = self._offset, self._nlp["p"].numel(), self._g_size
         rest_groups = [i for i in range(len(self._groups)) if i not in self.blocks]
         rest_rows = np.concatenate(
@@ -449,7 +484,7 @@ class NLPBuilder:
                                           [hessian.nz[:]])(
             x_mx, p_mx, lam_f_mx, lam_g_mx[rest_rows.tolist()]), hr, hc)]
         values, placed = [rest_g_function(x_mx, p_mx)], [rest_rows]
-        for block in self.blocks.values():
+        for block in merge_overlapping(list(self.blocks.values())):
             jac, hess, _ = block_derivatives(block, x_mx, lam_f_mx, lam_g_mx, reverse=True)
             jacobians.append(jac)
             hessians.append(hess)
@@ -665,6 +700,15 @@ class NLPBuilder:
                     quantity, _, component = block.labels[row].partition(" ")
                 return f"{quantity}[{self._at(component, block.grid, col, block.shape[1])}]"
         return "?"
+
+
+def _curved(block: Block) -> np.ndarray:
+    """The variables (indices into w) the block's rows have second derivatives in."""
+    f = block.function
+    symbol = ca.MX if f.is_a("MXFunction") else ca.SX
+    v, q = symbol.sym("v", f.size1_in(0)), symbol.sym("p", f.size1_in(1))
+    local = np.asarray(ca.which_depends(f(v, q)[0], v, 2, False), dtype=bool)
+    return np.unique(block.variables[local, :])
 
 
 def _as_block_function(function: ca.Function, is_variable: list[bool]) -> ca.Function:
