@@ -179,7 +179,7 @@ def merge_overlapping(blocks: list[Block]) -> list[Block]:
         for earlier in merged.copy():
             if pending is None or earlier.derivatives or pending.derivatives:
                 continue
-            pairs = _meeting_instances(_curved_variables(earlier), _curved_variables(pending))
+            pairs = _meeting_instances(curved_variables(earlier), curved_variables(pending))
             joined = _joined(earlier, pending, pairs) if pairs else None
             if joined is not None:
                 at = next(i for i, m in enumerate(merged) if m is earlier)
@@ -189,28 +189,29 @@ def merge_overlapping(blocks: list[Block]) -> list[Block]:
     return merged
 
 
-def _curved_variables(block: Block) -> list[set[int]]:
-    """Per instance, the variables (indices into w) with a second derivative in the block."""
+def curved_variables(block: Block) -> np.ndarray:
+    """Per instance (column), the variables (indices into w) the block has second
+    derivatives in: its rows' nonlinear ones and every one of its residuals."""
     f = block.function
-    v, q = ca.SX.sym("v", f.size1_in(0)), ca.SX.sym("p", f.size1_in(1))
+    symbol = ca.MX if f.is_a("MXFunction") else ca.SX
+    v, q = symbol.sym("v", f.size1_in(0)), symbol.sym("p", f.size1_in(1))
     c, r = f(v, q)
-    lam = ca.SX.sym("lam", c.numel())
-    rows, _ = ca.hessian(ca.sumsqr(r) + ca.dot(lam, c), v)[0].sparsity().get_triplet()
-    local = sorted(set(rows))
-    return [set(block.variables[local, k].tolist()) for k in range(block.instances)]
+    local = (np.asarray(ca.which_depends(c, v, 2, False), dtype=bool)
+             | np.asarray(ca.which_depends(r, v, 1, False), dtype=bool))
+    return block.variables[local, :]
 
 
-def _meeting_instances(earlier: list[set[int]], later: list[set[int]]
-                       ) -> list[tuple[int, int]] | None:
+def _meeting_instances(earlier: np.ndarray, later: np.ndarray) -> list[tuple[int, int]] | None:
     """(earlier instance, later instance) of every later instance whose curved variables
-    meet an earlier one's; None when one meets several or several meet one; [] for none."""
+    (``curved_variables``) meet an earlier one's; None when one meets several or several
+    meet one; [] for none."""
     owner = {}
-    for a, variables in enumerate(earlier):
-        for variable in variables:
+    for a, variables in enumerate(earlier.T):
+        for variable in variables.tolist():
             owner[variable] = a
     pairs, taken = [], set()
-    for b, variables in enumerate(later):
-        met = {owner[v] for v in variables if v in owner}
+    for b, variables in enumerate(later.T):
+        met = {owner[v] for v in variables.tolist() if v in owner}
         if len(met) > 1 or (met and next(iter(met)) in taken):
             return None
         if met:

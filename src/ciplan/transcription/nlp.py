@@ -25,6 +25,7 @@ from ciplan.transcription.blocks import (
     Scattered,
     assemble,
     block_derivatives,
+    curved_variables,
     gather,
     merge_overlapping,
 )
@@ -316,7 +317,7 @@ class NLPBuilder:
             g = ca.Function("rest", [self._nlp["x"], self._nlp["p"]], [ca.vertcat(*rest)]
                             ).expand()(x, p)
             in_graph[np.asarray(ca.which_depends(g, x, 2, False), dtype=bool)] = True
-        curved = {index: _curved(block) for index, block in blocks.items()}
+        curved = {index: np.unique(curved_variables(block)) for index, block in blocks.items()}
         blocks = dict(blocks)
         meeting = True
         while meeting:
@@ -700,15 +701,6 @@ class NLPBuilder:
                     quantity, _, component = block.labels[row].partition(" ")
                 return f"{quantity}[{self._at(component, block.grid, col, block.shape[1])}]"
         return "?"
-
-
-def _curved(block: Block) -> np.ndarray:
-    """The variables (indices into w) the block's rows have second derivatives in."""
-    f = block.function
-    symbol = ca.MX if f.is_a("MXFunction") else ca.SX
-    v, q = symbol.sym("v", f.size1_in(0)), symbol.sym("p", f.size1_in(1))
-    local = np.asarray(ca.which_depends(f(v, q)[0], v, 2, False), dtype=bool)
-    return np.unique(block.variables[local, :])
 
 
 def _as_block_function(function: ca.Function, is_variable: list[bool]) -> ca.Function:
