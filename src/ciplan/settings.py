@@ -304,16 +304,18 @@ class SolverSettings(BaseModel):
         "fixed_modes", description="let IPOPT refine the solution of a KKT system only when "
         "its residual is too large (min_refinement_steps = 0) instead of at least once: "
         "'fixed_modes' in MR's problem with fixed modes, 'always' in every problem, 'never'")
-    # Fixed trot of (1, 0, 0) in 2 s (docs/speed.md): build 0.6-1.0 -> 0.3 s of CPU, the
-    # same iterations and objective on 5 of the seven goals of benchmarks/speed.py; the
-    # Hessian's sums round differently, which moved the 3 s and 4 s goals' IPOPT paths.
-    blockwise_derivatives: Literal["fixed_modes", "always", "never"] = Field(
-        "fixed_modes", description="derive each mapped constraint group (the dynamics, the "
+    # The same derivatives bit for bit (tests), so the same plans. Fixed trot, seven goals of
+    # benchmarks/speed.py (docs/speed.md): cold median CPU 2.04 -> 1.07 s, the same
+    # iterations; pipeline with 'always': the same iterations in every stage, MR's relaxed
+    # builds 18.1 -> 6.4 s in all, MD's 18.4 -> 20.7 s (its blocks are the linear rows: the
+    # kinematic box meets the collocation rows and stays whole), hence 'refinement'.
+    blockwise_derivatives: Literal["refinement", "fixed_modes", "always", "never"] = Field(
+        "refinement", description="derive each mapped constraint group (the dynamics, the "
         "conditions on samples) once for one step and map its Jacobian and Hessian over the "
-        "steps, instead of deriving the whole expanded NLP at once: 'fixed_modes' in MR's "
-        "problem with fixed modes (a fixed gait, the fixed-mode re-solve), 'always' in "
-        "every expanded problem, 'never'; the same NLP, derivatives equal to rounding; not "
-        "with derivative_cache (which stores the whole NLP's)")
+        "steps, instead of deriving the whole expanded NLP at once: 'refinement' in MR's "
+        "problems, 'fixed_modes' in MR's problem with fixed modes only, 'always' in every "
+        "expanded problem, 'never'; the same derivatives bit for bit; not with "
+        "derivative_cache (which stores the whole NLP's)")
     # MD → MR on the seven goals of benchmarks/speed.py with MD main's warm barrier parameter
     # 1e-2 (benchmarks/results/pipeline_levers_speed8.md, 7/7 strict by MD -> MR each): solve
     # CPU 103.0 s with 'final', 90.1 s with 'loose', 80.5 s with 'coarse' (none gained on the
