@@ -125,7 +125,7 @@ CASES = [
     ("plan-negative-seed", ["plan", "--seed", "-1"], "--seed must be a non-negative integer, got -1", 2),
     ("plan-unknown-gait", ["plan", "--gait", "gallop"], "unknown gait 'gallop'; known: discover, trot", 2),
     ("plan-yaw-and-free-yaw", ["plan", "--yaw", "1", "--free-yaw"], "--yaw and --free-yaw contradict", 2),
-    ("plan-unreachable", ["plan", "--goal", "50", "0", "--horizon", "1"], "lengthen the horizon", 2),
+    ("plan-unreachable", ["plan", "--goal", "50", "0", "--horizon", "1"], "no horizon up to 30 s is enough", 2),
     ("plan-unreachable-turn", ["plan", "--goal", "0", "0", "--yaw", "3", "--horizon", "0.5"], "lengthen the horizon", 2),
     ("plan-yaw-twice", ["plan", "--goal", "0", "0", "1.5", "--yaw", "1"], "the yaw is given twice", 2),
     ("plan-unreachable-turn-goal-yaw", ["plan", "--goal", "0", "0", "3", "--horizon", "0.5"], "lengthen the horizon", 2),

@@ -22,7 +22,6 @@ from __future__ import annotations
 import contextlib
 import functools
 import logging
-import math
 import signal
 import sys
 import threading
@@ -37,11 +36,12 @@ from ciplan.errors import InputError, UnreachableGoalError
 from ciplan.goal import Goal, make_goal
 from ciplan.model.srb import LAYOUT, SRBModel, unpack_input, unpack_state
 from ciplan.plan import Plan
+from ciplan.reachability import check_feet_keep_up
 from ciplan.refinement import refine
 from ciplan.refinement.modes import trot_schedule
 from ciplan.refinement.problem import check_joint_torque_model, step_count
 from ciplan.robots import Robot, load_robot
-from ciplan.settings import PlannerSettings, load_settings
+from ciplan.settings import PlannerSettings, RefinementSettings, load_settings
 from ciplan.terrain import Terrain, load_terrain
 from ciplan.terrain.support import DETOUR, unsupported_point
 from ciplan.transcription.nlp import SolveMonitor
@@ -49,28 +49,13 @@ from ciplan.transcription.nlp import SolveMonitor
 logger = logging.getLogger("ciplan")
 """Progress of the Python API (INFO: stages and retries)."""
 
-def check_reachable(robot: Robot, goal: Goal) -> None:
-    """Reject goals that no plan can reach, before any solve.
-
-    The base cannot move faster on average than the feet can (v_limit per axis, so at most
-    √2·v_limit in the plane), and each foot can move only while it is in the air, at most
-    half of the time in a gait that keeps two feet down; so the mean base speed is bounded
-    by √2·v_limit/2. Turning is bounded the same way through the stance radius.
-    """
-    speed_bound = math.sqrt(2) * robot.max_foot_velocity / 2
-    reach = goal.distance - goal.position_tolerance
-    if reach > speed_bound * goal.horizon:
-        raise UnreachableGoalError(
-            f"goal ({goal.x:g}, {goal.y:g}) m is {goal.distance:.2f} m away, but {robot.name} "
-            f"can cover at most {speed_bound * goal.horizon:.2f} m in {goal.horizon:g} s "
-            f"(foot speed limit {robot.max_foot_velocity:g} m/s); lengthen the horizon")
-    if goal.yaw_commanded:
-        radius = float(np.linalg.norm(robot.nominal_feet[:, :2], axis=1).max())
-        turn_bound = speed_bound / radius * goal.horizon
-        if abs(goal.yaw) - goal.yaw_tolerance > turn_bound:
-            raise UnreachableGoalError(
-                f"a turn of {goal.yaw:g} rad in {goal.horizon:g} s exceeds what {robot.name} can "
-                f"turn ({turn_bound:.2f} rad at its foot speed limit); lengthen the horizon")
+def check_reachable(robot: Robot, goal: Goal, terrain: Terrain | None = None,
+                    settings: RefinementSettings | None = None) -> None:
+    """Reject goals that no plan can reach, before any solve: the feet, moving only in swing
+    at their per-axis speed limit, must be able to carry the robot to the goal's stance in
+    the horizon (``ciplan.reachability``, a proven necessary condition on MR's grid)."""
+    check_feet_keep_up(robot, goal, load_terrain(terrain),
+                       RefinementSettings() if settings is None else settings)
 
 
 def check_supported(robot: Robot, goal: Goal, terrain: Terrain) -> None:
@@ -260,7 +245,7 @@ class Planner:
             raise InputError(f"seed must be a non-negative integer, got {seed!r}")
         settings = config if isinstance(config, PlannerSettings) else load_settings(config)
         terrain = load_terrain(terrain)
-        check_reachable(robot, goal)
+        check_reachable(robot, goal, terrain, settings.refinement)
         check_supported(robot, goal, terrain)
         check_joint_torque_model(robot, terrain, settings.refinement)
         if modes is None and gait != "discover":
