@@ -62,6 +62,61 @@ def test_the_condition_is_pinocchios_static_torque_at_random_postures(robot_and_
     assert np.all(torque.upper == 0.8 * legs.effort_limit)
 
 
+def test_at_the_edge_of_reach_the_planner_keeps_the_verifiers_knee_branch(robot_and_models):
+    """A hind foot stretched back to nearly the leg's full reach (knee 0.1 rad from straight,
+    as the right hind leg of v_trough_5's trot climbing out): the knee bent the other way
+    reaches the same foot and asks another knee torque for the same force. The verifier
+    follows the legs from the standing posture; MR's joint bounds keep only that branch, and
+    MR's own start of the joint angles and its torque rows agree with the verifier there."""
+    robot, legs, reference = robot_and_models
+    registry = conditions(robot, FlatGround(), legs=legs, torque_margin=0.8)
+    reach, torque = registry["legs_reach_feet"], registry["joint_torque_limit"]
+    leg, knee = 1, 5  # RH
+    # the knee's bound on the side of straight (the straight knee, or a URDF limit short of it)
+    straight = (legs.branch_lower[knee] if legs.standing[knee] > legs.branch_lower[knee]
+                else legs.branch_upper[knee])
+    side = np.sign(legs.standing[knee] - straight)
+    theta = legs.standing.copy()
+    theta[3 * leg + 1] += 0.5 * side  # the thigh swung back...
+    theta[knee] = straight + 0.1 * side  # ...and the knee nearly straight
+    q, x = posture(reference, theta, np.array([0.5, 0.0, 0.45]), np.array([0.1, -0.2, 0.1]))
+    com, rotation = x[LAYOUT.base_position], rotation_zyx(x[LAYOUT.base_euler])
+    feet, up = x[LAYOUT.foot_position].reshape(4, 3), np.tile([0.0, 0.0, 1.0], (4, 1))
+    forces = np.zeros((4, 3))
+    forces[leg] = [60.0, 20.0, 300.0]
+    narrowed = (legs.branch_lower[knee], legs.branch_upper[knee]) != (
+        legs.position_lower[knee], legs.position_upper[knee])
+    # HyQ's URDF keeps its knees off straight already (the bound is its own limit); ANYmal C's
+    # knees may turn either way, and there the other branch reaches the same foot
+    assert narrowed == (robot.name == "anymal_c")
+    if narrowed:
+        # the other branch: the same foot with the knee past straight
+        for thigh in np.linspace(-0.6, 0.6, 13):  # Newton from the mirrored knee finds it
+            flipped_guess = reference.standing.copy()
+            flipped_guess[reference.q_index[leg]] = theta[3 * leg:3 * leg + 3] + [0, thigh, 0]
+            flipped_guess[reference.q_index[leg][2]] = straight - 0.1 * side
+            flipped, flipped_error = reference.posture(com, rotation, feet, flipped_guess, up)
+            flipped_theta = flipped[reference.q_index.ravel()]
+            if side * (flipped_theta[knee] - straight) < 0:  # the other branch
+                break
+        assert flipped_error.max() < 1e-9
+        assert side * (flipped_theta[knee] - straight) < 0
+        assert not (legs.branch_lower[knee] <= flipped_theta[knee] <= legs.branch_upper[knee])
+        assert not np.allclose(reference.torques(flipped, forces)[leg],
+                               reference.torques(q, forces)[leg], atol=1.0)
+    # the verifier, from the standing posture, and the planner's start both find theta
+    found, error = reference.posture(com, rotation, feet, reference.standing, up)
+    assert error.max() < 1e-9
+    np.testing.assert_allclose(found[reference.q_index.ravel()], theta, atol=1e-7)
+    start = legs.joint_angles(x[None])[0]
+    np.testing.assert_allclose(start, theta, atol=1e-7)
+    assert np.all(legs.branch_lower <= theta) and np.all(theta <= legs.branch_upper)
+    u = np.concatenate([forces.ravel(), np.zeros(12)])
+    np.testing.assert_allclose(np.asarray(reach.residual(x, u, theta)).ravel(), 0.0, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(torque.residual(x, u, theta)).ravel(),
+                               reference.torques(q, forces).ravel(), rtol=1e-9, atol=1e-9)
+
+
 def test_on_a_steep_wall_the_foot_sphere_touches_it_at_the_foot_point(robot_and_models):
     """On a plane of slope 3 (the V trough's walls) the sphere's centre is the foot point plus
     the radius along the wall's normal, for the planner's reach rows and the verifier's

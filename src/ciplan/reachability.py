@@ -30,9 +30,10 @@ foot points widened by w is a lower bound over the whole cell. A branch and boun
 (split where the widening is largest) gives a lower bound of the least travel over all
 attitudes and an attitude whose exact LP is within ``gap`` of it. The tilt is searched
 within ``MAX_BASE_TILT`` (0.8 rad), MR's own bound off level ground; on level ground MR
-bounds no tilt, and the kinematic boxes keep the four feet on the ground only within
-|pitch| ≤ 0.35 and |roll| ≤ 0.8 rad for ANYmal C (a final stance upside down, the base below
-the ground with the feet above it, is not counted).
+bounds no tilt, and the search covers every upright attitude (|pitch|, |roll| ≤ π/2: the
+kinematic boxes keep ANYmal C's four feet on level ground up to a roll of 0.81 rad, past
+MR's bound elsewhere); a final stance upside down, the base below the ground with the feet
+above it, is not counted.
 
 A millimetre of slack (``SLACK``) on the boxes and the goal's square keeps solver rounding
 from refusing a plan on the edge of either (the verifier allows 1e-6).
@@ -264,7 +265,9 @@ def least_travel(robot: Robot, goal: Goal, terrain: Terrain, feet: np.ndarray | 
         yaws = [(goal.yaw, goal.yaw_tolerance + SLACK)]
     else:
         yaws = [(-math.pi + (j + 0.5) * math.pi / 8, math.pi / 16) for j in range(16)]
-    tilts = [(MAX_BASE_TILT * (j - 1.5) / 2, MAX_BASE_TILT / 4) for j in range(4)]
+    # MR's tilt bound off level ground; on level ground none, so every upright attitude
+    tilt, cells = (MAX_BASE_TILT, 4) if not terrain.is_level else (math.pi / 2, 8)
+    tilts = [(tilt * (2 * j + 1 - cells) / cells, tilt / cells) for j in range(cells)]
     threshold = math.inf if decide_at is None else decide_at
     dropped = math.inf  # the least bound of the cells dropped above ``decide_at``
     best = (math.inf, None, None)

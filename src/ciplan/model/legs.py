@@ -167,6 +167,10 @@ class Legs:
     position_upper: np.ndarray
     standing: np.ndarray
     """Standing joint angles (12,), rad."""
+    branch_lower: np.ndarray
+    branch_upper: np.ndarray
+    """The joint range the postures keep (12,), rad: the URDF's, with each knee on the side of
+    its straight angle where it stands (``knee_branch_bounds``)."""
     shank_points: ca.Function
     """θ (12) → (3, P): the points of the shanks' capsule axes, base frame, m."""
     shank_radius: np.ndarray
@@ -220,8 +224,8 @@ class Legs:
                      iterations: int = 50, terrain: Terrain | None = None) -> np.ndarray:
         """(K, 12) joint angles putting the feet of states (K, 36) where they are on
         ``terrain`` (``centre_targets``; Newton on each leg from ``guess`` (12,) or the
-        standing angles, each sample from the last; a foot out of reach gets the closest
-        posture the steps reach), rad."""
+        standing angles, each sample from the last, within the branch bounds; a foot out of
+        reach gets the closest posture the steps reach), rad."""
         residual, jacobian = self._newton_functions
         symbol = ca.MX if terrain is not None and terrain.needs_mx else ca.SX
         x = symbol.sym("x", LAYOUT.nx)
@@ -241,7 +245,7 @@ class Legs:
                     step = np.linalg.solve(block.T @ block + 1e-8 * np.eye(3),
                                            block.T @ error[rows])
                     theta[rows] += np.clip(step, -0.3, 0.3)
-                theta = np.clip(theta, self.position_lower, self.position_upper)
+                theta = np.clip(theta, self.branch_lower, self.branch_upper)
             result[k] = theta
         return result
 
@@ -306,6 +310,43 @@ def _axis_points(a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
     return [a + (b - a) * s for s in np.linspace(0.0, 1.0, count)]
 
 
+KNEE_SAMPLES = 4001
+"""Knee angles sampled over a turn to find each leg's straight knee (``knee_branch_bounds``)."""
+
+
+def knee_branch_bounds(foot_centres: ca.Function, hip_origins: ca.Function,
+                       standing: np.ndarray, lower: np.ndarray,
+                       upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) (12,) joint bounds that keep each knee on its standing side of straight.
+
+    A leg of three joints reaches most foot points with its knee bent either way, and the two
+    ways meet where the knee is straight (the foot as far from the hip flexion axis as the
+    leg reaches). Near there the two branches are close, so a joint speed limit does not keep
+    a leg on its branch: MR's fixed trot on the V trough (v_trough_5) carried the right hind
+    knee from +0.26 to −0.80 rad in one step as the leg stretched back at the edge of its
+    reach, and stood it loaded at −1.64 rad (0.60 of the effort limit), where the verifier's
+    legs, and the simulator's and the polish's, which all follow the legs from the standing
+    posture, keep it at +1.09 rad and ask 1.43 of the limit for the same force. A plan file
+    carries no joint angles, so the branch the legs stand on is the one every consumer can
+    rebuild: the standing one. The straight angle is the knee angle of the largest distance
+    from the hip flexion joint to the foot centre (sampled over a turn around the standing
+    knee, ``KNEE_SAMPLES``), which depends on the knee angle alone."""
+    lower, upper = np.array(lower, dtype=float), np.array(upper, dtype=float)
+    for leg in range(4):
+        knee = 3 * leg + 2
+        angles = standing[knee] + np.linspace(-np.pi, np.pi, KNEE_SAMPLES)
+        postures = np.tile(standing[:, None], (1, KNEE_SAMPLES))
+        postures[knee] = angles
+        centres = np.asarray(foot_centres.map(KNEE_SAMPLES)(postures))[:, leg::4]  # (3, S)
+        hips = np.asarray(hip_origins.map(KNEE_SAMPLES)(postures))[:, 3 * leg + 1::12]
+        straight = float(angles[np.argmax(np.linalg.norm(centres - hips, axis=0))])
+        if standing[knee] > straight:
+            lower[knee] = max(lower[knee], straight)
+        else:
+            upper[knee] = min(upper[knee], straight)
+    return lower, upper
+
+
 def legs_of(robot) -> Legs:
     """The legs of ``robot`` (a Robot with a URDF) from its URDF (``ciplan.polish.model``)."""
     from ciplan.polish.model import SymbolicRobot, full_robot
@@ -329,7 +370,12 @@ def legs_of(robot) -> Legs:
                 points.append(origins[:, knee] + rotations[:, 3 * knee:3 * knee + 3] @ point)
                 radius.append(capsule_radius)
                 point_legs.append(leg)
-    return Legs(foot_centres=ca.Function("foot_centres", [theta], [centres]),
+    foot_centres = ca.Function("foot_centres", [theta], [centres])
+    standing = np.asarray(full.standing, dtype=float)
+    branch_lower, branch_upper = knee_branch_bounds(
+        foot_centres, ca.Function("joint_origins", [theta], [origins]), standing,
+        full.position_lower, full.position_upper)
+    return Legs(foot_centres=foot_centres,
                 static_torques=ca.Function("static_torques", [theta, forces], [torques]),
                 com_in_base=np.asarray(full.com_in_base, dtype=float),
                 foot_radius=float(full.foot_radius),
@@ -337,6 +383,6 @@ def legs_of(robot) -> Legs:
                 velocity_limit=np.asarray(full.velocity_limit, dtype=float),
                 position_lower=np.asarray(full.position_lower, dtype=float),
                 position_upper=np.asarray(full.position_upper, dtype=float),
-                standing=np.asarray(full.standing, dtype=float),
+                standing=standing, branch_lower=branch_lower, branch_upper=branch_upper,
                 shank_points=ca.Function("shank_points", [theta], [ca.horzcat(*points)]),
                 shank_radius=np.array(radius), shank_legs=tuple(point_legs))

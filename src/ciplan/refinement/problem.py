@@ -174,7 +174,7 @@ def torque_legs(robot, terrain: Terrain, settings: RefinementSettings) -> Legs |
 def add_leg_postures(builder: NLPBuilder, registry: dict[str, Condition], euler: ForwardEuler,
                      legs: Legs, shanks: bool = False) -> None:
     """The leg joint angles Q (12, N) of the state each step leads to, within the URDF's
-    joint limits, with the ``POSTURE_CONDITIONS`` on them: the legs reach the feet, and the
+    joint limits and each knee on its standing branch (``Legs.branch_lower``), with the ``POSTURE_CONDITIONS`` on them: the legs reach the feet, and the
     step's forces ask for at most the bounded joint torques there; with ``shanks`` also the
     shanks' clearance (``SHANK_CONDITION``).
 
@@ -187,7 +187,7 @@ def add_leg_postures(builder: NLPBuilder, registry: dict[str, Condition], euler:
     """
     torque = registry["joint_torque_limit"]
     postures = builder.variable(
-        "Q", 12, euler.n_steps, lb=legs.position_lower[:, None], ub=legs.position_upper[:, None],
+        "Q", 12, euler.n_steps, lb=legs.branch_lower[:, None], ub=legs.branch_upper[:, None],
         labels=tuple(f"joint_angle {label}" for label in torque.labels), grid="step")
     samples = replace(euler.samples("sample"), postures=postures)
     for name in POSTURE_CONDITIONS:
