@@ -52,8 +52,10 @@ def test_a_pure_x_goal_just_past_the_bound_is_refused_with_the_horizon_it_needs(
     capacity = travel_capacity(robot, 2.5, settings, True)
     # the level stance's least travel by hand: every foot ends at the back of its box with
     # the base at the near edge of the goal's square; tilting the base only lowers it
-    hand = lambda x: 4 * (x - 0.05 - SLACK) - float(  # noqa: E731
-        (robot.nominal_feet[:, 0] - robot.box_min[:, 0] + SLACK).sum())
+    def hand(x: float) -> float:
+        return 4 * (x - 0.05 - SLACK) - float(
+            (robot.nominal_feet[:, 0] - robot.box_min[:, 0] + SLACK).sum())
+
     over, under = 2.4, 1.9
     assert hand(over) > capacity  # the level stance alone could not, nor (below) any tilt
     with pytest.raises(UnreachableGoalError) as refused:
