@@ -108,11 +108,11 @@ def solve_to_integration_tolerance(problem, symbolic, dt: float, settings: Polis
     Each solve's entry: substeps, status, iterations, cuts and the largest integration
     error (positions m or rad, velocities m/s or rad/s).
     """
-    from ciplan.polish.accuracy import (ForwardDynamics, integration_error, substep_states,
+    from ciplan.polish.accuracy import (forward_dynamics, integration_error, substep_states,
                                         substeps_for)
     from ciplan.polish.edges import MAX_CUT_ROUNDS
 
-    dynamics = ForwardDynamics(symbolic)
+    dynamics = forward_dynamics(symbolic, settings.stance_contact)
     tolerance = np.array([settings.integration_tolerance_position,
                           settings.integration_tolerance_velocity])
     substeps, solves, best = settings.rk4_substeps, [], None
@@ -121,7 +121,8 @@ def solve_to_integration_tolerance(problem, symbolic, dt: float, settings: Polis
     def solved(current, start, cuts):
         solution = current.solve(**start)
         error = integration_error(dynamics, solution.q, solution.qd, solution.torque,
-                                  solution.force, dt, current.substeps).max(axis=0)
+                                  current.contact_inputs(solution), dt,
+                                  current.substeps).max(axis=0)
         solves.append({"rk4_substeps": current.substeps,
                        "stance_force_fraction": settings.stance_force_fraction,
                        "edge_cuts": len(cuts),
@@ -158,8 +159,8 @@ def solve_to_integration_tolerance(problem, symbolic, dt: float, settings: Polis
         else:
             substeps = min(substeps_for(error, tolerance, substeps), settings.max_rk4_substeps)
         if held:  # cut at the chords of the path the next solve starts from
-            states, _ = substep_states(dynamics, solution.q, solution.qd, solution.torque,
-                                       solution.force, dt, substeps)
+            states, _, _ = substep_states(dynamics, solution.q, solution.qd, solution.torque,
+                                          current.contact_inputs(solution), dt, substeps)
             cuts = edges.slots(states, held, substeps)
         current = problem(substeps, settings, cuts)
         start = warm(current, solution)

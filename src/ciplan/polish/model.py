@@ -161,6 +161,9 @@ class SymbolicRobot:
       leg postures and the verifiers place it; on level ground, or without a terrain, the
       centre − radius · e_z, the sphere's lowest point);
     * ``centres(q) -> (3, 4)``: the foot-sphere centres, world, m;
+    * ``centre_accelerations(q, qd, qdd) -> (3, 4)``: their accelerations ``J_c(q) q̈ +
+      J̇_c(q, q̇) q̇``, world, m/s² (the stance feet's constraints of the polish's
+      ``stance_contact = "reactions"``: zero at every RK4 stage of a stance);
     * ``com(q) -> (3,)``: whole-body CoM, world, m;
     * ``joint_frames(q) -> ((3, 12), (3, 36))``: each leg joint's origin (world, m) and the
       rotation of the body it moves (3x3 blocks side by side), leg order;
@@ -236,6 +239,12 @@ class SymbolicRobot:
             generalized -= ca.jacobian(lowest[:, i], q).T @ forces[:, i]
 
         self.centres = ca.Function("centres", [q], [ca.horzcat(*sphere_centres)])
+        centre_points = ca.vec(ca.horzcat(*sphere_centres))
+        centre_velocities = ca.jtimes(centre_points, q, qd)
+        self.centre_accelerations = ca.Function(
+            "centre_accelerations", [q, qd, qdd],
+            [ca.reshape(ca.jtimes(centre_velocities, q, qd) + ca.jtimes(centre_points, q, qdd),
+                        3, 4)])
         self.feet, self.feet_velocity = self._contact_functions(
             FootSphere(terrain, robot.foot_radius), q, qd, lowest)
         self.com = ca.Function("com", [q], [com])

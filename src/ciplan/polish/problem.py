@@ -50,6 +50,8 @@ from ciplan.solver import MUMPS_ORDERING
 from ciplan.transcription.blocks import Block, StructuredNLP
 
 RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
+STANCE_CONTACTS = ("held", "reactions")
+"""The polish's models of a stance foot (``PolishSettings.stance_contact``)."""
 WARM_START_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
                       "ipopt.warm_start_bound_push": 1e-6,
                       "ipopt.warm_start_mult_bound_push": 1e-6}
@@ -150,6 +152,15 @@ class PolishSettings:
             they evaluate 8-10 × faster (docs/polish.md).
         compiled_cache: directory of the compiled libraries ("": the user's cache,
             ``$XDG_CACHE_HOME/ciplan/compiled`` or ``~/.cache/ciplan/compiled``).
+        stance_contact: how a stance foot is held. "held": the contact forces are inputs
+            held over each interval, the foot held by rows at the nodes (gap zero, at rest
+            at the end of every stance interval); between the nodes it drifts by about
+            ȧ T³/12 (the polished walking plans' feet spread 10-21 mm over a stance).
+            "reactions": the forces are the reactions of the stance feet's constraints, a
+            variable at every RK4 stage with the sphere centre's acceleration zero there
+            (``J_c q̈ + J̇_c q̇ = 0``), the foot on its foothold and at rest at its touchdown
+            node; the dynamics then hold it to RK4's accuracy (docs/polish.md, "Stance
+            feet that slide within a stance"). The verifier re-integrates the same model.
     """
 
     swing_clearance: float = 0.05
@@ -188,8 +199,15 @@ class PolishSettings:
     expand: bool = False
     compiler: str = "cc"
     compiled_cache: str = ""
+    stance_contact: str = "held"
 
     def __post_init__(self):
+        if self.stance_contact not in STANCE_CONTACTS:
+            raise ValueError(f"polish settings: stance_contact must be one of "
+                             f"{', '.join(STANCE_CONTACTS)}, got {self.stance_contact!r}")
+        if self.stance_contact == "reactions" and self.warm_start_duals:
+            raise ValueError("polish settings: warm_start_duals is not built for "
+                             "stance_contact = 'reactions' (its stage forces); turn one off")
         if self.friction_faces < 3 or not self.friction_margin > 0:
             raise ValueError("polish settings: friction_faces must be at least 3 and "
                              f"friction_margin positive, got {self.friction_faces} and "
@@ -279,6 +297,9 @@ class Solution:
     """The NLP's multipliers (of the rows g, of the variables' bounds), to warm-start from."""
     states: np.ndarray | None = None
     """(N m + 1, 36) the states after every substep (node k is state k m)."""
+    stage_forces: np.ndarray | None = None
+    """(N, 4 m, 4, 3) the ground forces at every RK4 stage (``stance_contact =
+    "reactions"``; ``force`` is then their RK4-weighted mean over each interval)."""
 
 
 FOOT_ROWS = 6
@@ -290,6 +311,8 @@ references (18), its stance (4, 0/1)."""
 INPUT_PARAMETERS = 12
 """Parameters of an interval's inputs: the SRB plan's forces (12)."""
 NODE_ROWS, STEP_ROWS = 4 * FOOT_ROWS, 36 + 72
+CONTACT_ROWS = 4 * 12
+"""Rows of an RK4 step with reactions: each stage's sphere-centre accelerations (4 × 3 × 4)."""
 SUBSTEP_ROWS = 4
 """Rows of a state after an RK4 substep inside an interval: each foot's gap above the terrain."""
 
@@ -311,17 +334,31 @@ class StageLayout:
     m: int
     goal_rows: int
     friction_rows: int
-    """Interval rows per foot: the friction polygon's faces and the normal force."""
+    """Interval rows per foot and force: the friction polygon's faces and the normal force."""
+    reactions: bool = False
+    """``stance_contact = "reactions"``: forces at every RK4 stage (4 m per interval, after
+    the torques, substep after substep), and every step's rows end with its stages' sphere
+    centre accelerations (``CONTACT_ROWS``)."""
+
+    @property
+    def forces_per_interval(self) -> int:
+        """Force variables (12 each) of an interval: 1 held, or one per RK4 stage."""
+        return 4 * self.m if self.reactions else 1
+
+    @property
+    def step_row_count(self) -> int:
+        """Rows of an RK4 step: defect, equations of motion (and sphere-centre accelerations)."""
+        return STEP_ROWS + (CONTACT_ROWS if self.reactions else 0)
 
     @property
     def input_row_count(self) -> int:
-        """Rows of an interval's inputs (four feet)."""
-        return 4 * self.friction_rows
+        """Rows of an interval's inputs (four feet, every force of the interval)."""
+        return 4 * self.friction_rows * self.forces_per_interval
 
     @property
     def width(self) -> int:
         """Variables of a stage k < N."""
-        return 36 * self.m + 24 + 72 * self.m
+        return 36 * self.m + 12 + 12 * self.forces_per_interval + 72 * self.m
 
     @property
     def n_w(self) -> int:
@@ -329,7 +366,7 @@ class StageLayout:
 
     @property
     def step_path_rows(self) -> int:
-        return STEP_ROWS * self.m - 36
+        return self.step_row_count * self.m - 36
 
     @property
     def substep_rows(self) -> int:
@@ -360,22 +397,33 @@ class StageLayout:
         return self._control(k, 0, 12)
 
     def force(self, k) -> np.ndarray:
-        return self._control(k, 12, 12)
+        """(12 · forces_per_interval, len(k)) indices of interval k's forces."""
+        return self._control(k, 12, 12 * self.forces_per_interval)
+
+    def substep_forces(self, j) -> np.ndarray:
+        """(12 or 48, len(j)) the forces substep j's RK4 step takes: its interval's held
+        forces, or its four stages' reactions."""
+        k, r = np.divmod(np.asarray(j), self.m)
+        if not self.reactions:
+            return self.force(k)
+        return self._control(k, 12 + 48 * r, 48)
 
     def acceleration(self, j) -> np.ndarray:
         """(72, len(j)) indices of substep j's four stage accelerations."""
         k, r = np.divmod(np.asarray(j), self.m)
-        return self._control(k, 24 + 72 * r, 72)
+        return self._control(k, 12 + 12 * self.forces_per_interval + 72 * r, 72)
 
     def step_rows(self, j) -> np.ndarray:
-        """(108, len(j)) rows of substep j: its RK4 defect (36), its equations of motion (72)."""
+        """(step_row_count, len(j)) rows of substep j: its RK4 defect (36), its equations of
+        motion (72) and with reactions its stages' sphere-centre accelerations (48)."""
         k, r = np.divmod(np.asarray(j), self.m)
+        rows = self.step_row_count
         start = self._row_start()[k]
-        inner = start + 36 + STEP_ROWS * r  # a substep inside its interval
+        inner = start + 36 + rows * r  # a substep inside its interval
         last = r == self.m - 1  # the last one closes the gap to the next node
         defect = np.where(last, start, inner)[None, :] + np.arange(36)[:, None]
-        motion = np.where(last, start + 36 + STEP_ROWS * r, inner + 36)[None, :] + \
-            np.arange(72)[:, None]
+        motion = np.where(last, start + 36 + rows * r, inner + 36)[None, :] + \
+            np.arange(rows - 36)[:, None]
         return np.concatenate([defect, motion])
 
     def input_rows(self, k) -> np.ndarray:
@@ -427,25 +475,31 @@ class PolishProblem:
         m = settings.rk4_substeps
         self.substeps = m
         goal_rows, goal_lower, goal_upper = final_function(symbolic, seed, goal, settings)
-        layout = StageLayout(n, m, len(goal_lower), settings.friction_faces + 1)
+        reactions = settings.stance_contact == "reactions"
+        self.reactions = reactions
+        layout = StageLayout(n, m, len(goal_lower), settings.friction_faces + 1, reactions)
         self.layout = layout
         steps, intervals, nodes = np.arange(n * m), np.arange(n), np.arange(1, n + 1)
         accel_weight = np.sqrt(settings.w_acceleration / (4 * m))
+        cache = settings.compiled_cache or None
+        contact = (contact_acceleration_derivatives(symbolic, settings.compiler, cache)
+                   if reactions else None)
         step = Block(
-            _with_residual(rk4_step_function(symbolic, dt / m), accel_weight),
+            _with_residual(rk4_step_function(symbolic, dt / m, reactions), accel_weight),
             np.concatenate([layout.state(steps), layout.state(steps + 1),
-                            layout.torque(steps // m), layout.force(steps // m),
+                            layout.torque(steps // m), layout.substep_forces(steps),
                             layout.acceleration(steps)]),
             np.zeros((0, n * m)), layout.step_rows(steps),
             rk4_step_derivatives(symbolic, dt / m, accel_weight, inverse_dynamics_derivatives(
-                symbolic, settings.compiler, settings.compiled_cache or None)))
+                symbolic, settings.compiler, cache), contact))
         self._step, self._accel_weight = step, accel_weight
         node_parameters, input_parameters = self._parameters(terrain)
         node = Block(node_function(symbolic, settings, terrain), layout.state(m * nodes),
                      node_parameters, layout.node_rows(nodes))
         # interval k's forces are judged in the contact frame at node k+1's feet (where the
         # verifier pairs them), so the block sees that node's configuration
-        inputs = Block(input_function(symbolic, settings, mu, terrain),
+        inputs = Block(input_function(symbolic, settings, mu, terrain,
+                                      layout.forces_per_interval),
                        np.concatenate([layout.torque(intervals), layout.force(intervals),
                                        layout.state(m * (intervals + 1))[:18]]),
                        input_parameters, layout.input_rows(intervals))
@@ -473,11 +527,22 @@ class PolishProblem:
             self.lbg[block.rows], self.ubg[block.rows] = lower, upper
         for block in terrain_blocks:  # rows ≥ 0
             self.ubg[block.rows] = np.inf
+        not_rows = np.zeros(len(self.lbg), bool)  # rows that constrain nothing by design
+        if reactions:  # a swing foot's centre acceleration: not a row (its force is zero)
+            centre_rows = step.rows[STEP_ROWS:].reshape(4, 4, 3, n * m)  # stage, foot, axis
+            swinging = np.broadcast_to(~schedule.stance[steps // m].T[None, :, None, :],
+                                       centre_rows.shape)
+            not_rows[centre_rows[swinging]] = True
+            self.lbg[not_rows], self.ubg[not_rows] = -np.inf, np.inf
         self.w = self.structured.w
         unbounded = np.isneginf(self.lbg) & np.isposinf(self.ubg)
         drop = settings.drop_unbounded_rows and settings.solver == "ipopt"
+        if drop:
+            not_rows = unbounded
+        elif not_rows.any() and settings.solver != "ipopt":
+            raise ValueError("stance_contact = 'reactions' needs the solver 'ipopt'")
         # the rows of g the solver sees
-        self.solver_rows = np.flatnonzero(~unbounded) if drop else np.arange(len(self.lbg))
+        self.solver_rows = np.flatnonzero(~not_rows)
         self.nlp = {"x": self.w, "f": self.structured.f,
                     "g": self.structured.g[self.solver_rows.tolist()]}
         self.lbw, self.ubw = self._bounds(robot)
@@ -554,6 +619,14 @@ class PolishProblem:
         foot[swing, 4:6], foot_hi[swing, 4:6] = -inf, inf
         stance = schedule.node_stance[1:]
         foot[stance, 4:6], foot_hi[stance, 4:6] = -s.foothold_tolerance, s.foothold_tolerance
+        if self.reactions:
+            # a touchdown node: the foot on its foothold (gap, offset) and at rest, normal
+            # velocity too (a consistent initial condition, no impact); after it the
+            # stance's reactions hold it, so its later nodes' rows would repeat the
+            # touchdown's (redundant equalities break IPOPT's constraint qualification)
+            touchdown = sliding & stance
+            foot[touchdown, 1:4], foot_hi[touchdown, 1:4] = 0.0, 0.0
+            foot[~sliding], foot_hi[~sliding] = -inf, inf
         rows = s.friction_faces + 1  # friction polygon (≥ 0) and the normal force
         friction_hi = np.full((n, 4, rows), inf)
         liftoff = np.zeros((n, 4), bool)  # a stance interval followed by a swing interval
@@ -562,9 +635,11 @@ class PolishProblem:
         friction_hi[liftoff, rows - 1] = s.liftoff_force_fraction * weight
         friction = np.zeros((n, 4, rows))
         friction[schedule.stance & ~liftoff, rows - 1] = s.stance_force_fraction * weight
-        friction = friction.reshape(n, -1).T
-        return (foot.reshape(n, -1).T, foot_hi.reshape(n, -1).T, friction,
-                friction_hi.reshape(n, -1).T)
+        # the same bounds on every force of the interval (every RK4 stage's, reactions)
+        stages = (self.layout.forces_per_interval, 1)
+        return (foot.reshape(n, -1).T, foot_hi.reshape(n, -1).T,
+                np.tile(friction.reshape(n, -1).T, stages),
+                np.tile(friction_hi.reshape(n, -1).T, stages))
 
     def _substep_bounds(self, inside: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(SUBSTEP_ROWS, len(inside)) bounds of the feet's gaps at the states inside the
@@ -595,8 +670,9 @@ class PolishProblem:
         effort = s.torque_margin * robot.effort_limit[:, None]
         torques = layout.torque(np.arange(n))
         lo[torques], hi[torques] = -effort, effort
-        forces = layout.force(np.arange(n)).reshape(4, 3, n).transpose(2, 0, 1)  # (N, 4, 3)
-        swing = forces[~self.schedule.stance]
+        stages = layout.forces_per_interval
+        forces = layout.force(np.arange(n)).reshape(stages, 4, 3, n).transpose(3, 0, 1, 2)
+        swing = forces[np.broadcast_to(~self.schedule.stance[:, None], (n, stages, 4))]
         lo[swing], hi[swing] = 0.0, 0.0
         return lo, hi
 
@@ -610,15 +686,24 @@ class PolishProblem:
         return self.pack(states, seed.torque, seed.force,
                          np.repeat(np.tile(seed.qdd, 4), m, axis=0))
 
+    def contact_inputs(self, solution: Solution) -> np.ndarray:
+        """What the dynamics of this problem's ``stance_contact`` integrate a solution with
+        (:func:`ciplan.polish.accuracy.integrate`): its forces, or the schedule's stance."""
+        return self.schedule.stance.astype(float) if self.reactions else solution.force
+
     def guess_from(self, solution: Solution, dynamics) -> np.ndarray:
         """A start from another solution (of other substeps): its nodes and inputs, the
-        substep states and stage accelerations of RK4 from each node with this problem's
-        substeps (``dynamics``: :class:`ciplan.polish.accuracy.ForwardDynamics`)."""
+        substep states, stage accelerations (and with reactions the stage forces) of RK4
+        from each node with this problem's substeps (``dynamics``:
+        :func:`ciplan.polish.accuracy.forward_dynamics` of its ``stance_contact``)."""
         from ciplan.polish.accuracy import substep_states
 
-        states, accelerations = substep_states(dynamics, solution.q, solution.qd,
-                                               solution.torque, solution.force, self.dt,
-                                               self.substeps)
+        states, accelerations, forces = substep_states(
+            dynamics, solution.q, solution.qd, solution.torque, self.contact_inputs(solution),
+            self.dt, self.substeps)
+        if self.reactions:
+            return self.pack(states, solution.torque, forces.reshape(self.n, -1),
+                             accelerations)
         return self.pack(states, solution.torque, solution.force, accelerations)
 
     def warm_start_from(self, solution: Solution, dynamics) -> tuple[np.ndarray, tuple]:
@@ -701,23 +786,35 @@ class PolishProblem:
     def pack(self, states: np.ndarray, torque: np.ndarray, force: np.ndarray,
              accelerations: np.ndarray) -> np.ndarray:
         """The NLP's variables of the states after every substep (N m + 1, 36), the
-        intervals' torques (N, 12) and forces (N, 4, 3), the substeps' stage accelerations
-        (N m, 72)."""
+        intervals' torques (N, 12) and forces (N, 4, 3: with reactions the same at every
+        stage; or (N, 48 m), every stage's), the substeps' stage accelerations (N m, 72)."""
         n, m, layout = self.n, self.substeps, self.layout
         w = np.zeros(layout.n_w)
         w[layout.state(np.arange(n * m + 1))] = states.T
         w[layout.torque(np.arange(n))] = torque.T
-        w[layout.force(np.arange(n))] = force.reshape(n, 12).T
+        force = np.asarray(force).reshape(n, -1)
+        if force.shape[1] == 12:
+            force = np.tile(force, (1, layout.forces_per_interval))
+        w[layout.force(np.arange(n))] = force.T
         w[layout.acceleration(np.arange(n * m))] = accelerations.T
         return w
 
     def unpack(self, w: np.ndarray) -> tuple[np.ndarray, ...]:
-        """(q, q̇) at the nodes, torques and forces of the intervals from the NLP's variables."""
+        """(q, q̇) at the nodes, torques and forces of the intervals from the NLP's variables
+        (with reactions the forces' RK4-weighted mean over each interval, the interval's
+        impulse over dt: inside every convex bound the stages' forces meet)."""
         n, m, layout = self.n, self.substeps, self.layout
         w = np.asarray(w).ravel()
         x = w[layout.state(m * np.arange(n + 1))].T
+        forces = self.stage_forces(w)
+        weights = np.tile(RK4_WEIGHTS, m) / (6 * m)
         return (x[:, :18], x[:, 18:], w[layout.torque(np.arange(n))].T,
-                w[layout.force(np.arange(n))].T.reshape(n, 4, 3))
+                np.einsum("s,ksij->kij", weights, forces) if self.reactions else forces[:, 0])
+
+    def stage_forces(self, w: np.ndarray) -> np.ndarray:
+        """(N, forces_per_interval, 4, 3) every force variable of every interval."""
+        n, layout = self.n, self.layout
+        return np.asarray(w).ravel()[layout.force(np.arange(n))].T.reshape(n, -1, 4, 3)
 
     def solve(self, options: dict | None = None, initial: np.ndarray | None = None,
               multipliers: tuple[np.ndarray, np.ndarray] | None = None) -> Solution:
@@ -756,7 +853,8 @@ class PolishProblem:
             "build_time": built, "solve_time": time.perf_counter() - start - built,
             "function_cpu_time": evaluations}, self.substeps,
             (row_multipliers, np.asarray(result["lam_x"]).ravel()),
-            w[self.layout.state(np.arange(self.n * self.substeps + 1))].T)
+            w[self.layout.state(np.arange(self.n * self.substeps + 1))].T,
+            self.stage_forces(w) if self.reactions else None)
 
     def _solver_options(self) -> dict:
         s = self.settings
@@ -827,35 +925,53 @@ def _gap_rows(layout: StageLayout) -> np.ndarray:
     return rows
 
 
-def rk4_step_function(symbolic: SymbolicRobot, h: float) -> ca.Function:
-    """Residuals of one RK4 step of length h: its defect (36) and stage equations of motion (72).
-
-    Inputs ``x, x_next`` (36), ``τ`` (12), ``f`` (12, foot after foot) and the four stage
-    accelerations (72, stage after stage); zero residuals make ``x_next`` the explicit RK4
-    step of the forward dynamics from ``x``.
-    """
-    x0, x1 = ca.SX.sym("x0", 36), ca.SX.sym("x1", 36)
-    tau, force, accel = ca.SX.sym("tau", 12), ca.SX.sym("f", 12), ca.SX.sym("a", 72)
-    q, qd = x0[:18], x0[18:]
+def _rk4_stages(x, accel, h):
+    """(positions, velocities, next q, next q̇) of an RK4 step of length h from state x
+    (36) with its four stage accelerations (72, stage after stage)."""
+    q, qd = x[:18], x[18:]
     a = [accel[18 * s:18 * s + 18] for s in range(4)]
     velocities = [qd, qd + 0.5 * h * a[0], qd + 0.5 * h * a[1], qd + h * a[2]]
     positions = [q, q + 0.5 * h * velocities[0], q + 0.5 * h * velocities[1],
                  q + h * velocities[2]]
-    forces = ca.reshape(force, 3, 4)
-    actuated = ca.vertcat(ca.SX.zeros(6), tau)
-    eom = [symbolic.inverse_dynamics(qs, vs, a_s, forces) - actuated
-           for qs, vs, a_s in zip(positions, velocities, a)]
     next_q = q + h / 6 * sum(w * v for w, v in zip(RK4_WEIGHTS, velocities))
     next_qd = qd + h / 6 * sum(w * a_s for w, a_s in zip(RK4_WEIGHTS, a))
+    return positions, velocities, next_q, next_qd
+
+
+def rk4_step_function(symbolic: SymbolicRobot, h: float, reactions: bool = False
+                      ) -> ca.Function:
+    """Residuals of one RK4 step of length h: its defect (36), stage equations of motion (72)
+    and, with `reactions`, the stages' sphere-centre accelerations (48, stage after stage).
+
+    Inputs ``x, x_next`` (36), ``τ`` (12), ``f`` (12, foot after foot; with `reactions` 48,
+    every stage's) and the four stage accelerations (72, stage after stage); zero residuals
+    make ``x_next`` the explicit RK4 step of the forward dynamics from ``x`` (with
+    `reactions`: of the dynamics with those feet held whose rows are kept, the other feet's
+    forces zero).
+    """
+    stages = 4 if reactions else 1
+    x0, x1 = ca.SX.sym("x0", 36), ca.SX.sym("x1", 36)
+    tau, force = ca.SX.sym("tau", 12), ca.SX.sym("f", 12 * stages)
+    accel = ca.SX.sym("a", 72)
+    positions, velocities, next_q, next_qd = _rk4_stages(x0, accel, h)
+    a = [accel[18 * s:18 * s + 18] for s in range(4)]
+    forces = [ca.reshape(force[12 * s:12 * s + 12] if reactions else force, 3, 4)
+              for s in range(4)]
+    actuated = ca.vertcat(ca.SX.zeros(6), tau)
+    eom = [symbolic.inverse_dynamics(qs, vs, a_s, f_s) - actuated
+           for qs, vs, a_s, f_s in zip(positions, velocities, a, forces)]
+    centres = [ca.vec(symbolic.centre_accelerations(qs, vs, a_s))
+               for qs, vs, a_s in zip(positions, velocities, a)] if reactions else []
     return ca.Function("rk4_step", [x0, x1, tau, force, accel],
-                       [ca.vertcat(x1 - ca.vertcat(next_q, next_qd), *eom)])
+                       [ca.vertcat(x1 - ca.vertcat(next_q, next_qd), *eom, *centres)])
 
 
 def _with_residual(step: ca.Function, accel_weight: float) -> ca.Function:
     """The RK4 step as a block ``(v, p) -> (residuals, weighted stage accelerations)``."""
-    v, p = ca.SX.sym("v", 168), ca.SX.sym("p", 0)
-    rows = step(v[:36], v[36:72], v[72:84], v[84:96], v[96:])
-    return ca.Function("rk4_step_block", [v, p], [rows, accel_weight * v[96:]])
+    forces = step.size1_in(3)
+    v, p = ca.SX.sym("v", 84 + forces + 72), ca.SX.sym("p", 0)
+    rows = step(v[:36], v[36:72], v[72:84], v[84:84 + forces], v[84 + forces:])
+    return ca.Function("rk4_step_block", [v, p], [rows, accel_weight * v[84 + forces:]])
 
 
 def inverse_dynamics_derivatives(symbolic: SymbolicRobot, compiler: str = "",
@@ -876,38 +992,67 @@ def inverse_dynamics_derivatives(symbolic: SymbolicRobot, compiler: str = "",
     return functions[0], functions[1]
 
 
+def contact_acceleration_derivatives(symbolic: SymbolicRobot, compiler: str = "",
+                                     cache_directory=None) -> tuple[ca.Function, ca.Function]:
+    """``centre_jacobian(u) -> ∂c̈/∂u`` and ``centre_hessian(u, λ) -> ∇²_u(λᵀ c̈)`` of the
+    sphere centres' accelerations ``c̈ = J_c q̈ + J̇_c q̇`` (12) in ``u = (q, q̇, q̈)`` (54);
+    compiled and cached as :func:`inverse_dynamics_derivatives` (a library of its own, so
+    that the inverse dynamics' library of the held contacts stays the same file)."""
+    u, lam_s = ca.SX.sym("u", 54), ca.SX.sym("lam", 12)
+    centres = ca.vec(symbolic.centre_accelerations(u[:18], u[18:36], u[36:54]))
+    functions = [ca.Function("centre_jacobian", [u], [ca.jacobian(centres, u)]),
+                 ca.Function("centre_hessian", [u, lam_s],
+                             [ca.hessian(ca.dot(lam_s, centres), u)[0]])]
+    if compiler:
+        from ciplan.polish.compiled import compiled_functions
+
+        name = f"polish_centre_accelerations_{symbolic.robot.name}"
+        functions = compiled_functions(functions, name, compiler, cache_directory) or functions
+    return functions[0], functions[1]
+
+
 def rk4_step_derivatives(symbolic: SymbolicRobot, h: float, accel_weight: float,
-                         inverse_dynamics: tuple[ca.Function, ca.Function] | None = None):
+                         inverse_dynamics: tuple[ca.Function, ca.Function] | None = None,
+                         contact: tuple[ca.Function, ca.Function] | None = None):
     """The step block's Jacobian and Hessian by the chain rule through its four stages.
 
-    The block's rows are linear in its variables ``v`` (168) except for the four inverse
-    dynamics calls, whose arguments ``u_s = (q_s, q̇_s, a_s, f)`` (66) are linear in ``v``:
-    ``u_s = P_s v``. So ``∂c/∂v`` is the linear rows' constant matrix plus ``∂ID/∂u (u_s) P_s``,
-    and the Hessian of ``λᵀc`` is ``Σ_s P_sᵀ ∇²_u(λ_sᵀ ID)(u_s) P_s``: the inverse dynamics are
-    differentiated in their 66 arguments instead of the block's 168 variables (measured: half
-    the operations of differentiating the block as a whole, docs/polish.md).
+    The block's rows are linear in its variables ``v`` (168; with reactions 204) except for
+    the four inverse dynamics calls, whose arguments ``u_s = (q_s, q̇_s, a_s, f_s)`` (66) are
+    linear in ``v``: ``u_s = P_s v``. So ``∂c/∂v`` is the linear rows' constant matrix plus
+    ``∂ID/∂u (u_s) P_s``, and the Hessian of ``λᵀc`` is ``Σ_s P_sᵀ ∇²_u(λ_sᵀ ID)(u_s) P_s``:
+    the inverse dynamics are differentiated in their 66 arguments instead of the block's
+    variables (measured: half the operations of differentiating the block as a whole,
+    docs/polish.md). With `contact` (:func:`contact_acceleration_derivatives`: the step of
+    ``stance_contact = "reactions"``) the stages' sphere-centre accelerations the same way,
+    in their 54 arguments ``(q_s, q̇_s, a_s)``.
     """
     id_jacobian, id_hessian = inverse_dynamics or inverse_dynamics_derivatives(symbolic)
+    stages = 4 if contact else 1
 
     def derivatives(v, p, sigma, lam):
-        q, qd, force, accel = v[:18], v[18:36], v[84:96], v[96:]
+        forces = 12 * stages
+        accel = v[84 + forces:]
+        positions, velocities, next_q, next_qd = _rk4_stages(v[:36], accel, h)
         a = [accel[18 * s:18 * s + 18] for s in range(4)]
-        velocities = [qd, qd + 0.5 * h * a[0], qd + 0.5 * h * a[1], qd + h * a[2]]
-        positions = [q, q + 0.5 * h * velocities[0], q + 0.5 * h * velocities[1],
-                     q + h * velocities[2]]
-        next_q = q + h / 6 * sum(w * vs for w, vs in zip(RK4_WEIGHTS, velocities))
-        next_qd = qd + h / 6 * sum(w * a_s for w, a_s in zip(RK4_WEIGHTS, a))
         defect = v[36:72] - ca.vertcat(next_q, next_qd)
         actuated = ca.vertcat(ca.SX.zeros(6), v[72:84])
         jac_rows = [ca.evalf(ca.jacobian(defect, v))]
-        hess = 2 * sigma * accel_weight ** 2 * ca.diag(ca.vertcat(ca.DM.zeros(96),
+        hess = 2 * sigma * accel_weight ** 2 * ca.diag(ca.vertcat(ca.DM.zeros(84 + forces),
                                                                   ca.DM.ones(72)))
+        centre_rows = []
         for s, (qs, vs, a_s) in enumerate(zip(positions, velocities, a)):
+            force = v[84 + 12 * s:96 + 12 * s] if contact else v[84:96]
             u_s = ca.vertcat(qs, vs, a_s, force)
             p_s = ca.evalf(ca.jacobian(u_s, v))  # constant: u_s is linear in v
             jac_rows.append(id_jacobian(u_s) @ p_s - ca.evalf(ca.jacobian(actuated, v)))
             hess += p_s.T @ id_hessian(u_s, lam[36 + 18 * s:54 + 18 * s]) @ p_s
-        return ca.vertcat(*jac_rows), hess
+            if contact:
+                centre_jacobian, centre_hessian = contact
+                k_s = p_s[:54, :]  # (q_s, q̇_s, a_s)
+                centre_rows.append(centre_jacobian(u_s[:54]) @ k_s)
+                hess += k_s.T @ centre_hessian(u_s[:54], lam[STEP_ROWS + 12 * s:
+                                                               STEP_ROWS + 12 * s + 12]) @ k_s
+        return ca.vertcat(*jac_rows, *centre_rows), hess
 
     return derivatives
 
@@ -994,37 +1139,43 @@ def substep_function(symbolic: SymbolicRobot, terrain) -> ca.Function:
 
 
 def input_function(symbolic: SymbolicRobot, settings: PolishSettings, mu: float,
-                   terrain) -> ca.Function:
+                   terrain, stages: int = 1) -> ca.Function:
     """Friction rows and cost residuals of interval k's inputs.
 
-    Inputs ``v = (τ_k, f_k, q_{k+1})`` (42) and the SRB plan's forces ``p``
-    (``INPUT_PARAMETERS``). Rows, per foot (``friction_rows``): the ``friction_faces`` faces
+    Inputs ``v = (τ_k, f_k, q_{k+1})`` (12 + 12 `stages` + 18: the interval's forces, one set
+    held or one per RK4 stage) and the SRB plan's forces ``p`` (``INPUT_PARAMETERS``). Rows,
+    per force and foot (``friction_rows``): the ``friction_faces`` faces
     of the regular polygon inscribed in the friction cone of ``friction_margin · mu``, each
     ``≥ 0``, and the normal force, all in the terrain's contact frame at the foot of node
     k+1 (the verifier's pairing of interval k's force with a foot). The frame is taken where
     the foot is, not at its foothold: within the foothold tolerance of a step's edge the
     frame turns (it is blended over ``FRAME_SMOOTHING`` at kinks), and a force inside the
     foothold's cone was measured 0.035 N outside the foot's. On level ground the frame is
-    constant and the configuration drops out of the rows.
+    constant and the configuration drops out of the rows. With reactions every stage's
+    forces are judged in that frame (the foot is held within the interval), and each
+    stage's deviation from the SRB plan's force is weighted by 1/`stages` (the same cost per
+    interval as one held force).
     """
     robot = symbolic.robot
     symbol = ca.MX if terrain.needs_mx else ca.SX
-    v, p = symbol.sym("v", 42), symbol.sym("p", INPUT_PARAMETERS)
-    tau, force, q_next, force_ref = v[:12], v[12:24], v[24:], p
-    forces = ca.reshape(force, 3, 4)
+    v, p = symbol.sym("v", 30 + 12 * stages), symbol.sym("p", INPUT_PARAMETERS)
+    tau, force, q_next, force_ref = v[:12], v[12:12 + 12 * stages], v[12 + 12 * stages:], p
     feet = symbolic.feet(q_next)
+    frames = [terrain.frame(feet[0, i], feet[1, i]) for i in range(4)]  # rows t1, t2, n
     rows = []
     faces = settings.friction_faces
     radius = settings.friction_margin * mu * np.cos(np.pi / faces)  # per f_N
     angles = 2 * np.pi * (np.arange(faces) + 0.5) / faces  # corners on t1 and t2
-    for i in range(4):
-        frame = terrain.frame(feet[0, i], feet[1, i])  # rows t1, t2, n
-        local = frame @ forces[:, i]
-        rows += [radius * local[2] - np.cos(a) * local[0] - np.sin(a) * local[1]
-                 for a in angles] + [local[2]]
+    for stage in range(stages):
+        forces = ca.reshape(force[12 * stage:12 * stage + 12], 3, 4)
+        for i in range(4):
+            local = frames[i] @ forces[:, i]
+            rows += [radius * local[2] - np.cos(a) * local[0] - np.sin(a) * local[1]
+                     for a in angles] + [local[2]]
     s = settings
     residual = ca.vertcat(np.sqrt(s.w_torque) * tau / robot.effort_limit,
-                          np.sqrt(s.w_force) * (force - force_ref) / (robot.mass * 9.81))
+                          np.sqrt(s.w_force / stages) * (force - ca.repmat(force_ref, stages, 1))
+                          / (robot.mass * 9.81))
     return ca.Function("input_block", [v, p], [ca.vertcat(*rows), residual])
 
 

@@ -96,6 +96,7 @@ class FullRobotTolerances:
     clearance_margin: float = 1e-4
     path_margin: float = 1e-3
     stance_spread: float = 2e-3
+    reaction_force: float = 1e-6
 
 
 def _euler_zyx_matrix(euler: np.ndarray) -> np.ndarray:
@@ -118,6 +119,7 @@ class _PinocchioRobot:
         from ciplan.verify.pinocchio_feet import foot_sphere_model
 
         robot = robot_from_dict(dict(plan.robot), "plan robot")
+        self.weight, self.mu = robot.weight, robot.mu
         feet = foot_sphere_model(robot, "verify_contact_")
         self.pin, model, urdf = feet.pin, feet.model, feet.urdf
         self.model, self.data = model, model.createData()
@@ -176,7 +178,8 @@ class _PinocchioRobot:
         return float(np.abs(self.centres(q) - (feet + self.radius[:, None] * normals)).max())
 
     def acceleration(self, q, v, torque, forces):
-        """Forward dynamics with joint torques and ground forces on the contact points."""
+        """Forward dynamics with joint torques and ground forces (4, 3) on the contact
+        points: (acceleration, the forces)."""
         pin = self.pin
         pin.computeJointJacobians(self.model, self.data, q)
         pin.framesForwardKinematics(self.model, self.data, q)
@@ -186,21 +189,51 @@ class _PinocchioRobot:
             jacobian = pin.getFrameJacobian(self.model, self.data, frame,
                                             pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
             generalized += jacobian.T @ force
-        return pin.aba(self.model, self.data, q, v, generalized)
+        return pin.aba(self.model, self.data, q, v, generalized), np.asarray(forces)
 
-    def rk4(self, q, v, torque, forces, dt, substeps, path=None):
-        """(q, v) after `substeps` RK4 steps over dt; `path` (a list), if given, receives the
-        configuration after every substep."""
+    def constrained_acceleration(self, q, v, torque, stance):
+        """Forward dynamics with the `stance` feet (4, bool) held, their sphere centres not
+        accelerating: (acceleration, ground forces (4, 3), zero on the other feet), from the
+        KKT system ``M a − Σ J_iᵀ f_i = Sᵀτ − h``, ``J_i a = −J̇_i v`` (the centres' frame
+        Jacobians and classical accelerations, world axes)."""
+        pin, model, data = self.pin, self.model, self.data
+        world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        feet = [frame for frame, held in zip(self.contact_frames, stance) if held]
+        pin.computeJointJacobians(model, data, q)
+        mass = pin.crba(model, data, q)
+        mass = np.triu(mass) + np.triu(mass, 1).T
+        bias = pin.nonLinearEffects(model, data, q, v)
+        pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
+        pin.updateFramePlacements(model, data)
+        jacobian = np.array([pin.getFrameJacobian(model, data, f, world)[:3] for f in feet]
+                            ).reshape(-1, model.nv)
+        drift = np.concatenate([pin.getFrameClassicalAcceleration(model, data, f, world).linear
+                                for f in feet] + [np.zeros(0)])
+        generalized = np.zeros(model.nv)
+        generalized[self.v_index] = torque
+        rows = len(drift)
+        kkt = np.block([[mass, -jacobian.T], [jacobian, np.zeros((rows, rows))]])
+        solution = np.linalg.solve(kkt, np.concatenate([generalized - bias, -drift]))
+        forces = np.zeros((4, 3))
+        forces[np.asarray(stance, bool)] = solution[model.nv:].reshape(-1, 3)
+        return solution[:model.nv], forces
+
+    def rk4(self, q, v, dynamics, dt, substeps, path=None, forces=None):
+        """(q, v) after `substeps` RK4 steps over dt of ``dynamics(q, v) -> (acceleration,
+        ground forces)``; `path` (a list), if given, receives the configuration after every
+        substep, `forces` (a list) the (configuration, ground forces) of every stage."""
         pin = self.pin
         h = dt / substeps
         for _ in range(substeps):
-            v1, a1 = v, self.acceleration(q, v, torque, forces)
+            v1, (a1, f1) = v, dynamics(q, v)
             q2, v2 = pin.integrate(self.model, q, 0.5 * h * v1), v + 0.5 * h * a1
-            a2 = self.acceleration(q2, v2, torque, forces)
+            a2, f2 = dynamics(q2, v2)
             q3, v3 = pin.integrate(self.model, q, 0.5 * h * v2), v + 0.5 * h * a2
-            a3 = self.acceleration(q3, v3, torque, forces)
+            a3, f3 = dynamics(q3, v3)
             q4, v4 = pin.integrate(self.model, q, h * v3), v + h * a3
-            a4 = self.acceleration(q4, v4, torque, forces)
+            a4, f4 = dynamics(q4, v4)
+            if forces is not None:
+                forces += [(q, f1), (q2, f2), (q3, f3), (q4, f4)]
             q = pin.integrate(self.model, q, h / 6 * (v1 + 2 * v2 + 2 * v3 + v4))
             v = v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
             if path is not None:
@@ -243,13 +276,24 @@ def full_robot_checks(plan, terrain, tolerances: FullRobotTolerances | None = No
     k = int(np.argmax(fk_error))
     checks.append(("fk_feet", fk_error[k], tol.fk_feet, "m", f"k={k}"))
 
+    stance = plan.contact > 0.5
+    reactions = _polish_setting(plan, "stance_contact", "held") == "reactions"
+    info["stance_contact"] = "reactions" if reactions else "held"
     position_defect, velocity_defect = np.zeros(n), np.zeros(n)
     substeps_used = np.zeros(n, int)
     paths = []  # per interval: the feet's contact points after every converged substep
+    stage_forces = []  # per interval: (configuration, ground forces) of every converged stage
     for k in range(n):
-        (position_defect[k], velocity_defect[k]), substeps_used[k], path = _converged_defect(
-            robot, plan, k, qs[k], vs[k], tol)
+        if reactions:  # the plan's stance feet held, its forces their reactions
+            def dynamics(q, v, k=k):
+                return robot.constrained_acceleration(q, v, plan.joint_torque[k], stance[k])
+        else:  # the plan's forces held over the interval
+            def dynamics(q, v, k=k):
+                return robot.acceleration(q, v, plan.joint_torque[k], plan.foot_force[k])
+        (position_defect[k], velocity_defect[k]), substeps_used[k], path, forces = \
+            _converged_defect(robot, plan, k, qs[k], vs[k], dynamics, tol)
         paths.append(np.array([robot.contact_points(q) for q in path]))
+        stage_forces.append(forces)
     k = int(np.argmax(position_defect))
     checks.append(("rk4_dynamics_position", position_defect[k], tol.rk4_position, "m, rad",
                    f"k={k}"))
@@ -268,8 +312,8 @@ def full_robot_checks(plan, terrain, tolerances: FullRobotTolerances | None = No
         checks.append((name, excess[k, j], tol.limit_margin, f"{unit} over the limit",
                        f"k={k}, {plan.joint_names[j]}"))
     info["max_torque_ratio"] = float(np.max(np.abs(plan.joint_torque) / robot.effort))
-
-    stance = plan.contact > 0.5
+    if reactions:
+        checks += _reaction_checks(robot, plan, terrain, stance, stage_forces, tol)
 
     def height(point) -> float:
         return float(point[2] - terrain.height(point[0], point[1]))
@@ -331,16 +375,45 @@ def full_robot_checks(plan, terrain, tolerances: FullRobotTolerances | None = No
     return checks, info
 
 
-def _converged_defect(robot, plan, k: int, q, v, tol: FullRobotTolerances):
-    """((position, velocity) defect, substeps, path) of interval k: RK4 from node k with
-    substeps doubling until two successive results agree within ``rk4_convergence`` × the
-    tolerances (or ``rk4_max_substeps``), against the plan's node k+1; ``path`` the
-    configurations after each of those substeps (the last one at the end of the interval)."""
+def _reaction_checks(robot, plan, terrain, stance, stage_forces, tol: FullRobotTolerances):
+    """``reaction_friction_cone`` and ``reaction_pushing_force`` (N) of a plan whose stance
+    forces are the stance feet's reactions: at every stage of the converged re-integration,
+    each stance foot's reaction against Coulomb's cone, ``‖f_t‖ − μ f_N``, and its pull,
+    ``−f_N``, in the terrain's contact frame under the foot's contact point."""
+    mu = robot.mu
+    worst = {"friction": (-np.inf, "—"), "pushing": (-np.inf, "—")}
+    for k, forces in enumerate(stage_forces):
+        feet = np.flatnonzero(stance[k])
+        if not len(feet):
+            continue
+        points = np.array([robot.contact_points(q)[feet] for q, _ in forces])  # (S, F, 3)
+        vectors = np.array([f[feet] for _, f in forces])
+        frame = np.asarray(terrain.frame(points[..., 0], points[..., 1]), dtype=float)
+        local = np.einsum("...ij,...j->...i", np.broadcast_to(frame, points.shape + (3,)),
+                          vectors)
+        for name, value in (("friction", np.linalg.norm(local[..., :2], axis=-1)
+                             - mu * local[..., 2]), ("pushing", -local[..., 2])):
+            s, i = np.unravel_index(int(np.argmax(value)), value.shape)
+            if value[s, i] > worst[name][0]:
+                worst[name] = (float(value[s, i]),
+                               f"k={k}, foot {feet[i]}, stage {s + 1} of {len(forces)}")
+    bound = tol.reaction_force * robot.weight
+    return [(f"reaction_{name}", value, bound, "N", where)
+            for name, (value, where) in (("friction_cone", worst["friction"]),
+                                         ("pushing_force", worst["pushing"]))]
+
+
+def _converged_defect(robot, plan, k: int, q, v, dynamics, tol: FullRobotTolerances):
+    """((position, velocity) defect, substeps, path, stage forces) of interval k: RK4 of
+    ``dynamics(q, v) -> (acceleration, ground forces)`` from node k with substeps doubling
+    until two successive results agree within ``rk4_convergence`` × the tolerances (or
+    ``rk4_max_substeps``), against the plan's node k+1; ``path`` the configurations after
+    each of those substeps (the last one at the end of the interval), ``stage forces`` the
+    (configuration, ground forces) at every RK4 stage of them."""
     euler = plan.base_euler_zyx
 
-    def defect(substeps, path=None):
-        q1, v1 = robot.rk4(q, v, plan.joint_torque[k], plan.foot_force[k], float(plan.dt[k]),
-                           substeps, path)
+    def defect(substeps, path=None, forces=None):
+        q1, v1 = robot.rk4(q, v, dynamics, float(plan.dt[k]), substeps, path, forces)
         com, e, joints, com_velocity, omega, joint_velocity = robot.plan_coordinates(q1, v1)
         positions = np.concatenate([com - plan.base_position[k + 1],
                                     np.angle(np.exp(1j * (e - euler[k + 1]))),
@@ -352,23 +425,35 @@ def _converged_defect(robot, plan, k: int, q, v, tol: FullRobotTolerances):
 
     bound = tol.rk4_convergence * np.array([tol.rk4_position, tol.rk4_velocity])
     substeps = int(tol.rk4_substeps)
-    path = []
-    coarse = defect(substeps, path)
+    path, forces = [], []
+    coarse = defect(substeps, path, forces)
     while 2 * substeps <= tol.rk4_max_substeps:
-        path = []
-        fine = defect(2 * substeps, path)
+        path, forces = [], []
+        fine = defect(2 * substeps, path, forces)
         substeps *= 2
         change = np.array([np.abs(f - c).max() for f, c in zip(fine, coarse)])
         coarse = fine
         if np.all(change <= bound):
             break
-    return np.array([np.abs(part).max() for part in coarse]), substeps, path
+    return np.array([np.abs(part).max() for part in coarse]), substeps, path, forces
+
+
+_UNSET = object()
+
+
+def _polish_setting(plan, name: str, default=_UNSET):
+    """The plan's polish setting `name` (its polish stage's settings); `default` for a plan
+    polished before that setting existed."""
+    for stage in reversed(plan.stages or []):
+        if stage.get("stage") == "polish":
+            settings = stage["settings"]
+            if name in settings or default is _UNSET:
+                return settings[name]
+            return default
+    raise InputError(f"the plan has joint trajectories but no polish stage (its {name} "
+                     "setting is unknown)")
 
 
 def _polished_clearance(plan) -> float:
     """The mid-swing clearance the plan was polished for (its polish stage's settings), m."""
-    for stage in reversed(plan.stages or []):
-        if stage.get("stage") == "polish":
-            return float(stage["settings"]["swing_clearance"])
-    raise InputError("the plan has joint trajectories but no polish stage (its clearance "
-                     "setting is unknown)")
+    return float(_polish_setting(plan, "swing_clearance"))
