@@ -107,6 +107,32 @@ def test_rk4_step_derivatives_equal_casadi_ad():
                                    atol=1e-12 * float(ca.norm_inf(expected)))
 
 
+def test_rk4_step_derivatives_with_reactions_equal_casadi_ad():
+    """The same with ``stance_contact = "reactions"``: every stage's forces, and the sphere
+    centres' accelerations as rows, through their own (compiled) derivatives."""
+    import casadi as ca
+
+    from ciplan.polish.problem import (_with_residual, contact_acceleration_derivatives,
+                                       rk4_step_derivatives, rk4_step_function)
+
+    symbolic = SymbolicRobot(full_robot("anymal_c"))
+    h, weight = 0.01, 0.005
+    block = _with_residual(rk4_step_function(symbolic, h, reactions=True), weight)
+    v, p, sigma, lam = (ca.SX.sym(name, size) for name, size in
+                        (("v", 204), ("p", 0), ("sigma", 1), ("lam", 156)))
+    c, r = block(v, p)
+    ad = ca.Function("ad", [v, sigma, lam], [
+        ca.jacobian(c, v), ca.hessian(sigma * ca.sumsqr(r) + ca.dot(lam, c), v)[0]])
+    chain = ca.Function("chain", [v, sigma, lam], list(rk4_step_derivatives(
+        symbolic, h, weight, None, contact_acceleration_derivatives(symbolic, "cc"))(
+        v, p, sigma, lam)))
+    rng = np.random.default_rng(3)
+    point = (0.3 * rng.normal(size=204), 0.7, rng.normal(size=156))
+    for expected, mine in zip(ad(*point), chain(*point)):
+        np.testing.assert_allclose(np.array(mine), np.array(expected),
+                                   atol=1e-12 * float(ca.norm_inf(expected)))
+
+
 def test_compiled_rk4_step_derivatives_equal_the_interpreted_ones():
     """The step block's derivatives with the compiled inverse dynamics equal those with
     CasADi's interpreter (compiling takes about a minute on a machine without the library in
@@ -195,6 +221,48 @@ def test_zeroed_torques_fail_the_verifier(polished_standing):
     assert not report.passed
     failed = {check.name for check in report.failed()}
     assert "rk4_dynamics_velocity" in failed
+
+
+@pytest.fixture(scope="module")
+def polished_standing_reactions():
+    from ciplan.polish import PolishSettings
+
+    return polish_plan(standing_plan("anymal_c", horizon=0.4, dt=0.04),
+                       PolishSettings(stance_contact="reactions"))
+
+
+def test_standing_plan_polished_with_reactions_is_verified_with_its_model(
+        polished_standing_reactions, polished_standing):
+    """``stance_contact = "reactions"``: recorded in the plan's polish settings, and the
+    verifier re-integrates that model (its stance feet held, their reactions checked); the
+    plan's forces are the reactions' RK4-weighted means, which balance the robot as the
+    held model's forces do. Zeroed torques fail it."""
+    plan = polished_standing_reactions
+    assert plan.stages[-1]["success"] and plan.stages[-1]["settings"]["stance_contact"] == \
+        "reactions"
+    report = verify(plan)
+    assert report.passed, report.summary_line()
+    assert report.info["full_robot"]["stance_contact"] == "reactions"
+    checks = {check.name: check for check in report.checks}
+    assert {"reaction_friction_cone", "reaction_pushing_force"} <= set(checks)
+    assert checks["stance_foot_spread"].value < 1e-6
+    np.testing.assert_allclose(plan.foot_force.sum(axis=1),
+                               polished_standing.foot_force.sum(axis=1), atol=1.0)
+    broken = replace(plan, joint_torque=np.zeros_like(plan.joint_torque))
+    assert "rk4_dynamics_velocity" in {check.name for check in verify(broken).failed()}
+
+
+def test_plans_polished_before_the_contact_setting_verify_with_held_forces(polished_standing):
+    """A polished plan without ``stance_contact`` in its settings (polished before it) is
+    re-integrated with its forces held, as before."""
+    stage = dict(polished_standing.stages[-1])
+    stage["settings"] = {key: value for key, value in stage["settings"].items()
+                         if key != "stance_contact"}
+    old = replace(polished_standing, stages=list(polished_standing.stages[:-1]) + [stage])
+    report = verify(old)
+    assert report.passed, report.summary_line()
+    assert report.info["full_robot"]["stance_contact"] == "held"
+    assert "reaction_friction_cone" not in {check.name for check in report.checks}
 
 
 def test_rows_without_bounds_left_out_polish_the_same_motion(polished_standing):

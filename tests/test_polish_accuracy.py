@@ -101,3 +101,46 @@ def test_a_plan_above_the_integration_tolerance_is_polished_again_with_more_subs
     assert stage["iterations"] == sum(entry["iterations"] for entry in stage["solves"])
     report = verify(polished)
     assert report.passed, report.summary_line()
+
+
+def test_constrained_dynamics_hold_the_stance_feet(anymal):
+    """The reactions' dynamics (``stance_contact = "reactions"``): the equations of motion
+    hold with the forces they return, the stance feet's sphere centres do not accelerate and
+    the swing feet carry no force."""
+    from ciplan.polish.accuracy import ConstrainedDynamics
+
+    symbolic, _ = anymal
+    q, qd, torque, _ = _motion(symbolic, 3, seed=5)
+    stance = np.array([[1, 1, 1, 1], [1, 0, 0, 1], [0, 1, 1, 0]], bool)
+    accelerations, forces = ConstrainedDynamics(symbolic)(q, qd, torque, stance)
+    for k in range(3):
+        generalized = np.asarray(symbolic.inverse_dynamics(
+            q[k], qd[k], accelerations[k], forces[k].reshape(4, 3).T)).ravel()
+        np.testing.assert_allclose(generalized, np.concatenate([np.zeros(6), torque[k]]),
+                                   atol=1e-9 * np.abs(generalized).max())
+        centres = np.asarray(symbolic.centre_accelerations(q[k], qd[k], accelerations[k])).T
+        assert np.abs(centres[stance[k]]).max() < 1e-9
+        assert np.all(forces[k].reshape(4, 3)[~stance[k]] == 0.0)
+
+
+def test_integration_with_reactions_is_the_transcriptions_rk4_step(anymal):
+    """Each substep of `integrate` with the reactions' dynamics zeroes the polish's RK4 step
+    residuals with reactions (defect, equations of motion and the stance feet's sphere-centre
+    accelerations, the swing feet's rows left out)."""
+    from ciplan.polish.accuracy import ConstrainedDynamics
+    from ciplan.polish.problem import rk4_step_function
+
+    symbolic, _ = anymal
+    q, qd, torque, _ = _motion(symbolic, 2, seed=6)
+    stance = np.array([[1, 0, 0, 1], [1, 1, 1, 1]], bool)
+    result = integrate(ConstrainedDynamics(symbolic), np.concatenate([q, qd], axis=1), torque,
+                       stance, 0.04, 2)
+    step = rk4_step_function(symbolic, 0.02, reactions=True)
+    for k in range(2):
+        held = np.tile(np.repeat(stance[k], 3), 4)  # the rows of the feet held, every stage
+        for j in range(2):
+            residual = np.array(step(result.states[k, j], result.states[k, j + 1], torque[k],
+                                     result.forces[k, j].ravel(),
+                                     result.accelerations[k, j].ravel())).ravel()
+            assert np.abs(residual[:108]).max() < 1e-9
+            assert np.abs(residual[108:][held]).max() < 1e-9
