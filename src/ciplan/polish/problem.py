@@ -33,6 +33,17 @@ velocities and torques within the URDF limits (torques times ``torque_margin``, 
 left for the tracking controller's feedback); the CoM ends in the goal box (and the yaw in
 its tolerance); the start is the seed's (the SRB plan's initial state on the full robot).
 
+With ``stance_contact = "reactions"`` the forces are not held over an interval: each RK4
+stage has its own forces (12 per stage, the reactions), tied to the stage by the stance
+feet's constraints, their sphere centres not accelerating (``J_c(q_s) a_s + J̇_c(q_s, q̇_s)
+q̇_s = 0``, 3 rows per stance foot and stage; the ground forces act at the centres), the
+torques still held. The friction polygon and the normal force's bounds hold for every
+stage's force. A stance foot is then put on its foothold (gap zero, offset within the
+tolerance) and at rest (its whole velocity, normal too: a consistent initial condition, no
+impact) at its touchdown node only; the dynamics hold it from there to RK4's accuracy, and
+its rows at the later nodes of the stance would repeat the touchdown's (redundant
+equalities, which break IPOPT's constraint qualification), so they are left free.
+
 Cost: the SRB plan's CoM and orientation tracked, the footholds, torques, force deviations
 from the SRB plan and accelerations regularized, the final state at rest.
 """
