@@ -224,20 +224,22 @@ def test_zeroed_torques_fail_the_verifier(polished_standing):
 
 
 @pytest.fixture(scope="module")
-def polished_standing_reactions():
+def polished_standing_held():
+    """The standing plan polished with its forces held over the intervals (the contact
+    model before ``stance_contact = "reactions"``, the default)."""
     from ciplan.polish import PolishSettings
 
     return polish_plan(standing_plan("anymal_c", horizon=0.4, dt=0.04),
-                       PolishSettings(stance_contact="reactions"))
+                       PolishSettings(stance_contact="held"))
 
 
 def test_standing_plan_polished_with_reactions_is_verified_with_its_model(
-        polished_standing_reactions, polished_standing):
-    """``stance_contact = "reactions"``: recorded in the plan's polish settings, and the
-    verifier re-integrates that model (its stance feet held, their reactions checked); the
-    plan's forces are the reactions' RK4-weighted means, which balance the robot as the
-    held model's forces do. Zeroed torques fail it."""
-    plan = polished_standing_reactions
+        polished_standing, polished_standing_held):
+    """``stance_contact = "reactions"`` (the default): recorded in the plan's polish
+    settings, and the verifier re-integrates that model (its stance feet held, their
+    reactions checked); the plan's forces are the reactions' RK4-weighted means, which
+    balance the robot as the held model's forces do. Zeroed torques fail it."""
+    plan = polished_standing
     assert plan.stages[-1]["success"] and plan.stages[-1]["settings"]["stance_contact"] == \
         "reactions"
     report = verify(plan)
@@ -247,18 +249,20 @@ def test_standing_plan_polished_with_reactions_is_verified_with_its_model(
     assert {"reaction_friction_cone", "reaction_pushing_force"} <= set(checks)
     assert checks["stance_foot_spread"].value < 1e-6
     np.testing.assert_allclose(plan.foot_force.sum(axis=1),
-                               polished_standing.foot_force.sum(axis=1), atol=1.0)
+                               polished_standing_held.foot_force.sum(axis=1), atol=1.0)
     broken = replace(plan, joint_torque=np.zeros_like(plan.joint_torque))
     assert "rk4_dynamics_velocity" in {check.name for check in verify(broken).failed()}
 
 
-def test_plans_polished_before_the_contact_setting_verify_with_held_forces(polished_standing):
+def test_plans_polished_before_the_contact_setting_verify_with_held_forces(
+        polished_standing_held):
     """A polished plan without ``stance_contact`` in its settings (polished before it) is
     re-integrated with its forces held, as before."""
-    stage = dict(polished_standing.stages[-1])
+    plan = polished_standing_held
+    stage = dict(plan.stages[-1])
     stage["settings"] = {key: value for key, value in stage["settings"].items()
                          if key != "stance_contact"}
-    old = replace(polished_standing, stages=list(polished_standing.stages[:-1]) + [stage])
+    old = replace(plan, stages=list(plan.stages[:-1]) + [stage])
     report = verify(old)
     assert report.passed, report.summary_line()
     assert report.info["full_robot"]["stance_contact"] == "held"
@@ -426,20 +430,18 @@ def default_plans():
     return srb, polish_plan(srb)
 
 
-SLIDING = ("polished stance feet still move several millimetres over a stance: with forces "
-           "and torques held over an interval the polish cannot hold them (docs/polish.md)")
-
-
 def test_default_plan_polished_passes_the_full_robot_verifier(default_plans):
-    """Every check of the verifier but the stance feet's spread (the next test)."""
+    """Every check of the verifier, the stance feet's spread among them."""
     _, polished = default_plans
     assert polished.stages[-1]["success"], polished.stages[-1]
-    failed = {check.name for check in verify(polished).failed()}
-    assert failed <= {"stance_foot_spread"}, failed
+    report = verify(polished)
+    assert report.passed, report.summary_line()
 
 
-@pytest.mark.xfail(strict=True, reason=SLIDING)
 def test_default_plan_polished_stance_feet_do_not_slide(default_plans):
+    """The stance feet held by their reactions (``stance_contact``): within the verifier's
+    2 mm over every stance (with forces held over the intervals they spread 20.7 mm here,
+    docs/polish.md)."""
     _, polished = default_plans
     spread = next(c for c in verify(polished).checks if c.name == "stance_foot_spread")
     assert spread.passed, spread
@@ -495,7 +497,9 @@ def test_other_robots_polished_plans_are_verified_and_tracked(robot, goal):
 
     polished = polish_plan(ciplan.plan(goal, robot=robot, progress=False))
     failed = {check.name for check in verify(polished).failed()}
-    assert failed <= {"stance_foot_spread"}, failed  # the spread: SLIDING
+    # the spread: measured strict with the reactions (the default) on ANYmal C's goals
+    # only, not yet on these robots (docs/polish.md)
+    assert failed <= {"stance_foot_spread"}, failed
     tracking = simulate(polished)
     assert tracking.success, tracking.failed_checks
 
@@ -552,7 +556,7 @@ def test_verifier_checks_swing_feet_between_the_nodes(default_plans):
     assert "swing_path_penetration" in names and names["swing_path_penetration"].passed
     stages = [dict(stage) for stage in polished.stages]
     stages[-1]["settings"] = dict(stages[-1]["settings"], swing_clearance=0.2)
-    failed_before = {name for name, check in names.items() if not check.passed}  # SLIDING
+    failed_before = {name for name, check in names.items() if not check.passed}
     failed = {check.name for check in verify(replace(polished, stages=stages)).failed()}
     added = failed - failed_before
     assert added and added <= {"swing_clearance", "swing_clearance_between_nodes"}

@@ -150,8 +150,8 @@ def test_step_plan_polished_is_verified_and_tracked():
     srb = ciplan.plan((1.0, 0.0, 0.0), horizon=2.0, gait="trot", terrain=STEP, progress=False)
     polished = polish_plan(srb)
     report = ciplan.verify(polished)
-    # every check but the stance feet's spread, which the polish does not meet yet
-    # (tests/test_polish.py, SLIDING)
+    # every check but the stance feet's spread: the reactions (the default) hold the
+    # stance feet on level ground, not yet measured on the step (docs/polish.md)
     assert {check.name for check in report.failed()} <= {"stance_foot_spread"}, \
         report.summary_line()
     assert "swing_foot_sphere_penetration" in {check.name for check in report.checks}

@@ -19,10 +19,10 @@ from ciplan.testing import standing_plan
 @pytest.fixture(scope="module")
 def standing():
     """The standing plan's problem factory, its forward dynamics and its solution with two
-    RK4 substeps."""
+    RK4 substeps (forces held: the multipliers' warm start is built for that model only)."""
     problem, symbolic, _ = polishing_problems(standing_plan("anymal_c", horizon=0.4, dt=0.04),
-                                           PolishSettings())
-    solution = problem(2, PolishSettings()).solve()
+                                           PolishSettings(stance_contact="held"))
+    solution = problem(2, PolishSettings(stance_contact="held")).solve()
     assert solution.stats["success"], solution.stats
     return problem, ForwardDynamics(symbolic), solution
 
@@ -42,7 +42,7 @@ def test_warm_start_of_the_same_problem_is_its_solution(standing):
     the solver's, those of the RK4 rows recovered from the stationarity in the stage
     accelerations and the inner states alone."""
     problem, dynamics, solution = standing
-    same = problem(2, PolishSettings())
+    same = problem(2, PolishSettings(stance_contact="held"))
     start, (rows, bounds) = same.warm_start_from(solution, dynamics)
     rows_solver, bounds_solver = solution.multipliers
     q, _, torque, _ = same.unpack(start)
@@ -58,7 +58,7 @@ def test_warm_start_with_more_substeps_is_stationary_inside_the_intervals(standi
     every state inside an interval is zero (the multipliers of the new RK4 rows make it so);
     at the nodes and inputs it is small against the multipliers."""
     problem, dynamics, solution = standing
-    finer = problem(4, PolishSettings())
+    finer = problem(4, PolishSettings(stance_contact="held"))
     start, multipliers = finer.warm_start_from(solution, dynamics)
     gradient = _lagrangian_gradient(finer, start, multipliers)
     layout, n = finer.layout, finer.n
@@ -74,7 +74,7 @@ def test_warm_start_with_more_substeps_is_stationary_inside_the_intervals(standi
 
 def test_warm_started_solve_converges(standing):
     problem, dynamics, solution = standing
-    finer = problem(4, PolishSettings())
+    finer = problem(4, PolishSettings(stance_contact="held"))
     start, multipliers = finer.warm_start_from(solution, dynamics)
     warm = finer.solve(initial=start, multipliers=multipliers)
     assert warm.stats["success"], warm.stats

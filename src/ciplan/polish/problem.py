@@ -108,7 +108,9 @@ class PolishSettings:
         w_stance_hold: a stance foot's offset along the terrain at every node of its stance
             phase from where it stood at the phase's first node (1/m²; 0: no such terms).
         touchdown_at_rest: a foot's tangential velocity is zero at its touchdown node too,
-            not only at the end of every stance interval (its normal velocity stays free).
+            not only at the end of every stance interval (its normal velocity stays free;
+            ``stance_contact = "held"`` only: with reactions the whole velocity is zero
+            there).
             Without it the polished feet landed at up to 1.4 m/s along the ground and slid
             up to 2 cm (the foothold tolerance's band) in their first stance interval, which
             MuJoCo's feet, held by friction, cannot follow: Go1's turn lagged its planned
@@ -170,8 +172,11 @@ class PolishSettings:
             "reactions": the forces are the reactions of the stance feet's constraints, a
             variable at every RK4 stage with the sphere centre's acceleration zero there
             (``J_c q̈ + J̇_c q̇ = 0``), the foot on its foothold and at rest at its touchdown
-            node; the dynamics then hold it to RK4's accuracy (docs/polish.md, "Stance
-            feet that slide within a stance"). The verifier re-integrates the same model.
+            node; the dynamics then hold it to RK4's accuracy. The verifier re-integrates
+            the same model. The default since 2026-12-17: on three 2 s goals the plans
+            are strict by the verifier (the spread under 0.05 mm), in fewer iterations (47,
+            31, 36 against 68, 56, 49) and tracked in MuJoCo (docs/polish.md, "Stance feet
+            held by their reactions").
     """
 
     swing_clearance: float = 0.05
@@ -210,7 +215,7 @@ class PolishSettings:
     expand: bool = False
     compiler: str = "cc"
     compiled_cache: str = ""
-    stance_contact: str = "held"
+    stance_contact: str = "reactions"
 
     def __post_init__(self):
         if self.stance_contact not in STANCE_CONTACTS:
