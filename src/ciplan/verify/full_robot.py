@@ -17,8 +17,13 @@ the CoM Jacobian. Checks (strict, each ``value ≤ tolerance``):
   ``joint_torques`` checks MR's legs: on a slope-3 wall the lowest point is 6.5 cm above
   the wall when the sphere touches it, or the sphere 2 cm inside it when its lowest point
   touches);
-* ``rk4_dynamics``: from each node, the plan's torques and forces held over the interval,
-  the forward dynamics integrated by RK4 (on the configuration manifold) to the next node:
+* ``rk4_dynamics``: from each node, the plan's torques held over the interval and its
+  contact model (its polish settings' ``stance_contact``; "held" for a plan polished before
+  that setting): "held", the plan's forces held, pinocchio's ABA; "reactions", the
+  interval's stance feet held (their sphere centres not accelerating), the accelerations and
+  the ground forces from the KKT system of pinocchio's mass matrix, nonlinear effects, frame
+  Jacobians and classical accelerations; the forward dynamics integrated by RK4 (on the
+  configuration manifold) to the next node:
   the largest difference to the plan's next node, in position (m, rad) and velocity (m/s,
   rad/s) separately. The substeps double from ``rk4_substeps`` until the integration itself
   has converged (two successive results within ``rk4_convergence`` of the tolerances), so
@@ -27,6 +32,10 @@ the CoM Jacobian. Checks (strict, each ``value ≤ tolerance``):
   it is 0.021 off, and another 0.021 off where it is 0.014 off (docs/polish.md);
 * ``joint_torque_limit``, ``joint_position_limit``, ``joint_velocity_limit``: excess over
   the URDF limits (N·m, rad, rad/s);
+* ``reaction_friction_cone``, ``reaction_pushing_force`` (contact model "reactions"): the
+  stance feet's reactions at every stage of the converged re-integration against Coulomb's
+  cone, ``‖f_t‖ − μ f_N``, and their pull, ``−f_N``, in the terrain's contact frame, N (the
+  plan's own forces, their means, are judged by the SRB verifier's contact checks);
 * ``swing_path_penetration``: between the nodes, where the re-integrated dynamics take a
   swing foot (the contact point after every converged substep), its depth below the
   terrain under it, m (the plan's motion between nodes is that integration, not a straight
@@ -84,6 +93,10 @@ class FullRobotTolerances:
             the check cannot resolve: the points between the nodes come from the
             re-integration, known to ``rk4_position`` (1 mm), so the distance between two
             of them to 2 mm; a fifteenth of ANYmal C's 3 cm foot radius.
+        reaction_force: allowed excess of a stance foot's reaction over Coulomb's cone and
+            allowed pull (plans of the contact model "reactions"), as a fraction of the
+            weight (1e-6: the SRB verifier's ``friction_fraction`` and
+            ``unilateral_fraction``).
     """
 
     fk_feet: float = 1e-6
