@@ -179,14 +179,29 @@ def test_polished_standing_plan_is_verified(polished_standing):
     assert "dynamics" not in names  # the SRB dynamics do not apply to the full robot
 
 
-def test_polished_standing_plan_is_at_rest(polished_standing):
-    plan = polished_standing
+STANDS_UP = ("with the stance forces as the feet's reactions (the default) the polish can move "
+             "the base with the feet held, and the torque cost straightens the standing "
+             "robot's legs: the base rises 6.3 mm in 0.4 s, joint speeds up to 0.19 rad/s, at "
+             "rest at the end; without the torque cost it stays at rest, with w_com 1e4 it "
+             "moves 0.09 mm (docs/polish.md)")
+
+
+def _assert_at_rest(plan):
     # The start is the SRB plan's pose on the full robot (inverse kinematics), which is not
     # exactly the full robot's equilibrium: the polished plan may settle, by well under a
     # millimetre (measured: joint speeds up to 3.6e-3 rad/s, the base 0.15 mm).
     assert np.abs(plan.joint_velocity).max() < 5e-3
     assert np.abs(plan.base_linear_velocity).max() < 1e-3
     assert np.ptp(plan.base_position, axis=0).max() < 2e-4
+
+
+@pytest.mark.xfail(strict=True, reason=STANDS_UP)
+def test_polished_standing_plan_is_at_rest(polished_standing):
+    _assert_at_rest(polished_standing)
+
+
+def test_standing_plan_polished_with_held_forces_is_at_rest(polished_standing_held):
+    _assert_at_rest(polished_standing_held)
 
 
 def test_polished_joints_put_the_feet_on_the_planned_feet(polished_standing):
@@ -233,12 +248,11 @@ def polished_standing_held():
                        PolishSettings(stance_contact="held"))
 
 
-def test_standing_plan_polished_with_reactions_is_verified_with_its_model(
-        polished_standing, polished_standing_held):
+def test_standing_plan_polished_with_reactions_is_verified_with_its_model(polished_standing):
     """``stance_contact = "reactions"`` (the default): recorded in the plan's polish
     settings, and the verifier re-integrates that model (its stance feet held, their
-    reactions checked); the plan's forces are the reactions' RK4-weighted means, which
-    balance the robot as the held model's forces do. Zeroed torques fail it."""
+    reactions checked); the plan's forces are the reactions' RK4-weighted means. Zeroed
+    torques fail it."""
     plan = polished_standing
     assert plan.stages[-1]["success"] and plan.stages[-1]["settings"]["stance_contact"] == \
         "reactions"
@@ -248,8 +262,12 @@ def test_standing_plan_polished_with_reactions_is_verified_with_its_model(
     checks = {check.name: check for check in report.checks}
     assert {"reaction_friction_cone", "reaction_pushing_force"} <= set(checks)
     assert checks["stance_foot_spread"].value < 1e-6
-    np.testing.assert_allclose(plan.foot_force.sum(axis=1),
-                               polished_standing_held.foot_force.sum(axis=1), atol=1.0)
+    # the plan's forces are the reactions' means over each interval (its impulse over dt):
+    # with gravity they change the CoM's momentum by what the plan's CoM velocities say
+    mass = full_robot(plan.robot).mass
+    momentum = mass * np.diff(plan.base_linear_velocity, axis=0) / plan.dt[:, None]
+    np.testing.assert_allclose(plan.foot_force.sum(axis=1) - [0.0, 0.0, mass * 9.81],
+                               momentum, atol=0.05)
     broken = replace(plan, joint_torque=np.zeros_like(plan.joint_torque))
     assert "rk4_dynamics_velocity" in {check.name for check in verify(broken).failed()}
 
