@@ -270,6 +270,9 @@ def test_standing_plan_polished_with_reactions_is_verified_with_its_model(polish
                                momentum, atol=0.05)
     broken = replace(plan, joint_torque=np.zeros_like(plan.joint_torque))
     assert "rk4_dynamics_velocity" in {check.name for check in verify(broken).failed()}
+    # the reactions' tangential part (0.3 N on this plan) outside a friction cone of 1e-4
+    slippery = replace(plan, robot=dict(plan.robot, mu=1e-4))
+    assert "reaction_friction_cone" in {check.name for check in verify(slippery).failed()}
 
 
 def test_plans_polished_before_the_contact_setting_verify_with_held_forces(
