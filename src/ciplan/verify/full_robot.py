@@ -33,9 +33,11 @@ the CoM Jacobian. Checks (strict, each ``value ≤ tolerance``):
 * ``joint_torque_limit``, ``joint_position_limit``, ``joint_velocity_limit``: excess over
   the URDF limits (N·m, rad, rad/s);
 * ``reaction_friction_cone``, ``reaction_pushing_force`` (contact model "reactions"): the
-  stance feet's reactions at every stage of the converged re-integration against Coulomb's
-  cone, ``‖f_t‖ − μ f_N``, and their pull, ``−f_N``, in the terrain's contact frame, N (the
-  plan's own forces, their means, are judged by the SRB verifier's contact checks);
+  stance feet's reactions at the start node of every interval (of the plan's state and
+  torques) against Coulomb's cone, ``‖f_t‖ − μ f_N``, and their pull, ``−f_N``, in the
+  terrain's contact frame, N; ``…_between_nodes``: the same at every stage of the
+  converged re-integration (the plan's own forces, the reactions' means, are judged by the
+  SRB verifier's contact checks);
 * ``swing_path_penetration``: between the nodes, where the re-integrated dynamics take a
   swing foot (the contact point after every converged substep), its depth below the
   terrain under it, m (the plan's motion between nodes is that integration, not a straight
@@ -95,8 +97,18 @@ class FullRobotTolerances:
             of them to 2 mm; a fifteenth of ANYmal C's 3 cm foot radius.
         reaction_force: allowed excess of a stance foot's reaction over Coulomb's cone and
             allowed pull (plans of the contact model "reactions"), as a fraction of the
-            weight (1e-6: the SRB verifier's ``friction_fraction`` and
-            ``unilateral_fraction``).
+            weight, at the interval's start node (1e-6: the SRB verifier's
+            ``friction_fraction`` and ``unilateral_fraction``; there the reaction is a
+            function of the plan's own state and torques, as the polish's first RK4 stage).
+        reaction_path_force: the same between the nodes, at the stages of the converged
+            re-integration (1e-3). The polish holds its rows at its own RK4 stages, whose
+            states are RK4's intermediate estimates, not states of the motion, and the
+            verifier's stages are others'; a reaction there is known only as well as its
+            state (the re-integration matches the next node to 1e-3 m and 2e-2 m/s, which
+            over an interval is a momentum of about m · 2e-2 m/s / dt: 26 N for ANYmal C).
+            1e-3 of the weight (0.5 N) is far inside that and above what was measured
+            between the polish's stages (4.4e-4 N outside the cone on b_forward_1m_2s, where
+            its pyramid's corner touches the cone; docs/polish.md).
     """
 
     fk_feet: float = 1e-6
@@ -110,6 +122,7 @@ class FullRobotTolerances:
     path_margin: float = 1e-3
     stance_spread: float = 2e-3
     reaction_force: float = 1e-6
+    reaction_path_force: float = 1e-3
 
 
 def _euler_zyx_matrix(euler: np.ndarray) -> np.ndarray:
@@ -326,7 +339,14 @@ def full_robot_checks(plan, terrain, tolerances: FullRobotTolerances | None = No
                        f"k={k}, {plan.joint_names[j]}"))
     info["max_torque_ratio"] = float(np.max(np.abs(plan.joint_torque) / robot.effort))
     if reactions:
-        checks += _reaction_checks(robot, plan, terrain, stance, stage_forces, tol)
+        # at each interval's start node the reactions are a function of the plan's own
+        # state and torques (exact); along the re-integration, of its states
+        at_nodes = [[(qs[k], robot.constrained_acceleration(qs[k], vs[k], plan.joint_torque[k],
+                                                            stance[k])[1])] for k in range(n)]
+        checks += _reaction_checks(robot, terrain, stance, at_nodes, "",
+                                   tol.reaction_force * robot.weight)
+        checks += _reaction_checks(robot, terrain, stance, stage_forces, "_between_nodes",
+                                   tol.reaction_path_force * robot.weight)
 
     def height(point) -> float:
         return float(point[2] - terrain.height(point[0], point[1]))
@@ -388,11 +408,12 @@ def full_robot_checks(plan, terrain, tolerances: FullRobotTolerances | None = No
     return checks, info
 
 
-def _reaction_checks(robot, plan, terrain, stance, stage_forces, tol: FullRobotTolerances):
-    """``reaction_friction_cone`` and ``reaction_pushing_force`` (N) of a plan whose stance
-    forces are the stance feet's reactions: at every stage of the converged re-integration,
-    each stance foot's reaction against Coulomb's cone, ``‖f_t‖ − μ f_N``, and its pull,
-    ``−f_N``, in the terrain's contact frame under the foot's contact point."""
+def _reaction_checks(robot, terrain, stance, stage_forces, suffix: str, bound: float):
+    """``reaction_friction_cone`` and ``reaction_pushing_force`` (+ `suffix`, N, within
+    `bound`) of a plan whose stance forces are the stance feet's reactions: at every
+    (configuration, ground forces) of ``stage_forces[k]`` (interval k's), each stance foot's
+    reaction against Coulomb's cone, ``‖f_t‖ − μ f_N``, and its pull, ``−f_N``, in the
+    terrain's contact frame under the foot's contact point."""
     mu = robot.mu
     worst = {"friction": (-np.inf, "—"), "pushing": (-np.inf, "—")}
     for k, forces in enumerate(stage_forces):
@@ -410,8 +431,7 @@ def _reaction_checks(robot, plan, terrain, stance, stage_forces, tol: FullRobotT
             if value[s, i] > worst[name][0]:
                 worst[name] = (float(value[s, i]),
                                f"k={k}, foot {feet[i]}, stage {s + 1} of {len(forces)}")
-    bound = tol.reaction_force * robot.weight
-    return [(f"reaction_{name}", value, bound, "N", where)
+    return [(f"reaction_{name}{suffix}", value, bound, "N", where)
             for name, (value, where) in (("friction_cone", worst["friction"]),
                                          ("pushing_force", worst["pushing"]))]
 
