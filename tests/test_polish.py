@@ -518,9 +518,7 @@ def test_other_robots_polished_plans_are_verified_and_tracked(robot, goal):
 
     polished = polish_plan(ciplan.plan(goal, robot=robot, progress=False))
     failed = {check.name for check in verify(polished).failed()}
-    # the spread: measured strict with the reactions (the default) on ANYmal C's goals
-    # only, not yet on these robots (docs/polish.md)
-    assert failed <= {"stance_foot_spread"}, failed
+    assert not failed, failed  # the stance spread included (reactions, docs/polish.md)
     tracking = simulate(polished)
     assert tracking.success, tracking.failed_checks
 
