@@ -639,10 +639,14 @@ class PolishProblem:
             # a touchdown node: the foot on its foothold (gap, offset) and at rest, normal
             # velocity too (a consistent initial condition, no impact); after it the
             # stance's reactions hold it, so its later nodes' rows would repeat the
-            # touchdown's (redundant equalities break IPOPT's constraint qualification)
+            # touchdown's (redundant equalities break IPOPT's constraint qualification);
+            # their gap stays a bound, ≥ 0: RK4 lets a held foot drift by micrometres (one
+            # went 1.3 μm into the floor over a stance, c_backward_05m_2s, where the
+            # verifier allows 1e-6 m)
             touchdown = sliding & stance
             foot[touchdown, 1:4], foot_hi[touchdown, 1:4] = 0.0, 0.0
             foot[~sliding], foot_hi[~sliding] = -inf, inf
+            foot[~sliding, 0] = 0.0
         rows = s.friction_faces + 1  # friction polygon (≥ 0) and the normal force
         friction_hi = np.full((n, 4, rows), inf)
         liftoff = np.zeros((n, 4), bool)  # a stance interval followed by a swing interval
