@@ -173,10 +173,10 @@ class PolishSettings:
             variable at every RK4 stage with the sphere centre's acceleration zero there
             (``J_c q̈ + J̇_c q̇ = 0``), the foot on its foothold and at rest at its touchdown
             node; the dynamics then hold it to RK4's accuracy. The verifier re-integrates
-            the same model. The default since 2026-12-17: on three 2 s goals the plans
-            are strict by the verifier (the spread under 0.05 mm), in fewer iterations (47,
-            31, 36 against 68, 56, 49) and tracked in MuJoCo (docs/polish.md, "Stance feet
-            held by their reactions").
+            the same model. The default since 2026-12-17: the plans of eleven 2 s goals
+            measured are strict by the verifier (the spread under 3e-6 m) and tracked in
+            MuJoCo, in 27-62 iterations where the held forces took 36-127 (docs/polish.md,
+            "Stance feet held by their reactions").
     """
 
     swing_clearance: float = 0.05
