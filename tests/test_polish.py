@@ -107,6 +107,32 @@ def test_rk4_step_derivatives_equal_casadi_ad():
                                    atol=1e-12 * float(ca.norm_inf(expected)))
 
 
+def test_rk4_step_derivatives_with_reactions_equal_casadi_ad():
+    """The same with ``stance_contact = "reactions"``: every stage's forces, and the sphere
+    centres' accelerations as rows, through their own (compiled) derivatives."""
+    import casadi as ca
+
+    from ciplan.polish.problem import (_with_residual, contact_acceleration_derivatives,
+                                       rk4_step_derivatives, rk4_step_function)
+
+    symbolic = SymbolicRobot(full_robot("anymal_c"))
+    h, weight = 0.01, 0.005
+    block = _with_residual(rk4_step_function(symbolic, h, reactions=True), weight)
+    v, p, sigma, lam = (ca.SX.sym(name, size) for name, size in
+                        (("v", 204), ("p", 0), ("sigma", 1), ("lam", 156)))
+    c, r = block(v, p)
+    ad = ca.Function("ad", [v, sigma, lam], [
+        ca.jacobian(c, v), ca.hessian(sigma * ca.sumsqr(r) + ca.dot(lam, c), v)[0]])
+    chain = ca.Function("chain", [v, sigma, lam], list(rk4_step_derivatives(
+        symbolic, h, weight, None, contact_acceleration_derivatives(symbolic, "cc"))(
+        v, p, sigma, lam)))
+    rng = np.random.default_rng(3)
+    point = (0.3 * rng.normal(size=204), 0.7, rng.normal(size=156))
+    for expected, mine in zip(ad(*point), chain(*point)):
+        np.testing.assert_allclose(np.array(mine), np.array(expected),
+                                   atol=1e-12 * float(ca.norm_inf(expected)))
+
+
 def test_compiled_rk4_step_derivatives_equal_the_interpreted_ones():
     """The step block's derivatives with the compiled inverse dynamics equal those with
     CasADi's interpreter (compiling takes about a minute on a machine without the library in
@@ -153,14 +179,29 @@ def test_polished_standing_plan_is_verified(polished_standing):
     assert "dynamics" not in names  # the SRB dynamics do not apply to the full robot
 
 
-def test_polished_standing_plan_is_at_rest(polished_standing):
-    plan = polished_standing
+STANDS_UP = ("with the stance forces as the feet's reactions (the default) the polish can move "
+             "the base with the feet held, and the torque cost straightens the standing "
+             "robot's legs: the base rises 6.3 mm in 0.4 s, joint speeds up to 0.19 rad/s, at "
+             "rest at the end; without the torque cost it stays at rest, with w_com 1e4 it "
+             "moves 0.09 mm (docs/polish.md)")
+
+
+def _assert_at_rest(plan):
     # The start is the SRB plan's pose on the full robot (inverse kinematics), which is not
     # exactly the full robot's equilibrium: the polished plan may settle, by well under a
     # millimetre (measured: joint speeds up to 3.6e-3 rad/s, the base 0.15 mm).
     assert np.abs(plan.joint_velocity).max() < 5e-3
     assert np.abs(plan.base_linear_velocity).max() < 1e-3
     assert np.ptp(plan.base_position, axis=0).max() < 2e-4
+
+
+@pytest.mark.xfail(strict=True, reason=STANDS_UP)
+def test_polished_standing_plan_is_at_rest(polished_standing):
+    _assert_at_rest(polished_standing)
+
+
+def test_standing_plan_polished_with_held_forces_is_at_rest(polished_standing_held):
+    _assert_at_rest(polished_standing_held)
 
 
 def test_polished_joints_put_the_feet_on_the_planned_feet(polished_standing):
@@ -195,6 +236,58 @@ def test_zeroed_torques_fail_the_verifier(polished_standing):
     assert not report.passed
     failed = {check.name for check in report.failed()}
     assert "rk4_dynamics_velocity" in failed
+
+
+@pytest.fixture(scope="module")
+def polished_standing_held():
+    """The standing plan polished with its forces held over the intervals (the contact
+    model before ``stance_contact = "reactions"``, the default)."""
+    from ciplan.polish import PolishSettings
+
+    return polish_plan(standing_plan("anymal_c", horizon=0.4, dt=0.04),
+                       PolishSettings(stance_contact="held"))
+
+
+def test_standing_plan_polished_with_reactions_is_verified_with_its_model(polished_standing):
+    """``stance_contact = "reactions"`` (the default): recorded in the plan's polish
+    settings, and the verifier re-integrates that model (its stance feet held, their
+    reactions checked); the plan's forces are the reactions' RK4-weighted means. Zeroed
+    torques fail it."""
+    plan = polished_standing
+    assert plan.stages[-1]["success"] and plan.stages[-1]["settings"]["stance_contact"] == \
+        "reactions"
+    report = verify(plan)
+    assert report.passed, report.summary_line()
+    assert report.info["full_robot"]["stance_contact"] == "reactions"
+    checks = {check.name: check for check in report.checks}
+    assert {"reaction_friction_cone", "reaction_pushing_force"} <= set(checks)
+    assert checks["stance_foot_spread"].value < 1e-6
+    # the plan's forces are the reactions' means over each interval (its impulse over dt):
+    # with gravity they change the CoM's momentum by what the plan's CoM velocities say
+    mass = full_robot(plan.robot).mass
+    momentum = mass * np.diff(plan.base_linear_velocity, axis=0) / plan.dt[:, None]
+    np.testing.assert_allclose(plan.foot_force.sum(axis=1) - [0.0, 0.0, mass * 9.81],
+                               momentum, atol=0.05)
+    broken = replace(plan, joint_torque=np.zeros_like(plan.joint_torque))
+    assert "rk4_dynamics_velocity" in {check.name for check in verify(broken).failed()}
+    # the reactions' tangential part (0.3 N on this plan) outside a friction cone of 1e-4
+    slippery = replace(plan, robot=dict(plan.robot, mu=1e-4))
+    assert "reaction_friction_cone" in {check.name for check in verify(slippery).failed()}
+
+
+def test_plans_polished_before_the_contact_setting_verify_with_held_forces(
+        polished_standing_held):
+    """A polished plan without ``stance_contact`` in its settings (polished before it) is
+    re-integrated with its forces held, as before."""
+    plan = polished_standing_held
+    stage = dict(plan.stages[-1])
+    stage["settings"] = {key: value for key, value in stage["settings"].items()
+                         if key != "stance_contact"}
+    old = replace(plan, stages=list(plan.stages[:-1]) + [stage])
+    report = verify(old)
+    assert report.passed, report.summary_line()
+    assert report.info["full_robot"]["stance_contact"] == "held"
+    assert "reaction_friction_cone" not in {check.name for check in report.checks}
 
 
 def test_rows_without_bounds_left_out_polish_the_same_motion(polished_standing):
@@ -358,20 +451,18 @@ def default_plans():
     return srb, polish_plan(srb)
 
 
-SLIDING = ("polished stance feet still move several millimetres over a stance: with forces "
-           "and torques held over an interval the polish cannot hold them (docs/polish.md)")
-
-
 def test_default_plan_polished_passes_the_full_robot_verifier(default_plans):
-    """Every check of the verifier but the stance feet's spread (the next test)."""
+    """Every check of the verifier, the stance feet's spread among them."""
     _, polished = default_plans
     assert polished.stages[-1]["success"], polished.stages[-1]
-    failed = {check.name for check in verify(polished).failed()}
-    assert failed <= {"stance_foot_spread"}, failed
+    report = verify(polished)
+    assert report.passed, report.summary_line()
 
 
-@pytest.mark.xfail(strict=True, reason=SLIDING)
 def test_default_plan_polished_stance_feet_do_not_slide(default_plans):
+    """The stance feet held by their reactions (``stance_contact``): within the verifier's
+    2 mm over every stance (with forces held over the intervals they spread 20.7 mm here,
+    docs/polish.md)."""
     _, polished = default_plans
     spread = next(c for c in verify(polished).checks if c.name == "stance_foot_spread")
     assert spread.passed, spread
@@ -427,7 +518,7 @@ def test_other_robots_polished_plans_are_verified_and_tracked(robot, goal):
 
     polished = polish_plan(ciplan.plan(goal, robot=robot, progress=False))
     failed = {check.name for check in verify(polished).failed()}
-    assert failed <= {"stance_foot_spread"}, failed  # the spread: SLIDING
+    assert not failed, failed  # the stance spread included (reactions, docs/polish.md)
     tracking = simulate(polished)
     assert tracking.success, tracking.failed_checks
 
@@ -484,7 +575,7 @@ def test_verifier_checks_swing_feet_between_the_nodes(default_plans):
     assert "swing_path_penetration" in names and names["swing_path_penetration"].passed
     stages = [dict(stage) for stage in polished.stages]
     stages[-1]["settings"] = dict(stages[-1]["settings"], swing_clearance=0.2)
-    failed_before = {name for name, check in names.items() if not check.passed}  # SLIDING
+    failed_before = {name for name, check in names.items() if not check.passed}
     failed = {check.name for check in verify(replace(polished, stages=stages)).failed()}
     added = failed - failed_before
     assert added and added <= {"swing_clearance", "swing_clearance_between_nodes"}
