@@ -999,17 +999,11 @@ def inverse_dynamics_derivatives(symbolic: SymbolicRobot, compiler: str = "",
     """``id_jacobian(u) -> ∂ID/∂u`` and ``id_hessian(u, λ) -> ∇²_u(λᵀ ID)`` of the inverse
     dynamics in their arguments ``u = (q, q̇, q̈, f)`` (66); compiled by `compiler` and cached
     (:mod:`ciplan.polish.compiled`) unless it is "" or compiling fails."""
-    u, lam_s = ca.SX.sym("u", 66), ca.SX.sym("lam", 18)
+    u = ca.SX.sym("u", 66)
     dynamics = symbolic.inverse_dynamics(u[:18], u[18:36], u[36:54], ca.reshape(u[54:], 3, 4))
-    functions = [ca.Function("id_jacobian", [u], [ca.jacobian(dynamics, u)]),
-                 ca.Function("id_hessian", [u, lam_s],
-                             [ca.hessian(ca.dot(lam_s, dynamics), u)[0]])]
-    if compiler:
-        from ciplan.polish.compiled import compiled_functions
-
-        name = f"polish_inverse_dynamics_{symbolic.robot.name}"
-        functions = compiled_functions(functions, name, compiler, cache_directory) or functions
-    return functions[0], functions[1]
+    return _derivative_pair(u, dynamics, ("id_jacobian", "id_hessian"),
+                            f"polish_inverse_dynamics_{symbolic.robot.name}", compiler,
+                            cache_directory)
 
 
 def contact_acceleration_derivatives(symbolic: SymbolicRobot, compiler: str = "",
@@ -1018,16 +1012,25 @@ def contact_acceleration_derivatives(symbolic: SymbolicRobot, compiler: str = ""
     sphere centres' accelerations ``c̈ = J_c q̈ + J̇_c q̇`` (12) in ``u = (q, q̇, q̈)`` (54);
     compiled and cached as :func:`inverse_dynamics_derivatives` (a library of its own, so
     that the inverse dynamics' library of the held contacts stays the same file)."""
-    u, lam_s = ca.SX.sym("u", 54), ca.SX.sym("lam", 12)
+    u = ca.SX.sym("u", 54)
     centres = ca.vec(symbolic.centre_accelerations(u[:18], u[18:36], u[36:54]))
-    functions = [ca.Function("centre_jacobian", [u], [ca.jacobian(centres, u)]),
-                 ca.Function("centre_hessian", [u, lam_s],
-                             [ca.hessian(ca.dot(lam_s, centres), u)[0]])]
+    return _derivative_pair(u, centres, ("centre_jacobian", "centre_hessian"),
+                            f"polish_centre_accelerations_{symbolic.robot.name}", compiler,
+                            cache_directory)
+
+
+def _derivative_pair(u: ca.SX, expression: ca.SX, names: tuple[str, str], library: str,
+                     compiler: str, cache_directory) -> tuple[ca.Function, ca.Function]:
+    """The Jacobian ``names[0](u)`` of ``expression`` and the Hessian ``names[1](u, λ)`` of
+    ``λᵀ expression`` in ``u``, compiled into the cached ``library`` by ``compiler`` (none
+    when it is "" or compiling fails: CasADi's interpreter)."""
+    lam = ca.SX.sym("lam", expression.numel())
+    functions = [ca.Function(names[0], [u], [ca.jacobian(expression, u)]),
+                 ca.Function(names[1], [u, lam], [ca.hessian(ca.dot(lam, expression), u)[0]])]
     if compiler:
         from ciplan.polish.compiled import compiled_functions
 
-        name = f"polish_centre_accelerations_{symbolic.robot.name}"
-        functions = compiled_functions(functions, name, compiler, cache_directory) or functions
+        functions = compiled_functions(functions, library, compiler, cache_directory) or functions
     return functions[0], functions[1]
 
 
