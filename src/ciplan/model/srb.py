@@ -27,6 +27,26 @@ from ciplan.robots import FOOT_NAMES, Robot
 
 N_FEET = 4
 
+STANDING_ITERATIONS = 60
+"""Fixed-point iterations of ``SRBModel.standing_pose`` (attitude ↔ feet on the terrain)."""
+
+STANDING_DAMPING = 0.5
+"""Share of the fitted plane's attitude change each iteration takes (a full step can cycle
+beside an edge: pitching moves the feet across it and back)."""
+
+STANDING_TOLERANCE = 1e-6
+"""rad: the standing attitude is found when an iteration changes it by less."""
+
+
+def plane_attitude(feet: np.ndarray, heading: np.ndarray) -> tuple[float, float]:
+    """(pitch, roll) rad of a base heading along ``heading`` (3, 3, the yaw rotation) on the
+    plane fitted (least squares) through the feet (4, 3)."""
+    offsets = feet[:, :2] - feet[:, :2].mean(axis=0)
+    gradient = np.linalg.lstsq(offsets, feet[:, 2] - feet[:, 2].mean(), rcond=None)[0]
+    forward, lateral = heading[:2, 0] @ gradient, heading[:2, 1] @ gradient
+    normal = np.array([-forward, -lateral, 1.0]) / np.sqrt(1 + forward**2 + lateral**2)
+    return float(np.arctan2(normal[0], normal[2])), float(-np.arcsin(normal[1]))
+
 
 @dataclass(frozen=True)
 class StateLayout:
@@ -140,28 +160,63 @@ class SRBModel:
         """(base position (3,), Euler angles [yaw, pitch, roll] (3,), feet (4, 3)) of the robot
         standing at rest on the terrain (None: flat ground at height 0), m and rad.
 
-        The feet stand on the terrain under their nominal stance; the base is the nominal
-        height above their mean height, pitched and rolled like the plane fitted through them.
-        A foot over ground deeper below the highest foot than a leg reaches below the CoM
-        (the kinematic box's lowest point: over a gap) has nothing to stand on there: it is
-        held at the mean height of the feet that have, and the base follows those.
+        The robot stands on the terrain as on level ground turned with it: the base pitched
+        and rolled like the plane fitted through the feet, each foot where its nominal stance,
+        turned with the base, meets the terrain, and the base above them by that turned
+        stance; on a plane every foot is then at its nominal place in the base frame. The
+        attitude and the feet depend on each other: found by damped fixed-point iteration
+        (``STANDING_ITERATIONS``); where it finds no fixed point (beside a step's edge, where
+        pitching moves a foot across the edge and back) the iterate whose feet lie least
+        outside their kinematic boxes. Feet put straight below their level stance instead,
+        under a base pitched like them (0.6 rad on TOWR's 0.5 m block and its 35° slope), lay
+        23 cm outside the hind feet's boxes. A foot over ground deeper below the highest foot
+        than a leg reaches below the CoM (the box's lowest point: over a gap) has nothing to
+        stand on there: it is held at the mean height of the feet that have, and the base
+        follows those.
         """
         robot = self.robot
-        base = np.array([position_xy[0], position_xy[1], robot.nominal_base_height])
-        rotation = np.asarray(rotation_matrix([yaw, 0.0, 0.0]))
-        feet = base + robot.nominal_feet @ rotation.T
-        feet[:, 2] = 0.0 if terrain is None else terrain.height(feet[:, 0], feet[:, 1])
-        unsupported = feet[:, 2] < feet[:, 2].max() + robot.box_min[:, 2].min()
-        feet[unsupported, 2] = feet[~unsupported, 2].mean()
-        base[2] += feet[:, 2].mean()
-        pitch = roll = 0.0
-        if terrain is not None and np.ptp(feet[:, 2]) > 0:
-            offsets = feet[:, :2] - feet[:, :2].mean(axis=0)
-            gradient = np.linalg.lstsq(offsets, feet[:, 2] - feet[:, 2].mean(), rcond=None)[0]
-            forward, lateral = rotation[:2, 0] @ gradient, rotation[:2, 1] @ gradient
-            normal = np.array([-forward, -lateral, 1.0]) / np.sqrt(1 + forward**2 + lateral**2)
-            pitch, roll = float(np.arctan2(normal[0], normal[2])), float(-np.arcsin(normal[1]))
-        return base, np.array([yaw, pitch, roll]), feet
+        xy = np.array(position_xy, dtype=float)
+        heading = np.asarray(rotation_matrix([yaw, 0.0, 0.0]))
+        base, feet = self._stand_turned(terrain, xy, heading)
+        if terrain is None or np.ptp(feet[:, 2]) == 0:  # level: the nominal height above them
+            base[2] = robot.nominal_base_height + feet[:, 2].mean()
+            return base, np.array([yaw, 0.0, 0.0]), feet
+        attitude = np.zeros(2)
+        best = (self.box_excess(base, heading, feet), base, attitude, feet)
+        for _ in range(STANDING_ITERATIONS):
+            step = np.array(plane_attitude(feet, heading)) - attitude
+            attitude = attitude + STANDING_DAMPING * step
+            rotation = np.asarray(rotation_matrix([yaw, *attitude]))
+            base, feet = self._stand_turned(terrain, xy, rotation)
+            excess = self.box_excess(base, rotation, feet)
+            if excess < best[0]:
+                best = (excess, base, attitude, feet)
+            if np.abs(step).max() < STANDING_TOLERANCE:
+                break
+        _, base, attitude, feet = best
+        return base, np.array([yaw, *attitude]), feet
+
+    def box_excess(self, base: np.ndarray, rotation: np.ndarray, feet: np.ndarray) -> float:
+        """How far (m) the feet (4, 3) lie outside their kinematic boxes at most, for a base at
+        ``base`` turned by ``rotation`` (3, 3); ≤ 0 when all four are inside."""
+        in_base = (feet - base) @ rotation
+        return float(np.max(np.maximum(self.robot.box_min - in_base,
+                                       in_base - self.robot.box_max)))
+
+    def _stand_turned(self, terrain, xy: np.ndarray, rotation: np.ndarray):
+        """(base (3,), feet (4, 3)): the nominal stance turned by ``rotation`` (3, 3) under a
+        base at ``xy``, its feet on the terrain, the base above them by the turned stance's
+        mean height. A foot whose ground lies deeper, measured along the turned stance, than
+        a leg reaches below the CoM under the highest (over a gap) is held where the others'
+        stance puts it."""
+        offsets = self.robot.nominal_feet @ rotation.T
+        feet = np.column_stack([xy + offsets[:, :2], np.zeros(len(offsets))])
+        if terrain is not None:
+            feet[:, 2] = terrain.height(feet[:, 0], feet[:, 1])
+        base_heights = feet[:, 2] - offsets[:, 2]  # the base height each foot asks for
+        unsupported = base_heights < base_heights.max() + self.robot.box_min[:, 2].min()
+        feet[unsupported, 2] = offsets[unsupported, 2] + base_heights[~unsupported].mean()
+        return np.array([xy[0], xy[1], float(np.mean(feet[:, 2] - offsets[:, 2]))]), feet
 
     def nominal_state(self, position_xy=(0.0, 0.0), yaw: float = 0.0, terrain=None) -> np.ndarray:
         """Standing at rest on the terrain (``standing_pose``), all velocities zero."""
