@@ -96,6 +96,7 @@ def main() -> None:
     parser.add_argument("--threshold", type=float, default=1e-3)
     parser.add_argument("--top", type=int, default=12)
     parser.add_argument("--config", default=None)
+    parser.add_argument("--plan", default=None, help="also save the plan to this file (.npz)")
     args = parser.parse_args()
 
     from ciplan.goal import make_goal
@@ -128,6 +129,8 @@ def main() -> None:
     print(f"\n{args.start} on {terrain.name}, goal {args.goal} in {args.horizon} s: "
           f"{plan.status} ({time.perf_counter() - started:.0f} s, "
           f"{time.process_time() - cpu:.0f} s CPU)")
+    if args.plan:
+        plan.save(args.plan)
     for check in (plan.verification or {}).get("checks", []):
         if not check.get("passed"):
             print(f"  verifier: {check['name']} {check['value']:.3g} {check['unit']} at "

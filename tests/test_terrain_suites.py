@@ -16,7 +16,8 @@ from ciplan.robots import load_robot
 from ciplan.terrain import load_terrain
 
 BENCHMARKS = Path(__file__).parents[1] / "benchmarks"
-SUITES = [BENCHMARKS / "terrain.toml", BENCHMARKS / "terrain_moderate.toml"]
+SUITES = [BENCHMARKS / "terrain.toml", BENCHMARKS / "terrain_moderate.toml",
+          BENCHMARKS / "terrain_towr.toml"]
 TASKS = [(suite, task) for suite in SUITES for task in tomllib.loads(suite.read_text())["task"]]
 
 
