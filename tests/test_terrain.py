@@ -366,7 +366,7 @@ def test_discovery_over_a_map_has_the_hessian_of_its_costs():
 def test_standing_over_a_gap_holds_the_unsupported_feet_at_the_others_height():
     """Base at x = 0.5 m before a 0.2 m gap from x = 0.7: the front feet (x ≈ 0.86) are over
     the 1.5 m deep gap, deeper than a leg reaches: held at the hind feet's height, the base
-    at its nominal height above them."""
+    at its nominal height above them. A 0.5 m block (within a leg's reach) is stood on as is."""
     from ciplan.model.srb import SRBModel
     from ciplan.robots import load_robot
 
@@ -375,13 +375,17 @@ def test_standing_over_a_gap_holds_the_unsupported_feet_at_the_others_height():
     np.testing.assert_allclose(feet[:, 2], 0.0, atol=1e-12)
     assert base[2] == pytest.approx(model.robot.nominal_base_height)
     np.testing.assert_allclose(euler[1:], 0.0, atol=1e-12)
+    base, _, feet = model.standing_pose((0.5, 0.0), 0.0, Terrain((Box(x=(0.7, 4.2), height=0.5),), "block"))
+    np.testing.assert_allclose(feet[:, 2], [0.0, 0.0, 0.5, 0.5], atol=1e-12)
+    assert base[2] == pytest.approx(model.robot.nominal_base_height + 0.25)
 
 
-def test_standing_on_a_plane_puts_each_foot_at_its_nominal_place_in_the_base_frame():
-    """A 35° plane (slope 0.7, TOWR's slope faces) under a base turned by 0.3 rad: every foot
-    on the terrain, at its nominal place in the pitched and rolled base frame (so inside its
-    kinematic box); feet straight below the level stance, under a base pitched like them, lay
-    up to 23 cm outside the hind boxes on TOWR's slope (benchmarks/standing_reference.py).
+def test_the_reference_on_a_plane_stands_each_foot_at_its_nominal_place_in_the_base_frame():
+    """The reference's pose (``turned_stance_pose``) on a 35° plane (slope 0.7, TOWR's slope
+    faces) under a base turned by 0.3 rad: every foot on the terrain, at its nominal place in
+    the pitched and rolled base frame (so inside its kinematic box); the start's convention
+    (``standing_pose``: feet straight below the level stance, the base pitched like them)
+    puts the hind feet up to 23 cm outside their boxes on TOWR's slope.
     Straddling a 0.5 m block's edge (within a leg's reach) the feet stand on both levels,
     inside their boxes."""
     from ciplan.model.rotations import rotation_matrix
@@ -390,11 +394,11 @@ def test_standing_on_a_plane_puts_each_foot_at_its_nominal_place_in_the_base_fra
 
     model = SRBModel(load_robot("anymal_c"))
     plane = Terrain((Ramp(x=(-5.0, 5.0), along="x", height=(-3.5, 3.5)),), "plane")
-    base, euler, feet = model.standing_pose((0.2, 0.1), 0.3, plane)
+    base, euler, feet = model.turned_stance_pose((0.2, 0.1), 0.3, plane)
     np.testing.assert_allclose(feet[:, 2], plane.height(feet[:, 0], feet[:, 1]), atol=1e-12)
     rotation = np.asarray(rotation_matrix(list(euler)))
     np.testing.assert_allclose((feet - base) @ rotation, model.robot.nominal_feet, atol=1e-5)
     block = Terrain((Box(x=(0.7, 4.2), height=0.5),), "block")
-    base, euler, feet = model.standing_pose((0.5, 0.0), 0.0, block)
+    base, euler, feet = model.turned_stance_pose((0.5, 0.0), 0.0, block)
     np.testing.assert_allclose(feet[:, 2], [0.0, 0.0, 0.5, 0.5], atol=1e-12)
     assert model.box_excess(base, np.asarray(rotation_matrix(list(euler))), feet) <= 0.0

@@ -2,7 +2,7 @@
 
 The reference x_ref is the linear interpolation of the commanded quantities (base x, y and
 yaw) from the start to the goal, and the robot standing on the terrain there
-(``SRBModel.standing_pose``: nominal stance, base height and attitude following the terrain).
+(``SRBModel.turned_stance_pose``: nominal stance, base height and attitude following the terrain).
 It is one column per time point of ``N_REF`` rows: [base x, y, yaw, base v_x, v_y, yaw rate,
 foot x-y of LH, RH, LF, RF, base z, pitch, roll]. The goal is one column of ``N_GOAL`` rows
 (``goal_vector``). In a built NLP the task is parameters and bounds (``TaskParameters``), so
@@ -31,10 +31,10 @@ def reference_pose(model: SRBModel, x0: np.ndarray, goal: Goal, t: np.ndarray,
                    terrain: Terrain | None = None) -> dict:
     """Linear interpolation of the commanded base quantities, and the rates that go with it.
 
-    Along the way the robot stands as ``SRBModel.standing_pose`` puts it on the terrain (None:
-    flat ground at height 0): feet on the terrain under their nominal stance, base height and
-    attitude following them, so the reference follows steps and slopes without any
-    task-specific knowledge.
+    Along the way the robot stands as ``SRBModel.turned_stance_pose`` puts it on the terrain
+    (None: flat ground at height 0): the nominal stance turned with the base, its feet on the
+    terrain, base height and attitude following them, so the reference follows steps and
+    slopes without any task-specific knowledge.
     """
     horizon = goal.horizon
     s = np.clip(t / horizon, 0.0, 1.0)[:, None]
@@ -45,7 +45,7 @@ def reference_pose(model: SRBModel, x0: np.ndarray, goal: Goal, t: np.ndarray,
     yaw = start_yaw + s[:, 0] * (goal_yaw - start_yaw)
     velocity_xy = np.tile((np.array([goal.x, goal.y]) - start_xy) / horizon, (len(t), 1))
     yaw_rate = np.full(len(t), (goal_yaw - start_yaw) / horizon)
-    poses = [model.standing_pose(xy[j], angle, terrain) for j, angle in enumerate(yaw)]
+    poses = [model.turned_stance_pose(xy[j], angle, terrain) for j, angle in enumerate(yaw)]
     feet = np.array([pose[2] for pose in poses])
     return {"xy": xy, "yaw": yaw, "velocity_xy": velocity_xy, "yaw_rate": yaw_rate,
             "feet_xy": feet[..., :2], "feet_z": feet[..., 2],
@@ -65,7 +65,7 @@ def reference_columns(model: SRBModel, x0: np.ndarray, goal: Goal, times: np.nda
 def goal_vector(model: SRBModel, x0: np.ndarray, goal: Goal,
                 terrain: Terrain | None = None) -> list[float]:
     """The goal as a parameter column: x, y, yaw, yaw commanded (0 or 1), and the standing base
-    height (m), pitch and roll (rad) there (``SRBModel.standing_pose``)."""
+    height (m), pitch and roll (rad) there (``SRBModel.turned_stance_pose``)."""
     ref = reference_pose(model, x0, goal, np.array([goal.horizon]), terrain)
     return [goal.x, goal.y, goal.yaw or 0.0, float(goal.yaw_commanded), float(ref["base_z"][0]),
             *map(float, ref["pitch_roll"][0])]

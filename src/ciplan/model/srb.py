@@ -158,31 +158,47 @@ class SRBModel:
 
     def standing_pose(self, position_xy=(0.0, 0.0), yaw: float = 0.0, terrain=None):
         """(base position (3,), Euler angles [yaw, pitch, roll] (3,), feet (4, 3)) of the robot
-        standing at rest on the terrain (None: flat ground at height 0), m and rad.
+        standing at rest at the start of a task on the terrain (None: flat ground at height
+        0), m and rad: the start's convention, which the verifier's ``standing_state`` writes
+        in its own code.
 
-        The robot stands on the terrain as on level ground turned with it: the base pitched
-        and rolled like the plane fitted through the feet, each foot where its nominal stance,
-        turned with the base, meets the terrain, and the base above them by that turned
-        stance; on a plane every foot is then at its nominal place in the base frame. The
-        attitude and the feet depend on each other: found by damped fixed-point iteration
-        (``STANDING_ITERATIONS``); where it finds no fixed point (beside a step's edge, where
-        pitching moves a foot across the edge and back) the iterate whose feet lie least
-        outside their kinematic boxes. Feet put straight below their level stance instead,
-        under a base pitched like them (0.6 rad on TOWR's 0.5 m block and its 35° slope), lay
-        23 cm outside the hind feet's boxes. A foot over ground deeper below the highest foot
-        than a leg reaches below the CoM (the box's lowest point: over a gap) has nothing to
-        stand on there: it is held at the mean height of the feet that have, and the base
-        follows those.
+        The feet stand on the terrain under their nominal stance; the base is the nominal
+        height above their mean height, pitched and rolled like the plane fitted through them.
+        A foot over ground deeper below the highest foot than a leg reaches below the CoM
+        (the kinematic box's lowest point: over a gap) has nothing to stand on there: it is
+        held at the mean height of the feet that have, and the base follows those.
         """
-        robot = self.robot
-        xy = np.array(position_xy, dtype=float)
         heading = np.asarray(rotation_matrix([yaw, 0.0, 0.0]))
-        base, feet = self._stand_turned(terrain, xy, heading)
-        if terrain is None or np.ptp(feet[:, 2]) == 0:  # level: the nominal height above them
-            base[2] = robot.nominal_base_height + feet[:, 2].mean()
+        base, feet = self._stand_turned(terrain, np.array(position_xy, dtype=float), heading)
+        base[2] = self.robot.nominal_base_height + feet[:, 2].mean()
+        if terrain is None or np.ptp(feet[:, 2]) == 0:
             return base, np.array([yaw, 0.0, 0.0]), feet
+        return base, np.array([yaw, *plane_attitude(feet, heading)]), feet
+
+    def turned_stance_pose(self, position_xy=(0.0, 0.0), yaw: float = 0.0, terrain=None):
+        """(base (3,), Euler angles (3,), feet (4, 3)) of the robot standing on the terrain as
+        on level ground turned with it, m and rad: the pose of the reference along the way
+        (``ciplan.task.reference_pose``). The base pitched and rolled like the plane fitted
+        through the feet, each foot where its nominal stance, turned with the base, meets
+        the terrain, and the base above them by that turned stance; on a plane every foot is
+        then at its nominal place in the base frame. The attitude and the feet depend on each
+        other: found by damped fixed-point iteration (``STANDING_ITERATIONS``); where it finds
+        no fixed point (beside a step's edge, where pitching moves a foot across the edge and
+        back) the iterate whose feet lie least outside their kinematic boxes. On level ground
+        it is ``standing_pose``. The start's feet, straight below the level stance, under a
+        base pitched like them (0.6 rad on TOWR's 0.5 m block and its 35° slope), lie 23 cm
+        outside the hind feet's boxes (benchmarks/standing_reference.py); as the reference,
+        that pose pulled MD towards postures the boxes do not hold. Over a gap a foot is held
+        as in ``standing_pose``, its depth measured along the turned stance.
+        """
+        base, euler, feet = self.standing_pose(position_xy, yaw, terrain)
+        if not euler[1] and not euler[2]:
+            return base, euler, feet
+        xy = base[:2]
+        heading = np.asarray(rotation_matrix([yaw, 0.0, 0.0]))
         attitude = np.zeros(2)
-        best = (self.box_excess(base, heading, feet), base, attitude, feet)
+        best = (self.box_excess(base, np.asarray(rotation_matrix(list(euler))), feet),
+                base, euler[1:], feet)
         for _ in range(STANDING_ITERATIONS):
             step = np.array(plane_attitude(feet, heading)) - attitude
             attitude = attitude + STANDING_DAMPING * step
