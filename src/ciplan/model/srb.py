@@ -28,7 +28,7 @@ from ciplan.robots import FOOT_NAMES, Robot
 N_FEET = 4
 
 STANDING_ITERATIONS = 60
-"""Fixed-point iterations of ``SRBModel.standing_pose`` (attitude ↔ feet on the terrain)."""
+"""Fixed-point iterations of ``SRBModel.turned_stance_pose`` (attitude ↔ feet on the terrain)."""
 
 STANDING_DAMPING = 0.5
 """Share of the fitted plane's attitude change each iteration takes (a full step can cycle
