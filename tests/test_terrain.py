@@ -378,3 +378,27 @@ def test_standing_over_a_gap_holds_the_unsupported_feet_at_the_others_height():
     base, _, feet = model.standing_pose((0.5, 0.0), 0.0, Terrain((Box(x=(0.7, 4.2), height=0.5),), "block"))
     np.testing.assert_allclose(feet[:, 2], [0.0, 0.0, 0.5, 0.5], atol=1e-12)
     assert base[2] == pytest.approx(model.robot.nominal_base_height + 0.25)
+
+
+def test_the_reference_on_a_plane_stands_each_foot_at_its_nominal_place_in_the_base_frame():
+    """The reference's pose (``turned_stance_pose``) on a 35° plane (slope 0.7, TOWR's slope
+    faces) under a base turned by 0.3 rad: every foot on the terrain, at its nominal place in
+    the pitched and rolled base frame (so inside its kinematic box); the start's convention
+    (``standing_pose``: feet straight below the level stance, the base pitched like them)
+    puts the hind feet up to 23 cm outside their boxes on TOWR's slope.
+    Straddling a 0.5 m block's edge (within a leg's reach) the feet stand on both levels,
+    inside their boxes."""
+    from ciplan.model.rotations import rotation_matrix
+    from ciplan.model.srb import SRBModel
+    from ciplan.robots import load_robot
+
+    model = SRBModel(load_robot("anymal_c"))
+    plane = Terrain((Ramp(x=(-5.0, 5.0), along="x", height=(-3.5, 3.5)),), "plane")
+    base, euler, feet = model.turned_stance_pose((0.2, 0.1), 0.3, plane)
+    np.testing.assert_allclose(feet[:, 2], plane.height(feet[:, 0], feet[:, 1]), atol=1e-12)
+    rotation = np.asarray(rotation_matrix(list(euler)))
+    np.testing.assert_allclose((feet - base) @ rotation, model.robot.nominal_feet, atol=1e-5)
+    block = Terrain((Box(x=(0.7, 4.2), height=0.5),), "block")
+    base, euler, feet = model.turned_stance_pose((0.5, 0.0), 0.0, block)
+    np.testing.assert_allclose(feet[:, 2], [0.0, 0.0, 0.5, 0.5], atol=1e-12)
+    assert model.box_excess(base, np.asarray(rotation_matrix(list(euler))), feet) <= 0.0
