@@ -9,7 +9,7 @@ import pytest
 from ciplan.contact import ContactConditions
 from ciplan.costs import regularization, terminal
 from ciplan.goal import make_goal
-from ciplan.model.srb import LAYOUT, SRBModel
+from ciplan.model.srb import LAYOUT, SRBModel, pack_state
 from ciplan.robots import load_robot
 from ciplan.settings import CostSettings
 from ciplan.task import goal_vector, reference_columns
@@ -67,7 +67,9 @@ def test_terminal_cost_vanishes_standing_at_the_goal(model, name):
     x0 = model.nominal_state(terrain=terrain)
     for goal in (make_goal(0.8, -0.3, 0.6), make_goal(-0.5, 0.2, None)):
         yaw = goal.yaw if goal.yaw_commanded else 0.0  # a free yaw ends where it started
-        x = model.nominal_state(position_xy=(goal.x, goal.y), yaw=yaw, terrain=terrain)
+        # standing as the reference stands the robot at the goal (its turned stance)
+        base, euler, feet = model.turned_stance_pose((goal.x, goal.y), yaw, terrain)
+        x = pack_state(base, euler, np.zeros(3), np.zeros(3), feet, np.zeros((4, 3)))
         target = goal_vector(model, x0, goal, terrain)
         assert float(terminal(model, settings, x, target, gap)) == pytest.approx(0.0, abs=1e-12)
         lifted = x.copy()
